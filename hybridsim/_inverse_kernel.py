@@ -1,0 +1,329 @@
+"""Technique 2: the inverse damper function, ``x1' = chi^-1(kappa(x - x1), E)`` (numba kernel).
+
+An ordinary ODE with a continuous right-hand side and no algebraic loop (seed
+eq. 7), integrated by the classical fixed-step Runge-Kutta method (RK4).  The
+right-hand side has a kink where ``|kappa| = F_y`` (zero gradient of chi^-1 on
+one side, finite on the other), so steps that straddle an event lose one order:
+about third order overall.  The mode is read off the solution (locked where
+chi^-1 = 0); mode changes are logged at times located on the step's cubic
+Hermite interpolant.
+
+Work ``W = integral F dx`` and dissipation ``D = integral kappa x1' dt`` are
+integrated as two extra ODE components by the same RK4 stages.
+
+chi^-1 is evaluated one of three ways (``inverse_code``):
+INVERSE_EXACT (Buckingham-Reiner), INVERSE_TABLE (the seed's lookup table:
+velocities at equally spaced forces for equally spaced fields, bilinear
+interpolation, linear extrapolation beyond the last force), INVERSE_NEWTON
+(dynamic-Hedstrom law, bracketed Newton on chi).
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from ._lock_kernel import (
+    CAUSE_FIELD_STEP,
+    CAUSE_FLOW_REVERSAL,
+    CAUSE_UNLOCK,
+    EVENT_LOCATION_FAILED,
+    NONFINITE,
+    OUT_A,
+    OUT_DISSIPATION,
+    OUT_FORCE,
+    OUT_MODE,
+    OUT_T,
+    OUT_V,
+    OUT_V1,
+    OUT_WORK,
+    OUT_X,
+    OUT_X1,
+    OUT_YIELD_FORCE,
+    STOP_FIELD,
+    STOP_SAMPLE,
+    STOP_WINDOW_END,
+    STOP_WINDOW_START,
+    SUCCESS,
+    SUM_DISSIPATION_END,
+    SUM_DISSIPATION_START,
+    SUM_PEAK_FORCE,
+    SUM_WORK_END,
+    SUM_WORK_START,
+    _log_event,
+)
+from ._motion_kernels import motion_state
+from ._valve_kernels import damper_velocity_exact, damper_velocity_newton, spring_force
+
+INVERSE_EXACT = 0
+INVERSE_TABLE = 1
+INVERSE_NEWTON = 2
+
+SUM_TABLE_EXTRAPOLATIONS = 4
+
+
+@njit(cache=True)
+def table_velocity(force, control, control_step, force_step, table):
+    """Lookup-table chi^-1: bilinear in (control, |F|), odd in F.
+
+    ``table[j, i]`` is the velocity at control ``j * control_step`` and force
+    ``i * force_step``.  Beyond the last force the last interval is extended
+    linearly (the seed's extrapolation); beyond the last control the last row
+    is used (the Python layer refuses such controls).
+
+    Returns
+    -------
+    velocity : float
+    extrapolated : int
+        1 when ``|F|`` lay beyond the table.
+    """
+    n_control = table.shape[0]
+    n_force = table.shape[1]
+    magnitude = abs(force)
+    position = magnitude / force_step
+    i = int(position)
+    extrapolated = 0
+    if i >= n_force - 1:
+        i = n_force - 2
+        extrapolated = 1 if position > n_force - 1 else 0
+    fraction_f = position - i
+    c = abs(control) / control_step
+    j = int(c)
+    if j >= n_control - 1:
+        j = n_control - 2
+    fraction_c = c - j
+    if fraction_c > 1.0:
+        fraction_c = 1.0
+    low = table[j, i] + fraction_f * (table[j, i + 1] - table[j, i])
+    high = table[j + 1, i] + fraction_f * (table[j + 1, i + 1] - table[j + 1, i])
+    return math.copysign(low + fraction_c * (high - low), force), extrapolated
+
+
+@njit(cache=True)
+def inverse_damper(force, yield_force, control, damping, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table):
+    """chi^-1 by the chosen route; returns (velocity, extrapolated flag)."""
+    if inverse_code == INVERSE_TABLE:
+        return table_velocity(force, control, control_step, force_step, table)
+    if inverse_code == INVERSE_NEWTON:
+        return damper_velocity_newton(force, yield_force, damping, hedstrom_loss, transition_speed), 0
+    return damper_velocity_exact(force, yield_force, damping), 0
+
+
+@njit(cache=True)
+def _mode_of(spring, yield_force):
+    if spring > yield_force:
+        return 1
+    if spring < -yield_force:
+        return -1
+    return 0
+
+
+@njit(cache=True)
+def _hermite(tau, h, y0, y1, m0, m1):
+    u = tau / h
+    u2 = u * u
+    u3 = u2 * u
+    return (2 * u3 - 3 * u2 + 1) * y0 + (u3 - 2 * u2 + u) * h * m0 + (-2 * u3 + 3 * u2) * y1 + (u3 - u2) * h * m1
+
+
+@njit(cache=True)
+def _band_residual(t, t0, h, direction, corner, x1a, x1b, v1a, v1b, motion_code, params, tt, xx, vv, aa):
+    x, _, _ = motion_state(t, motion_code, params, tt, xx, vv, aa)
+    return direction * (x - _hermite(t - t0, h, x1a, x1b, v1a, v1b)) - corner
+
+
+@njit(cache=True)
+def _locate_band(a, b, t0, h, direction, corner, x1a, x1b, v1a, v1b, motion_code, params, tt, xx, vv, aa):
+    """Time in [a, b] where the interpolated extension crosses ``direction * corner``."""
+    fa = _band_residual(a, t0, h, direction, corner, x1a, x1b, v1a, v1b, motion_code, params, tt, xx, vv, aa)
+    fb = _band_residual(b, t0, h, direction, corner, x1a, x1b, v1a, v1b, motion_code, params, tt, xx, vv, aa)
+    if fa == 0.0:
+        return a
+    if fb == 0.0 or (fa > 0.0) == (fb > 0.0):
+        # no sign change on the interpolant (the crossing lies within its error): take the end
+        return b
+    side = 0
+    for _ in range(200):
+        if b - a <= 4e-16 * max(abs(a), abs(b), 1e-300):
+            return 0.5 * (a + b)
+        t = (a * fb - b * fa) / (fb - fa)
+        if not (a < t < b):
+            t = 0.5 * (a + b)
+        f = _band_residual(t, t0, h, direction, corner, x1a, x1b, v1a, v1b, motion_code, params, tt, xx, vv, aa)
+        if f == 0.0:
+            return t
+        if (f > 0.0) == (fa > 0.0):
+            a, fa = t, f
+            if side == -1:
+                fb *= 0.5
+            side = -1
+        else:
+            b, fb = t, f
+            if side == 1:
+                fa *= 0.5
+            side = 1
+    return math.nan
+
+
+@njit(cache=True)
+def _rates(t, x1, fy, control, damping, stiffness, mass, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table, motion_code, params, tt, xx, vv, aa):
+    """(x1', W', D', extrapolated) at time t."""
+    x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
+    spring = spring_force(x - x1, fy, stiffness)
+    v1, extrapolated = inverse_damper(spring, fy, control, damping, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table)
+    return v1, (spring + mass * a) * v, spring * v1, extrapolated
+
+
+@njit(cache=True)
+def run_inverse(
+    t_start,
+    dt,
+    motion_code,
+    params,
+    tt,
+    xx,
+    vv,
+    aa,
+    stop_t,
+    stop_code,
+    stop_yield_force,
+    stop_control,
+    yield_force_initial,
+    control_initial,
+    damping,
+    stiffness,
+    mass,
+    hedstrom_loss,
+    transition_speed,
+    inverse_code,
+    control_step,
+    force_step,
+    table,
+    x1_initial,
+    out,
+    event_t,
+    event_x1,
+    event_from,
+    event_to,
+    event_cause,
+    summary,
+):
+    """Integrate ``x1' = chi^-1(kappa(x - x1))`` by RK4 from ``t_start`` to ``stop_t[-1]``.
+
+    Arguments as :func:`hybridsim._lock_kernel.run_lock_logic`, plus
+    ``stop_control``/``control_initial`` (control values, for the table), the
+    chi^-1 route ``inverse_code`` and the table (``control_step``,
+    ``force_step``, ``table[n_control, n_force]``; a dummy when unused).
+
+    Returns
+    -------
+    status, n_events, n_steps, time
+    """
+    k = stiffness
+    fy = yield_force_initial
+    control = control_initial
+    x1 = x1_initial
+    t = t_start
+    work = 0.0
+    dissipation = 0.0
+    extrapolations = 0
+    n_events = 0
+    n_steps = 0
+    n_samples = 0
+    peak = 0.0
+    n_stops = stop_t.shape[0]
+    next_stop = 0
+    grid_index = 0
+    snap = 1e-9 * dt
+    x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
+    mode = _mode_of(spring_force(x - x1, fy, k), fy)
+
+    while True:
+        while next_stop < n_stops and stop_t[next_stop] <= t + snap:
+            code = stop_code[next_stop]
+            if code & STOP_FIELD:
+                fy = stop_yield_force[next_stop]
+                control = stop_control[next_stop]
+                x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
+                new_mode = _mode_of(spring_force(x - x1, fy, k), fy)
+                if new_mode != mode:
+                    n_events = _log_event(n_events, t, x1, mode, new_mode, CAUSE_FIELD_STEP, event_t, event_x1, event_from, event_to, event_cause)
+                    mode = new_mode
+            if code & STOP_WINDOW_START:
+                summary[SUM_WORK_START] = work
+                summary[SUM_DISSIPATION_START] = dissipation
+            if code & STOP_WINDOW_END:
+                summary[SUM_WORK_END] = work
+                summary[SUM_DISSIPATION_END] = dissipation
+            if code & STOP_SAMPLE:
+                x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
+                spring = spring_force(x - x1, fy, k)
+                v1, _ = inverse_damper(spring, fy, control, damping, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table)
+                if n_samples < out.shape[0]:
+                    out[n_samples, OUT_T] = t
+                    out[n_samples, OUT_X] = x
+                    out[n_samples, OUT_V] = v
+                    out[n_samples, OUT_A] = a
+                    out[n_samples, OUT_X1] = x1
+                    out[n_samples, OUT_V1] = v1
+                    out[n_samples, OUT_FORCE] = spring + mass * a
+                    out[n_samples, OUT_YIELD_FORCE] = fy
+                    out[n_samples, OUT_MODE] = mode
+                    out[n_samples, OUT_WORK] = work
+                    out[n_samples, OUT_DISSIPATION] = dissipation
+                n_samples += 1
+            next_stop += 1
+        if next_stop >= n_stops:
+            break
+
+        grid_next = t_start + (grid_index + 1) * dt
+        target = stop_t[next_stop]
+        if target <= grid_next + snap:
+            t_end = target
+            if target >= grid_next - snap:
+                grid_index += 1
+        else:
+            t_end = grid_next
+            grid_index += 1
+        n_steps += 1
+        h = t_end - t
+
+        r1, w1, d1, e1 = _rates(t, x1, fy, control, damping, k, mass, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table, motion_code, params, tt, xx, vv, aa)
+        r2, w2, d2, e2 = _rates(t + 0.5 * h, x1 + 0.5 * h * r1, fy, control, damping, k, mass, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table, motion_code, params, tt, xx, vv, aa)
+        r3, w3, d3, e3 = _rates(t + 0.5 * h, x1 + 0.5 * h * r2, fy, control, damping, k, mass, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table, motion_code, params, tt, xx, vv, aa)
+        r4, w4, d4, e4 = _rates(t_end, x1 + h * r3, fy, control, damping, k, mass, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table, motion_code, params, tt, xx, vv, aa)
+        extrapolations += e1 + e2 + e3 + e4
+        x1_new = x1 + h * (r1 + 2.0 * r2 + 2.0 * r3 + r4) / 6.0
+        work += h * (w1 + 2.0 * w2 + 2.0 * w3 + w4) / 6.0
+        dissipation += h * (d1 + 2.0 * d2 + 2.0 * d3 + d4) / 6.0
+
+        x, v, a = motion_state(t_end, motion_code, params, tt, xx, vv, aa)
+        spring_end = spring_force(x - x1_new, fy, k)
+        new_mode = _mode_of(spring_end, fy)
+        if abs(spring_end + mass * a) > peak:
+            peak = abs(spring_end + mass * a)
+        if new_mode != mode:
+            v1_end, _ = inverse_damper(spring_end, fy, control, damping, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table)
+            corner = 0.5 * fy / k
+            t_from = t
+            if mode != 0:
+                t_event = _locate_band(t, t_end, t, h, mode, corner, x1, x1_new, r1, v1_end, motion_code, params, tt, xx, vv, aa)
+                if not (t_event == t_event):
+                    return EVENT_LOCATION_FAILED, n_events, n_steps, t
+                n_events = _log_event(n_events, t_event, _hermite(t_event - t, h, x1, x1_new, r1, v1_end), mode, 0, CAUSE_FLOW_REVERSAL, event_t, event_x1, event_from, event_to, event_cause)
+                t_from = t_event
+            if new_mode != 0:
+                t_event = _locate_band(t_from, t_end, t, h, new_mode, corner, x1, x1_new, r1, v1_end, motion_code, params, tt, xx, vv, aa)
+                if not (t_event == t_event):
+                    return EVENT_LOCATION_FAILED, n_events, n_steps, t
+                n_events = _log_event(n_events, t_event, _hermite(t_event - t, h, x1, x1_new, r1, v1_end), 0, new_mode, CAUSE_UNLOCK, event_t, event_x1, event_from, event_to, event_cause)
+            mode = new_mode
+        x1 = x1_new
+        t = t_end
+        if not (x1 == x1 and abs(x1) < 1e30 and work == work):
+            return NONFINITE, n_events, n_steps, t
+
+    summary[SUM_TABLE_EXTRAPOLATIONS] = extrapolations
+    summary[SUM_PEAK_FORCE] = peak
+    return SUCCESS, n_events, n_steps, t

@@ -1,0 +1,541 @@
+"""Technique 1: the lock-logic hybrid integrator (numba kernel).
+
+State: damper displacement ``x1``, damper velocity ``v1`` and the mode
+(LOCKED = 0, FLOW_FORWARD = +1, FLOW_BACKWARD = -1).
+
+* LOCKED: ``x1`` is frozen; the spring is in its stiff branch (``2 k``).  The
+  damper unlocks when ``|kappa(x - x1)| > F_y``, located inside the step by
+  root finding on the prescribed motion.
+* FLOW (direction ``s``): the algebraic loop ``chi(v1) = kappa(x - x1)`` with
+  the trapezoidal rule ``x1' = v1``.  In flow the spring is on its ``k`` branch,
+  so over a step of length ``h`` the spring force is linear in the unknown
+  end velocity: ``F = K0 - K1 v``, ``K1 = k h / 2``.  Putting ``v = (K0 - F) / K1``
+  into the Bingham cubic (seed eq. 1) leaves one scalar cubic in ``F``, solved
+  by safeguarded Newton -- the forward damper function, never its inverse.
+  Flow reversal (the step's end velocity reaching zero, i.e. ``s K0 = F_y``) is
+  located inside the step on the same trapezoidal substep; the damper locks
+  there and the rest of the step is taken locked.
+* Field switches are stops: the step is cut to land on them.  The algebraic
+  state is re-solved with the new yield force (lock, unlock, or a new flow
+  velocity), since ``kappa`` itself depends on ``F_y``.
+
+The trapezoidal rule is A-stable and second order; with event location the
+force, loop area and event times converge at second order (tests fit it).
+
+Loop area: ``W = integral F dx`` and the damper's dissipation
+``D = integral chi(v1) v1 dt`` are accumulated per substep by the trapezoidal
+rule, the same order as the integrator, and stored at the loop-area window.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from ._motion_kernels import motion_state
+from ._valve_kernels import damper_force, damper_force_slope, spring_force
+
+# output channels (columns of ``out``)
+OUT_T = 0
+OUT_X = 1
+OUT_V = 2
+OUT_A = 3
+OUT_X1 = 4
+OUT_V1 = 5
+OUT_FORCE = 6
+OUT_YIELD_FORCE = 7
+OUT_MODE = 8
+OUT_WORK = 9
+OUT_DISSIPATION = 10
+N_OUT = 11
+
+# stop codes (bit mask)
+STOP_SAMPLE = 1
+STOP_FIELD = 2
+STOP_WINDOW_START = 4
+STOP_WINDOW_END = 8
+
+# summary slots
+SUM_WORK_START = 0
+SUM_WORK_END = 1
+SUM_DISSIPATION_START = 2
+SUM_DISSIPATION_END = 3
+SUM_NEWTON_ITERATIONS = 4
+SUM_FLOW_SOLVES = 5
+SUM_PEAK_FORCE = 6
+N_SUMMARY = 7
+
+# statuses (see hybridsim.status)
+SUCCESS = 0
+CHATTERING = 1
+NONFINITE = 2
+SOLVE_FAILED = 3
+EVENT_LOCATION_FAILED = 4
+
+LOCKED = 0
+CAUSE_UNLOCK = 0
+CAUSE_FLOW_REVERSAL = 1
+CAUSE_FIELD_STEP = 2
+
+EVENT_UNLOCK = 0
+EVENT_REVERSAL = 1
+
+MAX_NEWTON = 60
+MAX_BISECTIONS = 200
+
+
+@njit(cache=True)
+def flow_velocity_for_force(magnitude, yield_force, damping, hedstrom_loss, transition_speed):
+    """Speed ``v >= 0`` with ``chi(v) = magnitude``, by bracketed Newton on the forward function.
+
+    Used only where the algebraic state restarts (start, field switches).
+    """
+    if magnitude <= yield_force:
+        return 0.0
+    if yield_force <= 0.0:
+        return magnitude / damping
+    low = 0.0
+    high = magnitude / damping
+    v = 0.5 * high
+    for _ in range(MAX_BISECTIONS):
+        residual = damper_force(v, yield_force, damping, hedstrom_loss, transition_speed) - magnitude
+        if residual > 0.0:
+            high = v
+        else:
+            low = v
+        slope = damper_force_slope(v, yield_force, damping, hedstrom_loss, transition_speed)
+        v_next = v - residual / slope if slope > 0.0 else 0.5 * (low + high)
+        if not (low < v_next < high):
+            v_next = 0.5 * (low + high)
+        if abs(v_next - v) <= 2e-16 * v_next or high - low <= 2e-16 * high:
+            return v_next
+        v = v_next
+    return v
+
+
+@njit(cache=True)
+def solve_flow_step(driving, stiffness_half_step, yield_force, damping, hedstrom_loss, transition_speed, guess):
+    """Solve one trapezoidal flow step: ``G + K1 v = driving`` with ``G = chi(v)``.
+
+    ``driving = s K0 > F_y`` (force units, flow direction ``s`` factored out).
+
+    Returns
+    -------
+    magnitude : float
+        ``G = |F|`` at the step end, N.
+    speed : float
+        ``|v1|`` at the step end, m/s.
+    excess : float
+        ``G / F_y - 1`` (the next step's Newton guess).
+    iterations : int
+        Newton iterations, or -1 if it failed.
+    """
+    k1 = stiffness_half_step
+    if yield_force <= 0.0:
+        speed = driving / (damping + k1)
+        return driving - k1 * speed, speed, 0.0, 0
+    if hedstrom_loss > 0.0:
+        # chi(v) + K1 v = driving, chi increasing: bracketed Newton in v
+        low = 0.0
+        high = driving / k1
+        v = high * 0.5
+        for it in range(MAX_BISECTIONS):
+            chi = damper_force(v, yield_force, damping, hedstrom_loss, transition_speed)
+            residual = chi + k1 * v - driving
+            if residual > 0.0:
+                high = v
+            else:
+                low = v
+            slope = damper_force_slope(v, yield_force, damping, hedstrom_loss, transition_speed) + k1
+            v_next = v - residual / slope
+            if not (low < v_next < high):
+                v_next = 0.5 * (low + high)
+            if abs(v_next - v) <= 4e-16 * v_next or high - low <= 4e-16 * high:
+                magnitude = damper_force(v_next, yield_force, damping, hedstrom_loss, transition_speed)
+                return magnitude, v_next, magnitude / yield_force - 1.0, it + 1
+            v = v_next
+        return 0.0, 0.0, 0.0, -1
+    # Ideal Bingham plastic.  With v = (driving - G) / K1 the cubic
+    # G^3 - (c v + 1.5 F_y) G^2 + 0.5 F_y^3 = 0 becomes, in y = G / F_y - 1 and
+    # e = driving / F_y - 1, beta = c / K1:
+    #   Q(y) = (1 + beta) y (1 + y)^2 - y (1 + y/2) - beta e (1 + y)^2,
+    # Q(0) = -beta e < 0 < Q(e) = e^2 (1.5 + e): one root in (0, e).
+    e = (driving - yield_force) / yield_force
+    beta = damping / k1
+    low = 0.0
+    high = e
+    y = guess
+    if not (low < y < high):
+        y = 0.5 * e
+    for it in range(MAX_NEWTON + MAX_BISECTIONS):
+        w = 1.0 + y
+        q = ((1.0 + beta) * y - beta * e) * w * w - y * (1.0 + 0.5 * y)
+        if q > 0.0:
+            high = y
+        elif q < 0.0:
+            low = y
+        else:
+            high = y
+            low = y
+        slope = w * (beta * (1.0 + 3.0 * y - 2.0 * e) + 3.0 * y)
+        if slope > 0.0 and it < MAX_NEWTON:
+            y_next = y - q / slope
+            if not (low <= y_next <= high):
+                y_next = 0.5 * (low + high)
+        else:
+            y_next = 0.5 * (low + high)
+        if abs(y_next - y) <= 2e-16 * (1.0 + y_next) or high - low <= 2e-16 * (1.0 + high):
+            magnitude = yield_force * (1.0 + y_next)
+            return magnitude, yield_force * (e - y_next) / k1, y_next, it + 1
+        y = y_next
+    return 0.0, 0.0, 0.0, -1
+
+
+@njit(cache=True)
+def _event_residual(kind, t, t0, direction, x1, v1, stiffness, yield_force, motion_code, params, tt, xx, vv, aa):
+    """Signed distance to an event, N: zero where ``|kappa| = F_y`` on the substep.
+
+    EVENT_UNLOCK: ``s 2k (x - x1) - F_y`` (negative while locked).
+    EVENT_REVERSAL: ``s K0(t) - F_y`` for a trapezoidal substep from ``t0``
+    ending at zero velocity (positive while flowing).
+    """
+    x, _, _ = motion_state(t, motion_code, params, tt, xx, vv, aa)
+    if kind == EVENT_UNLOCK:
+        return direction * 2.0 * stiffness * (x - x1) - yield_force
+    return direction * stiffness * (x - x1 - 0.5 * (t - t0) * v1) - 0.5 * yield_force
+
+
+@njit(cache=True)
+def locate_event(kind, a, b, fa, fb, t0, direction, x1, v1, stiffness, yield_force, motion_code, params, tt, xx, vv, aa):
+    """Root of :func:`_event_residual` in ``[a, b]`` with ``fa``, ``fb`` of opposite signs.
+
+    Illinois (modified regula falsi), falling back to bisection.  Returns the
+    bracket end on the far side of the event (``b``-side sign), so the new
+    mode starts consistently, or NaN when it fails.
+    """
+    side = 0
+    for _ in range(MAX_BISECTIONS):
+        if b - a <= 4e-16 * max(abs(a), abs(b), 1e-300):
+            return b
+        if fa != fb:
+            t = (a * fb - b * fa) / (fb - fa)
+        else:
+            t = 0.5 * (a + b)
+        if not (a < t < b):
+            t = 0.5 * (a + b)
+        f = _event_residual(kind, t, t0, direction, x1, v1, stiffness, yield_force, motion_code, params, tt, xx, vv, aa)
+        if f == 0.0:
+            return t
+        if (f > 0.0) == (fa > 0.0):
+            a = t
+            fa = f
+            if side == -1:
+                fb *= 0.5
+            side = -1
+        else:
+            b = t
+            fb = f
+            if side == 1:
+                fa *= 0.5
+            side = 1
+    return math.nan
+
+
+@njit(cache=True)
+def _log_event(n_events, t, x1, mode_from, mode_to, cause, event_t, event_x1, event_from, event_to, event_cause):
+    if n_events < event_t.shape[0]:
+        event_t[n_events] = t
+        event_x1[n_events] = x1
+        event_from[n_events] = mode_from
+        event_to[n_events] = mode_to
+        event_cause[n_events] = cause
+    return n_events + 1
+
+
+@njit(cache=True)
+def run_lock_logic(
+    t_start,
+    dt,
+    motion_code,
+    params,
+    tt,
+    xx,
+    vv,
+    aa,
+    stop_t,
+    stop_code,
+    stop_yield_force,
+    yield_force_initial,
+    damping,
+    stiffness,
+    mass,
+    hedstrom_loss,
+    transition_speed,
+    x1_initial,
+    max_switches_per_step,
+    locate_events,
+    out,
+    event_t,
+    event_x1,
+    event_from,
+    event_to,
+    event_cause,
+    summary,
+):
+    """Integrate the seed model with lock logic from ``t_start`` to ``stop_t[-1]``.
+
+    Parameters
+    ----------
+    t_start, dt : float
+        Start time and fixed step, s.
+    motion_code, params, tt, xx, vv, aa
+        The prescribed motion (see :func:`motion_state`).
+    stop_t : float64[n_stops]
+        Sorted times the integrator lands on exactly (samples, field switches,
+        loop-area window, end), s; the last is the end time.
+    stop_code : int64[n_stops]
+        Bit mask of STOP_* per stop.
+    stop_yield_force : float64[n_stops]
+        Yield force from a STOP_FIELD stop on, N.
+    yield_force_initial, damping, stiffness, mass : float
+        ``F_y`` at the start (N), ``c`` (N s/m), ``k`` (N/m), ``m`` (kg).
+    hedstrom_loss, transition_speed : float
+        Dynamic-Hedstrom ``d`` and ``u_c`` (m/s); ``d = 0`` ideal.
+    x1_initial : float
+        Damper displacement at the start, m.
+    max_switches_per_step : int
+        Mode changes allowed inside one step before CHATTERING is reported.
+    locate_events : int
+        1 to locate unlock and flow reversal inside the step (the product);
+        0 to switch only at step ends (for convergence studies only).
+    out : float64[n_samples, N_OUT]
+        Filled at the STOP_SAMPLE stops, in order.
+    event_t, event_x1, event_from, event_to, event_cause : arrays, shape (capacity,)
+        Event log; entries past the capacity are counted, not written.
+    summary : float64[N_SUMMARY]
+        Work/dissipation at the window ends, Newton statistics, peak force.
+
+    Returns
+    -------
+    status : int
+    n_events : int
+    n_steps : int
+        Substeps taken (fixed steps, plus the extra pieces cut by stops).
+    time : float
+        Time reached (the end, or where the status arose), s.
+    """
+    k = stiffness
+    fy = yield_force_initial
+    x1 = x1_initial
+    t = t_start
+    x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
+    force_spring = spring_force(x - x1, fy, k)
+    if abs(force_spring) > fy or (fy <= 0.0 and force_spring != 0.0):
+        mode = 1 if force_spring > 0.0 else -1
+        v1 = mode * flow_velocity_for_force(abs(force_spring), fy, damping, hedstrom_loss, transition_speed)
+    else:
+        mode = LOCKED
+        v1 = 0.0
+    excess_guess = 0.0
+    work = 0.0
+    dissipation = 0.0
+    n_events = 0
+    n_steps = 0
+    n_samples = 0
+    newton_total = 0
+    flow_solves = 0
+    peak = 0.0
+    n_stops = stop_t.shape[0]
+    next_stop = 0
+    grid_index = 0
+    snap = 1e-9 * dt
+
+    while True:
+        # ---- everything that happens at this instant: field switch first (right-continuous), then records
+        while next_stop < n_stops and stop_t[next_stop] <= t + snap:
+            code = stop_code[next_stop]
+            if code & STOP_FIELD:
+                fy_new = stop_yield_force[next_stop]
+                x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
+                force_spring = spring_force(x - x1, fy_new, k)
+                if mode == LOCKED:
+                    if abs(force_spring) > fy_new:
+                        new_mode = 1 if force_spring > 0.0 else -1
+                        v1 = new_mode * flow_velocity_for_force(
+                            abs(force_spring), fy_new, damping, hedstrom_loss, transition_speed
+                        )
+                        n_events = _log_event(n_events, t, x1, mode, new_mode, CAUSE_FIELD_STEP, event_t, event_x1, event_from, event_to, event_cause)
+                        mode = new_mode
+                        excess_guess = 0.0
+                else:
+                    if mode * force_spring > fy_new:
+                        v1 = mode * flow_velocity_for_force(
+                            mode * force_spring, fy_new, damping, hedstrom_loss, transition_speed
+                        )
+                        excess_guess = 0.0
+                    else:
+                        n_events = _log_event(n_events, t, x1, mode, LOCKED, CAUSE_FIELD_STEP, event_t, event_x1, event_from, event_to, event_cause)
+                        mode = LOCKED
+                        v1 = 0.0
+                fy = fy_new
+            if code & STOP_WINDOW_START:
+                summary[SUM_WORK_START] = work
+                summary[SUM_DISSIPATION_START] = dissipation
+            if code & STOP_WINDOW_END:
+                summary[SUM_WORK_END] = work
+                summary[SUM_DISSIPATION_END] = dissipation
+            if code & STOP_SAMPLE:
+                x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
+                force_spring = spring_force(x - x1, fy, k)
+                if n_samples < out.shape[0]:
+                    out[n_samples, OUT_T] = t
+                    out[n_samples, OUT_X] = x
+                    out[n_samples, OUT_V] = v
+                    out[n_samples, OUT_A] = a
+                    out[n_samples, OUT_X1] = x1
+                    out[n_samples, OUT_V1] = v1
+                    out[n_samples, OUT_FORCE] = force_spring + mass * a
+                    out[n_samples, OUT_YIELD_FORCE] = fy
+                    out[n_samples, OUT_MODE] = mode
+                    out[n_samples, OUT_WORK] = work
+                    out[n_samples, OUT_DISSIPATION] = dissipation
+                n_samples += 1
+            next_stop += 1
+        if next_stop >= n_stops:
+            break
+
+        # ---- the next step: to the next grid point, or to the next stop if that comes first
+        grid_next = t_start + (grid_index + 1) * dt
+        target = stop_t[next_stop]
+        if target <= grid_next + snap:
+            t_end = target
+            if target >= grid_next - snap:
+                grid_index += 1
+        else:
+            t_end = grid_next
+            grid_index += 1
+        n_steps += 1
+
+        # ---- one step, possibly cut into pieces by events
+        switches = 0
+        t_piece = t
+        x_a, v_a, a_a = motion_state(t_piece, motion_code, params, tt, xx, vv, aa)
+        force_a = spring_force(x_a - x1, fy, k) + mass * a_a
+        x_b, v_b, a_b = motion_state(t_end, motion_code, params, tt, xx, vv, aa)
+        while t_piece < t_end:
+            if mode == LOCKED:
+                corner = 0.5 * fy / k
+                d_end = x_b - x1
+                t_event = t_end
+                direction = 0
+                if fy <= 0.0:
+                    if d_end != 0.0:
+                        t_event = t_piece
+                        direction = 1 if d_end > 0.0 else -1
+                elif abs(d_end) > corner:
+                    direction = 1 if d_end > 0.0 else -1
+                    if locate_events == 0:
+                        # switch at the step end: the whole step is taken locked
+                        force_b = spring_force(x_b - x1, fy, k) + mass * a_b
+                        work += 0.5 * (force_a * v_a + force_b * v_b) * (t_end - t_piece)
+                        t_piece = t_end
+                        force_a = force_b
+                        x_a, v_a, a_a = x_b, v_b, a_b
+                        n_events = _log_event(n_events, t_piece, x1, LOCKED, direction, CAUSE_UNLOCK, event_t, event_x1, event_from, event_to, event_cause)
+                        mode = direction
+                        v1 = 0.0
+                        excess_guess = 0.0
+                        break
+                    f_low = _event_residual(EVENT_UNLOCK, t_piece, t_piece, direction, x1, 0.0, k, fy, motion_code, params, tt, xx, vv, aa)
+                    if f_low >= 0.0:
+                        t_event = t_piece
+                    else:
+                        f_high = direction * 2.0 * k * d_end - fy
+                        t_event = locate_event(EVENT_UNLOCK, t_piece, t_end, f_low, f_high, t_piece, direction, x1, 0.0, k, fy, motion_code, params, tt, xx, vv, aa)
+                        if not (t_event == t_event):
+                            return EVENT_LOCATION_FAILED, n_events, n_steps, t_piece
+                if direction == 0:
+                    # locked through the rest of the step
+                    force_b = spring_force(x_b - x1, fy, k) + mass * a_b
+                    work += 0.5 * (force_a * v_a + force_b * v_b) * (t_end - t_piece)
+                    t_piece = t_end
+                    force_a = force_b
+                    x_a, v_a, a_a = x_b, v_b, a_b
+                else:
+                    if t_event > t_piece:
+                        x_e, v_e, a_e = motion_state(t_event, motion_code, params, tt, xx, vv, aa)
+                        force_e = spring_force(x_e - x1, fy, k) + mass * a_e
+                        work += 0.5 * (force_a * v_a + force_e * v_e) * (t_event - t_piece)
+                        t_piece = t_event
+                        x_a, v_a, a_a, force_a = x_e, v_e, a_e, force_e
+                    n_events = _log_event(n_events, t_piece, x1, LOCKED, direction, CAUSE_UNLOCK, event_t, event_x1, event_from, event_to, event_cause)
+                    mode = direction
+                    v1 = 0.0
+                    excess_guess = 0.0
+                    switches += 1
+            else:
+                h = t_end - t_piece
+                k1 = 0.5 * k * h
+                driving = mode * (k * (x_b - x1 - 0.5 * h * v1)) + 0.5 * fy
+                if driving > fy:
+                    magnitude, speed, excess_guess, iterations = solve_flow_step(
+                        driving, k1, fy, damping, hedstrom_loss, transition_speed, excess_guess
+                    )
+                    if iterations < 0:
+                        return SOLVE_FAILED, n_events, n_steps, t_piece
+                    newton_total += iterations
+                    flow_solves += 1
+                    v1_b = mode * speed
+                    x1_b = x1 + 0.5 * h * (v1 + v1_b)
+                    force_spring_b = mode * magnitude
+                    force_b = force_spring_b + mass * a_b
+                    work += 0.5 * (force_a * v_a + force_b * v_b) * h
+                    dissipation += 0.5 * ((force_a - mass * a_a) * v1 + force_spring_b * v1_b) * h
+                    x1 = x1_b
+                    v1 = v1_b
+                    t_piece = t_end
+                    force_a = force_b
+                    x_a, v_a, a_a = x_b, v_b, a_b
+                else:
+                    # flow reversal inside this piece
+                    f_low = _event_residual(EVENT_REVERSAL, t_piece, t_piece, mode, x1, v1, k, fy, motion_code, params, tt, xx, vv, aa)
+                    f_high = driving - fy
+                    if locate_events == 0:
+                        t_event = t_end
+                    elif f_low <= 0.0:
+                        t_event = t_piece
+                    else:
+                        t_event = locate_event(EVENT_REVERSAL, t_piece, t_end, f_low, f_high, t_piece, mode, x1, v1, k, fy, motion_code, params, tt, xx, vv, aa)
+                        if not (t_event == t_event):
+                            return EVENT_LOCATION_FAILED, n_events, n_steps, t_piece
+                    h = t_event - t_piece
+                    x_e, v_e, a_e = motion_state(t_event, motion_code, params, tt, xx, vv, aa)
+                    x1_e = x1 + 0.5 * h * v1
+                    force_spring_e = mode * fy
+                    force_e = force_spring_e + mass * a_e
+                    work += 0.5 * (force_a * v_a + force_e * v_e) * h
+                    dissipation += 0.5 * (force_a - mass * a_a) * v1 * h
+                    x1 = x1_e
+                    v1 = 0.0
+                    t_piece = t_event
+                    x_a, v_a, a_a = x_e, v_e, a_e
+                    # the spring force at lock, from the state (equals s F_y up to rounding)
+                    force_a = spring_force(x_a - x1, fy, k) + mass * a_a
+                    n_events = _log_event(n_events, t_piece, x1, mode, LOCKED, CAUSE_FLOW_REVERSAL, event_t, event_x1, event_from, event_to, event_cause)
+                    mode = LOCKED
+                    switches += 1
+            if switches > max_switches_per_step:
+                summary[SUM_NEWTON_ITERATIONS] = newton_total
+                summary[SUM_FLOW_SOLVES] = flow_solves
+                return CHATTERING, n_events, n_steps, t_piece
+        t = t_end
+        if abs(force_a) > peak:
+            peak = abs(force_a)
+        if not (x1 == x1 and v1 == v1 and abs(x1) < 1e30 and abs(v1) < 1e30 and force_a == force_a):
+            return NONFINITE, n_events, n_steps, t
+
+    summary[SUM_NEWTON_ITERATIONS] = newton_total
+    summary[SUM_FLOW_SOLVES] = flow_solves
+    summary[SUM_PEAK_FORCE] = peak
+    return SUCCESS, n_events, n_steps, t

@@ -1,0 +1,264 @@
+"""Prescribed inputs: piston motion and control (field) schedules.
+
+Motions are evaluated inside the kernels from a code and a parameter array:
+
+* :class:`SineMotion` -- ``x = offset + X sin(2 pi f t + phase)``, exact
+  velocity and acceleration;
+* :class:`SampledMotion` -- motion from recorded samples.  Velocity and
+  acceleration come from a **Savitzky-Golay smoothing differentiator** (a cubic
+  fitted over a sliding window, default 21 samples = 21 ms at 1 kHz; the
+  seed's rig measured displacement, not velocity).  Between samples the kernel
+  uses the cubic Hermite interpolant of the smoothed displacement and its
+  derivative, and interpolates acceleration linearly.
+
+Schedules are piecewise constant and **right-continuous**: the value listed
+at a switching time already holds at that time.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InputError
+
+MOTION_SINE = 0
+MOTION_SAMPLED = 1
+
+#: Shortest interval between field switches the model accepts, s.  The seed
+#: model's yield stress follows the field instantly; ER/MR fluids respond in
+#: about a millisecond, so faster switching is outside what the model describes.
+MIN_SWITCH_INTERVAL_S = 2e-3
+
+
+@dataclass(frozen=True)
+class SineMotion:
+    """Sinusoidal piston displacement ``offset + X sin(2 pi f t + phase)``.
+
+    Attributes
+    ----------
+    amplitude_m : float
+        ``X``, m (the seed: 8 mm).
+    frequency_Hz : float
+        ``f``, Hz.
+    phase_rad : float
+        Phase, rad.
+    offset_m : float
+        Mean position, m.
+    """
+
+    amplitude_m: float
+    frequency_Hz: float
+    phase_rad: float = 0.0
+    offset_m: float = 0.0
+
+    def __post_init__(self):
+        if not (math.isfinite(self.amplitude_m) and self.amplitude_m >= 0.0):
+            raise InputError(f"amplitude must be finite and >= 0, got {self.amplitude_m}", key="amplitude")
+        if not (math.isfinite(self.frequency_Hz) and self.frequency_Hz > 0.0):
+            raise InputError(f"frequency must be finite and > 0, got {self.frequency_Hz}", key="frequency")
+
+    code = MOTION_SINE
+
+    @property
+    def period_s(self):
+        return 1.0 / self.frequency_Hz
+
+    def kernel_arguments(self):
+        """(code, params, table_t, table_x, table_v, table_a) for the kernels."""
+        empty = np.zeros(2)
+        params = np.array(
+            [self.amplitude_m, 2.0 * math.pi * self.frequency_Hz, self.phase_rad, self.offset_m], dtype=np.float64
+        )
+        return MOTION_SINE, params, empty, empty, empty, empty
+
+    def evaluate(self, t):
+        """Displacement (m), velocity (m/s), acceleration (m/s^2) at times ``t``."""
+        t = np.asarray(t, dtype=float)
+        omega = 2.0 * math.pi * self.frequency_Hz
+        phase = omega * t + self.phase_rad
+        x = self.offset_m + self.amplitude_m * np.sin(phase)
+        return x, self.amplitude_m * omega * np.cos(phase), -self.amplitude_m * omega**2 * np.sin(phase)
+
+
+def smooth_derivatives(t, x, *, window=21, polyorder=3):
+    """Smoothed displacement, velocity and acceleration from evenly sampled ``x``.
+
+    Savitzky-Golay smoothing differentiator: a polynomial of ``polyorder``
+    least-squares fitted over ``window`` samples around each point (shortened
+    near the ends by SciPy's ``mode="interp"``).  For white noise of standard
+    deviation ``s`` on ``x`` the velocity noise is about ``s / (dt window^1.5)``.
+
+    Parameters
+    ----------
+    t, x : ndarray, shape (n,)
+        Evenly spaced times (s) and displacements (m).
+    window : int
+        Odd number of samples in the fitting window.
+    polyorder : int
+        Degree of the local polynomial.
+
+    Returns
+    -------
+    x_smooth, v, a : ndarray, shape (n,)
+    """
+    from scipy.signal import savgol_filter
+
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float)
+    n = t.size
+    if n < 4:
+        raise InputError("need at least 4 samples to differentiate a motion")
+    dt = (t[-1] - t[0]) / (n - 1)
+    window = min(window, n if n % 2 == 1 else n - 1)
+    if window <= polyorder:
+        polyorder = window - 1
+    x_smooth = savgol_filter(x, window, polyorder, mode="interp")
+    v = savgol_filter(x, window, polyorder, deriv=1, delta=dt, mode="interp")
+    a = savgol_filter(x, window, polyorder, deriv=2, delta=dt, mode="interp")
+    return x_smooth, v, a
+
+
+@dataclass(frozen=True)
+class SampledMotion:
+    """Motion given by samples (a recording), differentiated once on construction.
+
+    Build with :meth:`from_samples`; attributes are the smoothed arrays.
+    """
+
+    t_s: np.ndarray
+    x_m: np.ndarray
+    v_m_s: np.ndarray
+    a_m_s2: np.ndarray
+
+    code = MOTION_SAMPLED
+
+    @classmethod
+    def from_samples(cls, t_s, x_m, *, window=21, polyorder=3):
+        """Differentiate recorded displacement (see :func:`smooth_derivatives`)."""
+        t = np.ascontiguousarray(t_s, dtype=np.float64)
+        x_smooth, v, a = smooth_derivatives(t, x_m, window=window, polyorder=polyorder)
+        return cls(t, np.ascontiguousarray(x_smooth), np.ascontiguousarray(v), np.ascontiguousarray(a))
+
+    @classmethod
+    def exact(cls, t_s, x_m, v_m_s, a_m_s2):
+        """Samples whose derivatives are known (no smoothing)."""
+        as_array = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
+        return cls(as_array(t_s), as_array(x_m), as_array(v_m_s), as_array(a_m_s2))
+
+    @property
+    def period_s(self):
+        return None
+
+    def kernel_arguments(self):
+        return MOTION_SAMPLED, np.zeros(4), self.t_s, self.x_m, self.v_m_s, self.a_m_s2
+
+    def evaluate(self, t):
+        """Hermite-interpolated displacement and velocity, linear acceleration, at ``t``."""
+        from ._motion_kernels import motion_state
+
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        code, params, tt, xx, vv, aa = self.kernel_arguments()
+        out = np.array([motion_state(ti, code, params, tt, xx, vv, aa) for ti in t])
+        return out[:, 0], out[:, 1], out[:, 2]
+
+
+class FieldSchedule:
+    """A piecewise-constant, right-continuous control schedule (field in kV/mm, or current).
+
+    Parameters
+    ----------
+    times_s : sequence of float
+        Switching times, strictly increasing; the first must be <= the start
+        of any simulation that uses the schedule.
+    values : sequence of float
+        The control value held from each time to the next.
+    """
+
+    def __init__(self, times_s, values):
+        times = np.asarray(times_s, dtype=float)
+        values = np.asarray(values, dtype=float)
+        if times.ndim != 1 or times.size == 0 or times.shape != values.shape:
+            raise InputError("a field schedule needs as many values as times, at least one")
+        if not (np.all(np.isfinite(times)) and np.all(np.isfinite(values))):
+            raise InputError("field schedule times and values must be finite")
+        if np.any(np.diff(times) <= 0.0):
+            raise InputError("field schedule times must be strictly increasing")
+        self.times_s = times
+        self.values = values
+
+    @classmethod
+    def constant(cls, value):
+        """The same value from t = 0 on."""
+        return cls([0.0], [value])
+
+    @classmethod
+    def parse(cls, text):
+        """Parse ``"0:4,1.0:0,1.25:4"`` (``time_s:value`` pairs)."""
+        times, values = [], []
+        for number, item in enumerate(text.split(","), start=1):
+            parts = item.strip().split(":")
+            if len(parts) != 2:
+                raise InputError(f"item {number} {item.strip()!r} is not time_s:kV_per_mm", key="--field-schedule")
+            try:
+                times.append(float(parts[0]))
+                values.append(float(parts[1]))
+            except ValueError:
+                raise InputError(f"item {number} {item.strip()!r} is not two numbers", key="--field-schedule") from None
+        try:
+            return cls(times, values)
+        except InputError as error:
+            raise InputError(error.reason, key="--field-schedule") from None
+
+    @classmethod
+    def square_wave(cls, high, low, frequency_Hz, duration_s, *, cycles_on=1, cycles_off=1, start_high=True):
+        """The seed's Fig. 19 pattern: ``high`` for ``cycles_on`` motion cycles, then ``low``.
+
+        At 4 Hz with one cycle on and one off the field switches every 0.25 s.
+        """
+        period = 1.0 / frequency_Hz
+        times, values = [0.0], [high if start_high else low]
+        t, state = 0.0, start_high
+        while True:
+            t += (cycles_on if state else cycles_off) * period
+            if t >= duration_s:
+                break
+            state = not state
+            times.append(t)
+            values.append(high if state else low)
+        return cls(times, values)
+
+    def value_at(self, t):
+        """Control value at times ``t`` (right-continuous)."""
+        index = np.searchsorted(self.times_s, np.asarray(t, dtype=float), side="right") - 1
+        return self.values[np.clip(index, 0, None)]
+
+    def switches_within(self, t_start, t_end):
+        """(times, values) of the switches strictly after ``t_start`` and before ``t_end``."""
+        inside = (self.times_s > t_start) & (self.times_s < t_end)
+        return self.times_s[inside], self.values[inside]
+
+    def check(self, t_start, *, key="field"):
+        """Refuse schedules that start late or switch faster than the model describes."""
+        if self.times_s[0] > t_start:
+            raise InputError(
+                f"the schedule starts at {self.times_s[0]} s, after the simulation start {t_start} s: "
+                "give the value from the start (nothing is assumed before it)",
+                key=key,
+            )
+        gaps = np.diff(self.times_s)
+        if gaps.size and gaps.min() < MIN_SWITCH_INTERVAL_S:
+            i = int(np.argmin(gaps))
+            raise InputError(
+                f"switches {gaps.min() * 1e3:.3g} ms apart (at {self.times_s[i]} s and {self.times_s[i + 1]} s): "
+                f"the model's yield stress follows the field instantly, which holds only for switching "
+                f"slower than about one per {MIN_SWITCH_INTERVAL_S * 1e3:g} ms "
+                f"(at most {1 / MIN_SWITCH_INTERVAL_S:g} switches per second)",
+                key=key,
+            )
+
+    def __repr__(self):
+        pairs = ",".join(f"{t:g}:{v:g}" for t, v in zip(self.times_s, self.values))
+        return f"FieldSchedule({pairs!r})"

@@ -1,0 +1,70 @@
+"""Figures (matplotlib is imported only when a figure is asked for)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+MODE_COLOURS = {-1: "#c0392b", 0: "#7f8c8d", 1: "#2471a3"}
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _finish(fig, path):
+    if path is not None:
+        fig.savefig(path, dpi=110, bbox_inches="tight")
+        _pyplot().close(fig)
+    return fig
+
+
+def plot_simulation(result, path=None, *, title=None):
+    """Force/velocity, force/displacement and force/time with the mode shown."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    for mode, colour in MODE_COLOURS.items():
+        mask = result.mode == mode
+        if not np.any(mask):
+            continue
+        label = {-1: "flow backward", 0: "locked", 1: "flow forward"}[mode]
+        axes[0].plot(result.v[mask], result.force[mask] / 1e3, ".", ms=2, color=colour, label=label)
+        axes[1].plot(result.x[mask] * 1e3, result.force[mask] / 1e3, ".", ms=2, color=colour, label=label)
+        axes[2].plot(result.t[mask], result.force[mask] / 1e3, ".", ms=2, color=colour, label=label)
+    axes[0].set(xlabel="piston velocity (m/s)", ylabel="force (kN)", title="force / velocity")
+    axes[1].set(xlabel="displacement (mm)", ylabel="force (kN)", title="force / displacement")
+    axes[2].set(xlabel="time (s)", ylabel="force (kN)", title="force / time")
+    axes[2].legend(loc="upper right", fontsize=8, markerscale=4)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.suptitle(title or f"{result.method}: loop area {result.loop_area_J:.4g} J, dt = {result.dt_s:g} s")
+    fig.tight_layout()
+    return _finish(fig, path)
+
+
+def plot_comparison(comparison, path=None):
+    """Lock vs inverse (vs reference) overlays and their force difference."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    runs = [("lock", comparison.lock, "-"), ("inverse", comparison.inverse, "--")]
+    if comparison.reference is not None:
+        runs.append(("reference", comparison.reference, ":"))
+    for name, result, style in runs:
+        axes[0].plot(result.v, result.force / 1e3, style, lw=1, label=name)
+        axes[1].plot(result.x * 1e3, result.force / 1e3, style, lw=1, label=name)
+    axes[2].plot(comparison.lock.t, comparison.lock.force - comparison.inverse.force, lw=0.8, label="lock - inverse")
+    if comparison.reference is not None:
+        axes[2].plot(comparison.lock.t, comparison.lock.force - comparison.reference.force, lw=0.8, label="lock - reference")
+    axes[0].set(xlabel="piston velocity (m/s)", ylabel="force (kN)", title="force / velocity")
+    axes[1].set(xlabel="displacement (mm)", ylabel="force (kN)", title="force / displacement")
+    axes[2].set(xlabel="time (s)", ylabel="force difference (N)", title="difference")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"loop area relative difference (lock vs inverse): {comparison.loop_area_rel_diff:.2e}")
+    fig.tight_layout()
+    return _finish(fig, path)

@@ -68,3 +68,25 @@ def plot_comparison(comparison, path=None):
     fig.suptitle(f"loop area relative difference (lock vs inverse): {comparison.loop_area_rel_diff:.2e}")
     fig.tight_layout()
     return _finish(fig, path)
+
+
+def plot_damper_functions(damper, path=None, *, fields=(0.0, 1.0, 2.0, 3.0), speed_max=0.4):
+    """Seed Fig. 10: (a) force/velocity chi and (b) velocity/force chi^-1 at several fields."""
+    from . import physics
+
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    speeds = np.linspace(-speed_max, speed_max, 2001)
+    styles = ["-", "--", ":", "-."]
+    force_max = float(np.max(np.abs(physics.damper_force(speeds, max(fields), damper))))
+    forces = np.linspace(-force_max, force_max, 2001)
+    for field, style in zip(fields, styles):
+        axes[0].plot(speeds, physics.damper_force(speeds, field, damper) / 1e3, style, label=f"{field:g} kV/mm")
+        axes[1].plot(forces / 1e3, physics.damper_velocity(forces, field, damper), style, label=f"{field:g} kV/mm")
+    axes[0].set(xlabel="velocity (m/s)", ylabel="force (kN)", title="(a) damper function chi: infinite gradient at reversal")
+    axes[1].set(xlabel="force (kN)", ylabel="velocity (m/s)", title="(b) inverse chi^-1: zero gradient at yield")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _finish(fig, path)

@@ -346,6 +346,9 @@ def _default_table(job):
     return build_inverse_table(damper, control_max=control_max, force_max_N=force_max)
 
 
+_WARM = set()  # methods whose kernel this process has already loaded
+
+
 def _run_kernel(job, method, *, max_switches_per_step, inverse, table, locate_events=True):
     damper = job.damper
     motion_code, params, tt, xx, vv, aa = job.motion.kernel_arguments()
@@ -366,7 +369,13 @@ def _run_kernel(job, method, *, max_switches_per_step, inverse, table, locate_ev
     table_array = table.velocities_m_s if table is not None else np.zeros((2, 2))
     control_step = table.control_step if table is not None else 1.0
     force_step = table.force_step_N if table is not None else 1.0
+    stop_t, stop_code = job.stop_t, job.stop_code
+    first = method not in _WARM
     while True:
+        if first:
+            # one call on a single stop loads (or compiles) the kernel, so elapsed_s below
+            # is the compiled kernel's own time
+            stop_t, stop_code = job.stop_t[:1] * 0 + job.t_start, job.stop_code[:1] * 0
         out = np.zeros((job.sample_times.size, lock_kernel.N_OUT))
         event_t = np.zeros(capacity)
         event_x1 = np.zeros(capacity)
@@ -378,7 +387,7 @@ def _run_kernel(job, method, *, max_switches_per_step, inverse, table, locate_ev
         if method == "lock":
             status, n_events, n_steps, t_reached = lock_kernel.run_lock_logic(
                 job.t_start, job.dt, motion_code, params, tt, xx, vv, aa,
-                job.stop_t, job.stop_code, job.stop_yield_force, job.yield_force_initial,
+                stop_t, stop_code, job.stop_yield_force, job.yield_force_initial,
                 damper.damping_N_s_m, damper.stiffness_N_m, damper.mass_kg,
                 damper.hedstrom_loss, damper.hedstrom_transition_speed_m_s,
                 job.x1_initial, int(max_switches_per_step), int(bool(locate_events)),
@@ -387,7 +396,7 @@ def _run_kernel(job, method, *, max_switches_per_step, inverse, table, locate_ev
         else:
             status, n_events, n_steps, t_reached = inverse_kernel.run_inverse(
                 job.t_start, job.dt, motion_code, params, tt, xx, vv, aa,
-                job.stop_t, job.stop_code, job.stop_yield_force, job.stop_control,
+                stop_t, stop_code, job.stop_yield_force, job.stop_control,
                 job.yield_force_initial, job.control_initial,
                 damper.damping_N_s_m, damper.stiffness_N_m, damper.mass_kg,
                 damper.hedstrom_loss, damper.hedstrom_transition_speed_m_s,
@@ -395,6 +404,11 @@ def _run_kernel(job, method, *, max_switches_per_step, inverse, table, locate_ev
                 job.x1_initial, out, event_t, event_x1, event_from, event_to, event_cause, summary,
             )  # fmt: skip
         elapsed = time.perf_counter() - started
+        if first:
+            _WARM.add(method)
+            first = False
+            stop_t, stop_code = job.stop_t, job.stop_code
+            continue
         if n_events <= capacity:
             break
         capacity = n_events + 16

@@ -309,3 +309,18 @@ def test_chattering_reported_not_hung():
 def test_unknown_keyword_raises():
     with pytest.raises(TypeError):
         simulate(CONFIG, SineMotion(X, 2.0), 2.0, duration_s=1.0, timestep=1e-5)
+
+
+# --- regression of the loop area against golden values from the SciPy reference -----------------
+
+GOLDEN = __import__("json").loads((__import__("pathlib").Path(__file__).parent / "golden" / "loop_areas.json").read_text())
+
+
+@pytest.mark.parametrize("row", GOLDEN["rows"], ids=lambda r: f"{r['frequency_Hz']}Hz-{r['field_kV_per_mm']}")
+@pytest.mark.parametrize("method", ["lock", "inverse"])
+def test_loop_area_regression(method, row):
+    # golden values: tests/golden/make_loop_areas.py (scipy reference at rtol 1e-12, not the code under test)
+    field = fig19_schedule(1.5) if row["field_kV_per_mm"] == "fig19" else row["field_kV_per_mm"]
+    result = simulate(CONFIG, SineMotion(X, row["frequency_Hz"]), field, method=method, duration_s=row["duration_s"], dt_s=1e-5)
+    assert list(result.loop_window_s) == pytest.approx(row["loop_window_s"], abs=1e-12)
+    assert result.loop_area_J == pytest.approx(row["loop_area_J"], rel=1e-6)

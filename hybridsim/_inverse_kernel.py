@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from ._jit import inline_kernel, kernel
 
 from ._lock_kernel import (
     CAUSE_FIELD_STEP,
@@ -53,7 +53,7 @@ from ._lock_kernel import (
     SUM_WORK_START,
     _log_event,
 )
-from ._motion_kernels import motion_state
+from ._motion_kernels import MOTION_SINE, RESYNC_STEPS, motion_state, sine_state
 from ._valve_kernels import damper_velocity_exact, damper_velocity_newton, spring_force
 
 INVERSE_EXACT = 0
@@ -63,7 +63,7 @@ INVERSE_NEWTON = 2
 SUM_TABLE_EXTRAPOLATIONS = 4
 
 
-@njit(cache=True)
+@inline_kernel
 def table_velocity(force, control, control_step, force_step, table):
     """Lookup-table chi^-1: bilinear in (control, |F|), odd in F.
 
@@ -100,7 +100,7 @@ def table_velocity(force, control, control_step, force_step, table):
     return math.copysign(low + fraction_c * (high - low), force), extrapolated
 
 
-@njit(cache=True)
+@inline_kernel
 def inverse_damper(force, yield_force, control, damping, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table):
     """chi^-1 by the chosen route; returns (velocity, extrapolated flag)."""
     if inverse_code == INVERSE_TABLE:
@@ -110,7 +110,7 @@ def inverse_damper(force, yield_force, control, damping, hedstrom_loss, transiti
     return damper_velocity_exact(force, yield_force, damping), 0
 
 
-@njit(cache=True)
+@inline_kernel
 def _mode_of(spring, yield_force):
     if spring > yield_force:
         return 1
@@ -119,7 +119,7 @@ def _mode_of(spring, yield_force):
     return 0
 
 
-@njit(cache=True)
+@inline_kernel
 def _hermite(tau, h, y0, y1, m0, m1):
     u = tau / h
     u2 = u * u
@@ -127,13 +127,13 @@ def _hermite(tau, h, y0, y1, m0, m1):
     return (2 * u3 - 3 * u2 + 1) * y0 + (u3 - 2 * u2 + u) * h * m0 + (-2 * u3 + 3 * u2) * y1 + (u3 - u2) * h * m1
 
 
-@njit(cache=True)
+@inline_kernel
 def _band_residual(t, t0, h, direction, corner, x1a, x1b, v1a, v1b, motion_code, params, tt, xx, vv, aa):
     x, _, _ = motion_state(t, motion_code, params, tt, xx, vv, aa)
     return direction * (x - _hermite(t - t0, h, x1a, x1b, v1a, v1b)) - corner
 
 
-@njit(cache=True)
+@kernel
 def _locate_band(a, b, t0, h, direction, corner, x1a, x1b, v1a, v1b, motion_code, params, tt, xx, vv, aa):
     """Time in [a, b] where the interpolated extension crosses ``direction * corner``."""
     fa = _band_residual(a, t0, h, direction, corner, x1a, x1b, v1a, v1b, motion_code, params, tt, xx, vv, aa)
@@ -166,16 +166,15 @@ def _locate_band(a, b, t0, h, direction, corner, x1a, x1b, v1a, v1b, motion_code
     return math.nan
 
 
-@njit(cache=True)
-def _rates(t, x1, fy, control, damping, stiffness, mass, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table, motion_code, params, tt, xx, vv, aa):
-    """(x1', W', D', extrapolated) at time t."""
-    x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
+@inline_kernel
+def _rates(x, v, a, x1, fy, control, damping, stiffness, mass, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table):
+    """(x1', W', D', extrapolated) for piston state (x, v, a) and damper displacement x1."""
     spring = spring_force(x - x1, fy, stiffness)
     v1, extrapolated = inverse_damper(spring, fy, control, damping, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table)
     return v1, (spring + mass * a) * v, spring * v1, extrapolated
 
 
-@njit(cache=True)
+@kernel
 def run_inverse(
     t_start,
     dt,
@@ -238,6 +237,13 @@ def run_inverse(
     snap = 1e-9 * dt
     x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
     mode = _mode_of(spring_force(x - x1, fy, k), fy)
+    x_s, v_s, a_s = x, v, a  # piston state at the current step start, carried over
+    is_sine = motion_code == MOTION_SINE
+    cos_half = math.cos(0.5 * params[1] * dt) if is_sine else 1.0
+    sin_half = math.sin(0.5 * params[1] * dt) if is_sine else 0.0
+    sin_phase = math.sin(params[1] * t + params[2]) if is_sine else 0.0
+    cos_phase = math.cos(params[1] * t + params[2]) if is_sine else 1.0
+    rotations = 0
 
     while True:
         while next_stop < n_stops and stop_t[next_stop] <= t + snap:
@@ -289,20 +295,38 @@ def run_inverse(
         n_steps += 1
         h = t_end - t
 
-        r1, w1, d1, e1 = _rates(t, x1, fy, control, damping, k, mass, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table, motion_code, params, tt, xx, vv, aa)
-        r2, w2, d2, e2 = _rates(t + 0.5 * h, x1 + 0.5 * h * r1, fy, control, damping, k, mass, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table, motion_code, params, tt, xx, vv, aa)
-        r3, w3, d3, e3 = _rates(t + 0.5 * h, x1 + 0.5 * h * r2, fy, control, damping, k, mass, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table, motion_code, params, tt, xx, vv, aa)
-        r4, w4, d4, e4 = _rates(t_end, x1 + h * r3, fy, control, damping, k, mass, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table, motion_code, params, tt, xx, vv, aa)
+        # piston motion at t + h/2 and t + h: by rotation on full steps of a sinusoid
+        if is_sine:
+            if abs(h - dt) <= snap and rotations < RESYNC_STEPS:
+                sin_mid = sin_phase * cos_half + cos_phase * sin_half
+                cos_mid = cos_phase * cos_half - sin_phase * sin_half
+                sin_end = sin_mid * cos_half + cos_mid * sin_half
+                cos_end = cos_mid * cos_half - sin_mid * sin_half
+                rotations += 1
+            else:
+                phase = params[1] * (t + 0.5 * h) + params[2]
+                sin_mid, cos_mid = math.sin(phase), math.cos(phase)
+                phase = params[1] * t_end + params[2]
+                sin_end, cos_end = math.sin(phase), math.cos(phase)
+                rotations = 0
+            x_m, v_m, a_m = sine_state(sin_mid, cos_mid, params)
+            x_e, v_e, a_e = sine_state(sin_end, cos_end, params)
+        else:
+            x_m, v_m, a_m = motion_state(t + 0.5 * h, motion_code, params, tt, xx, vv, aa)
+            x_e, v_e, a_e = motion_state(t_end, motion_code, params, tt, xx, vv, aa)
+        r1, w1, d1, e1 = _rates(x_s, v_s, a_s, x1, fy, control, damping, k, mass, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table)
+        r2, w2, d2, e2 = _rates(x_m, v_m, a_m, x1 + 0.5 * h * r1, fy, control, damping, k, mass, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table)
+        r3, w3, d3, e3 = _rates(x_m, v_m, a_m, x1 + 0.5 * h * r2, fy, control, damping, k, mass, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table)
+        r4, w4, d4, e4 = _rates(x_e, v_e, a_e, x1 + h * r3, fy, control, damping, k, mass, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table)
         extrapolations += e1 + e2 + e3 + e4
         x1_new = x1 + h * (r1 + 2.0 * r2 + 2.0 * r3 + r4) / 6.0
         work += h * (w1 + 2.0 * w2 + 2.0 * w3 + w4) / 6.0
         dissipation += h * (d1 + 2.0 * d2 + 2.0 * d3 + d4) / 6.0
 
-        x, v, a = motion_state(t_end, motion_code, params, tt, xx, vv, aa)
-        spring_end = spring_force(x - x1_new, fy, k)
+        spring_end = spring_force(x_e - x1_new, fy, k)
         new_mode = _mode_of(spring_end, fy)
-        if abs(spring_end + mass * a) > peak:
-            peak = abs(spring_end + mass * a)
+        if abs(spring_end + mass * a_e) > peak:
+            peak = abs(spring_end + mass * a_e)
         if new_mode != mode:
             v1_end, _ = inverse_damper(spring_end, fy, control, damping, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table)
             corner = 0.5 * fy / k
@@ -321,6 +345,9 @@ def run_inverse(
             mode = new_mode
         x1 = x1_new
         t = t_end
+        x_s, v_s, a_s = x_e, v_e, a_e
+        if is_sine:
+            sin_phase, cos_phase = sin_end, cos_end
         if not (x1 == x1 and abs(x1) < 1e30 and work == work):
             return NONFINITE, n_events, n_steps, t
 

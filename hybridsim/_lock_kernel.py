@@ -31,9 +31,9 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from ._jit import inline_kernel, kernel
 
-from ._motion_kernels import motion_state
+from ._motion_kernels import MOTION_SINE, motion_state, sine_advance, sine_state
 from ._valve_kernels import damper_force, damper_force_slope, spring_force
 
 # output channels (columns of ``out``)
@@ -85,7 +85,7 @@ MAX_NEWTON = 60
 MAX_BISECTIONS = 200
 
 
-@njit(cache=True)
+@kernel
 def flow_velocity_for_force(magnitude, yield_force, damping, hedstrom_loss, transition_speed):
     """Speed ``v >= 0`` with ``chi(v) = magnitude``, by bracketed Newton on the forward function.
 
@@ -114,11 +114,14 @@ def flow_velocity_for_force(magnitude, yield_force, damping, hedstrom_loss, tran
     return v
 
 
-@njit(cache=True)
-def solve_flow_step(driving, stiffness_half_step, yield_force, damping, hedstrom_loss, transition_speed, guess):
+@kernel
+def solve_flow_step(driving, stiffness_half_step, inverse_k1, beta, yield_force, inverse_yield, damping,
+                    hedstrom_loss, transition_speed, guess):
     """Solve one trapezoidal flow step: ``G + K1 v = driving`` with ``G = chi(v)``.
 
-    ``driving = s K0 > F_y`` (force units, flow direction ``s`` factored out).
+    ``driving = s K0 > F_y`` (force units, flow direction ``s`` factored out);
+    ``inverse_k1 = 1 / K1``, ``beta = c / K1`` and ``inverse_yield = 1 / F_y``
+    are passed in so a full step divides only once (they are loop invariants).
 
     Returns
     -------
@@ -161,8 +164,7 @@ def solve_flow_step(driving, stiffness_half_step, yield_force, damping, hedstrom
     # e = driving / F_y - 1, beta = c / K1:
     #   Q(y) = (1 + beta) y (1 + y)^2 - y (1 + y/2) - beta e (1 + y)^2,
     # Q(0) = -beta e < 0 < Q(e) = e^2 (1.5 + e): one root in (0, e).
-    e = (driving - yield_force) / yield_force
-    beta = damping / k1
+    e = driving * inverse_yield - 1.0
     low = 0.0
     high = e
     y = guess
@@ -170,29 +172,34 @@ def solve_flow_step(driving, stiffness_half_step, yield_force, damping, hedstrom
         y = 0.5 * e
     for it in range(MAX_NEWTON + MAX_BISECTIONS):
         w = 1.0 + y
+        g = beta * (1.0 + 3.0 * y - 2.0 * e) + 3.0 * y
         q = ((1.0 + beta) * y - beta * e) * w * w - y * (1.0 + 0.5 * y)
         if q > 0.0:
             high = y
         elif q < 0.0:
             low = y
         else:
-            high = y
-            low = y
-        slope = w * (beta * (1.0 + 3.0 * y - 2.0 * e) + 3.0 * y)
+            return yield_force * w, yield_force * (e - y) * inverse_k1, y, it
+        slope = w * g
         if slope > 0.0 and it < MAX_NEWTON:
-            y_next = y - q / slope
-            if not (low <= y_next <= high):
+            step = q / slope
+            y_next = y - step
+            if low <= y_next <= high:
+                # Newton's error after this step is about C step^2, C = Q'' / (2 Q')
+                curvature = g + 3.0 * (1.0 + beta) * w
+                if curvature * step * step <= 4e-16 * slope * (1.0 + y_next):
+                    return yield_force * (1.0 + y_next), yield_force * (e - y_next) * inverse_k1, y_next, it + 1
+            else:
                 y_next = 0.5 * (low + high)
         else:
             y_next = 0.5 * (low + high)
-        if abs(y_next - y) <= 2e-16 * (1.0 + y_next) or high - low <= 2e-16 * (1.0 + high):
-            magnitude = yield_force * (1.0 + y_next)
-            return magnitude, yield_force * (e - y_next) / k1, y_next, it + 1
+        if high - low <= 2e-16 * (1.0 + high):
+            return yield_force * (1.0 + y_next), yield_force * (e - y_next) * inverse_k1, y_next, it + 1
         y = y_next
     return 0.0, 0.0, 0.0, -1
 
 
-@njit(cache=True)
+@inline_kernel
 def _event_residual(kind, t, t0, direction, x1, v1, stiffness, yield_force, motion_code, params, tt, xx, vv, aa):
     """Signed distance to an event, N: zero where ``|kappa| = F_y`` on the substep.
 
@@ -206,7 +213,7 @@ def _event_residual(kind, t, t0, direction, x1, v1, stiffness, yield_force, moti
     return direction * stiffness * (x - x1 - 0.5 * (t - t0) * v1) - 0.5 * yield_force
 
 
-@njit(cache=True)
+@kernel
 def locate_event(kind, a, b, fa, fb, t0, direction, x1, v1, stiffness, yield_force, motion_code, params, tt, xx, vv, aa):
     """Root of :func:`_event_residual` in ``[a, b]`` with ``fa``, ``fb`` of opposite signs.
 
@@ -242,7 +249,7 @@ def locate_event(kind, a, b, fa, fb, t0, direction, x1, v1, stiffness, yield_for
     return math.nan
 
 
-@njit(cache=True)
+@inline_kernel
 def _log_event(n_events, t, x1, mode_from, mode_to, cause, event_t, event_x1, event_from, event_to, event_cause):
     if n_events < event_t.shape[0]:
         event_t[n_events] = t
@@ -253,7 +260,7 @@ def _log_event(n_events, t, x1, mode_from, mode_to, cause, event_t, event_x1, ev
     return n_events + 1
 
 
-@njit(cache=True)
+@kernel
 def run_lock_logic(
     t_start,
     dt,
@@ -338,6 +345,23 @@ def run_lock_logic(
         mode = LOCKED
         v1 = 0.0
     excess_guess = 0.0
+    # the last three flow solutions (y = |F| / F_y - 1) of full steps: a quadratic predictor
+    history = 0
+    y_1 = 0.0
+    y_2 = 0.0
+    y_3 = 0.0
+    is_sine = motion_code == MOTION_SINE
+    cos_step = math.cos(params[1] * dt) if is_sine else 1.0
+    sin_step = math.sin(params[1] * dt) if is_sine else 0.0
+    sin_phase = math.sin(params[1] * t + params[2]) if is_sine else 0.0
+    cos_phase = math.cos(params[1] * t + params[2]) if is_sine else 1.0
+    rotations = 0
+    x_a, v_a, a_a = x, v, a
+    force_a = spring_force(x_a - x1, fy, k) + mass * a_a
+    k1_full = 0.5 * k * dt
+    inverse_k1_full = 1.0 / k1_full
+    beta_full = damping * inverse_k1_full
+    inverse_fy = 1.0 / fy if fy > 0.0 else 0.0
     work = 0.0
     dissipation = 0.0
     n_events = 0
@@ -368,17 +392,21 @@ def run_lock_logic(
                         n_events = _log_event(n_events, t, x1, mode, new_mode, CAUSE_FIELD_STEP, event_t, event_x1, event_from, event_to, event_cause)
                         mode = new_mode
                         excess_guess = 0.0
+                        history = 0
                 else:
                     if mode * force_spring > fy_new:
                         v1 = mode * flow_velocity_for_force(
                             mode * force_spring, fy_new, damping, hedstrom_loss, transition_speed
                         )
                         excess_guess = 0.0
+                        history = 0
                     else:
                         n_events = _log_event(n_events, t, x1, mode, LOCKED, CAUSE_FIELD_STEP, event_t, event_x1, event_from, event_to, event_cause)
                         mode = LOCKED
                         v1 = 0.0
                 fy = fy_new
+                inverse_fy = 1.0 / fy if fy > 0.0 else 0.0
+                force_a = spring_force(x - x1, fy, k) + mass * a
             if code & STOP_WINDOW_START:
                 summary[SUM_WORK_START] = work
                 summary[SUM_DISSIPATION_START] = dissipation
@@ -416,13 +444,18 @@ def run_lock_logic(
             t_end = grid_next
             grid_index += 1
         n_steps += 1
+        full_step = abs(t_end - t - dt) <= snap
 
         # ---- one step, possibly cut into pieces by events
         switches = 0
         t_piece = t
-        x_a, v_a, a_a = motion_state(t_piece, motion_code, params, tt, xx, vv, aa)
-        force_a = spring_force(x_a - x1, fy, k) + mass * a_a
-        x_b, v_b, a_b = motion_state(t_end, motion_code, params, tt, xx, vv, aa)
+        if is_sine:
+            sin_phase, cos_phase, rotations = sine_advance(
+                sin_phase, cos_phase, t_end, rotations, full_step, cos_step, sin_step, params
+            )
+            x_b, v_b, a_b = sine_state(sin_phase, cos_phase, params)
+        else:
+            x_b, v_b, a_b = motion_state(t_end, motion_code, params, tt, xx, vv, aa)
         while t_piece < t_end:
             if mode == LOCKED:
                 corner = 0.5 * fy / k
@@ -446,6 +479,7 @@ def run_lock_logic(
                         mode = direction
                         v1 = 0.0
                         excess_guess = 0.0
+                        history = 0
                         break
                     f_low = _event_residual(EVENT_UNLOCK, t_piece, t_piece, direction, x1, 0.0, k, fy, motion_code, params, tt, xx, vv, aa)
                     if f_low >= 0.0:
@@ -473,15 +507,31 @@ def run_lock_logic(
                     mode = direction
                     v1 = 0.0
                     excess_guess = 0.0
+                    history = 0
                     switches += 1
             else:
                 h = t_end - t_piece
-                k1 = 0.5 * k * h
+                regular = full_step and t_piece == t
+                if regular:
+                    k1, inverse_k1, beta = k1_full, inverse_k1_full, beta_full
+                else:
+                    k1 = 0.5 * k * h
+                    inverse_k1 = 1.0 / k1
+                    beta = damping * inverse_k1
                 driving = mode * (k * (x_b - x1 - 0.5 * h * v1)) + 0.5 * fy
                 if driving > fy:
+                    if regular and history >= 3:
+                        excess_guess = 3.0 * (y_1 - y_2) + y_3
+                    elif regular and history == 2:
+                        excess_guess = 2.0 * y_1 - y_2
                     magnitude, speed, excess_guess, iterations = solve_flow_step(
-                        driving, k1, fy, damping, hedstrom_loss, transition_speed, excess_guess
+                        driving, k1, inverse_k1, beta, fy, inverse_fy, damping, hedstrom_loss, transition_speed, excess_guess
                     )
+                    if regular:
+                        y_3, y_2, y_1 = y_2, y_1, excess_guess
+                        history += 1
+                    else:
+                        history = 0
                     if iterations < 0:
                         return SOLVE_FAILED, n_events, n_steps, t_piece
                     newton_total += iterations
@@ -524,6 +574,7 @@ def run_lock_logic(
                     force_a = spring_force(x_a - x1, fy, k) + mass * a_a
                     n_events = _log_event(n_events, t_piece, x1, mode, LOCKED, CAUSE_FLOW_REVERSAL, event_t, event_x1, event_from, event_to, event_cause)
                     mode = LOCKED
+                    history = 0
                     switches += 1
             if switches > max_switches_per_step:
                 summary[SUM_NEWTON_ITERATIONS] = newton_total

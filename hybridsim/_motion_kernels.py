@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from ._jit import inline_kernel, kernel
 
 MOTION_SINE = 0
 MOTION_SAMPLED = 1
 
 
-@njit(cache=True)
+@inline_kernel
 def _find_interval(table_t, t):
     """Index ``i`` with ``table_t[i] <= t < table_t[i + 1]`` (clamped to the table)."""
     n = table_t.shape[0]
@@ -28,7 +28,7 @@ def _find_interval(table_t, t):
     return low
 
 
-@njit(cache=True)
+@inline_kernel
 def motion_state(t, code, params, table_t, table_x, table_v, table_a):
     """Piston displacement (m), velocity (m/s) and acceleration (m/s^2) at time ``t``.
 
@@ -57,3 +57,29 @@ def motion_state(t, code, params, table_t, table_x, table_v, table_a):
     v = ((6 * u2 - 6 * u) * x0 + (3 * u2 - 4 * u + 1) * m0 + (-6 * u2 + 6 * u) * x1 + (3 * u2 - 2 * u) * m1) / h
     a = table_a[i] + u * (table_a[i + 1] - table_a[i])
     return x, v, a
+
+
+#: Full steps advanced by rotation before the sinusoid is re-evaluated directly.
+RESYNC_STEPS = 1024
+
+
+@inline_kernel
+def sine_advance(sin_phase, cos_phase, t_new, rotations, full_step, cos_step, sin_step, params):
+    """(sin, cos) of the sinusoid's phase at ``t_new`` and the updated rotation count.
+
+    A full fixed step rotates the previous (sin, cos) by the step's angle -- no
+    transcendental call; a cut step, or every RESYNC_STEPS rotations, evaluates
+    directly so rounding cannot accumulate (drift stays below ~1e-13 of X).
+    """
+    if full_step and rotations < RESYNC_STEPS:
+        return (sin_phase * cos_step + cos_phase * sin_step, cos_phase * cos_step - sin_phase * sin_step, rotations + 1)
+    phase = params[1] * t_new + params[2]
+    return math.sin(phase), math.cos(phase), 0
+
+
+@inline_kernel
+def sine_state(sin_phase, cos_phase, params):
+    """x (m), v (m/s), a (m/s^2) of the sinusoid from the (sin, cos) of its phase."""
+    amplitude = params[0]
+    omega = params[1]
+    return params[3] + amplitude * sin_phase, amplitude * omega * cos_phase, -amplitude * omega * omega * sin_phase

@@ -19,13 +19,13 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from ._jit import kernel
 
 #: Newton iterations allowed in :func:`bingham_excess`; a few suffice.
 BINGHAM_MAX_ITERATIONS = 60
 
 
-@njit(cache=True)
+@kernel
 def bingham_excess(q):
     """Root ``y >= 0`` of ``y^2 (y + 1.5) / (1 + y)^2 = q`` for ``q >= 0``.
 
@@ -57,7 +57,7 @@ def bingham_excess(q):
     return y
 
 
-@njit(cache=True)
+@kernel
 def effective_yield_force(speed, yield_force, hedstrom_loss, transition_speed):
     """Yield force after the dynamic-Hedstrom chain-breakdown correction, N.
 
@@ -70,7 +70,7 @@ def effective_yield_force(speed, yield_force, hedstrom_loss, transition_speed):
     return yield_force * (1.0 - hedstrom_loss + hedstrom_loss / (1.0 + speed / transition_speed))
 
 
-@njit(cache=True)
+@kernel
 def damper_force(velocity, yield_force, damping, hedstrom_loss, transition_speed):
     """Forward damper function chi(u), N.
 
@@ -106,7 +106,7 @@ def damper_force(velocity, yield_force, damping, hedstrom_loss, transition_speed
     return math.copysign(fy * (1.0 + y), velocity)
 
 
-@njit(cache=True)
+@kernel
 def damper_velocity_exact(force, yield_force, damping):
     """Inverse damper function chi^-1(F) of the ideal Bingham plastic, m/s.
 
@@ -126,7 +126,7 @@ def damper_velocity_exact(force, yield_force, damping):
     )
 
 
-@njit(cache=True)
+@kernel
 def damper_force_slope(speed, yield_force, damping, hedstrom_loss, transition_speed):
     """Slope d chi / du at ``u = speed > 0``, N s/m (infinite as ``u -> 0+`` with field).
 
@@ -146,7 +146,7 @@ def damper_force_slope(speed, yield_force, damping, hedstrom_loss, transition_sp
     return dfy * w + damping * (1.0 - speed * dfy / fy) * dw_dq
 
 
-@njit(cache=True)
+@kernel
 def damper_velocity_newton(force, yield_force, damping, hedstrom_loss, transition_speed):
     """Inverse damper function with the dynamic-Hedstrom correction, m/s.
 
@@ -180,7 +180,7 @@ def damper_velocity_newton(force, yield_force, damping, hedstrom_loss, transitio
     return math.copysign(u, force)
 
 
-@njit(cache=True)
+@kernel
 def spring_force(extension, yield_force, stiffness):
     """Bilinear compressibility spring kappa(d) of seed eq. 6, N.
 
@@ -194,14 +194,14 @@ def spring_force(extension, yield_force, stiffness):
     return stiffness * extension + math.copysign(0.5 * yield_force, extension)
 
 
-@njit(cache=True)
+@kernel
 def damper_force_array(velocity, yield_force, damping, hedstrom_loss, transition_speed, out):
     """:func:`damper_force` over float64 arrays ``velocity`` and ``yield_force`` into ``out``."""
     for i in range(velocity.shape[0]):
         out[i] = damper_force(velocity[i], yield_force[i], damping, hedstrom_loss, transition_speed)
 
 
-@njit(cache=True)
+@kernel
 def damper_velocity_array(force, yield_force, damping, hedstrom_loss, transition_speed, out):
     """Inverse damper function over float64 arrays into ``out`` (exact when ``d = 0``)."""
     for i in range(force.shape[0]):
@@ -211,14 +211,14 @@ def damper_velocity_array(force, yield_force, damping, hedstrom_loss, transition
             out[i] = damper_velocity_exact(force[i], yield_force[i], damping)
 
 
-@njit(cache=True)
+@kernel
 def spring_force_array(extension, yield_force, stiffness, out):
     """:func:`spring_force` over float64 arrays into ``out``."""
     for i in range(extension.shape[0]):
         out[i] = spring_force(extension[i], yield_force[i], stiffness)
 
 
-@njit(cache=True)
+@kernel
 def bingham_root_array(newtonian, yield_part, out):
     """Largest root ``P`` of ``P^3 - (N + 1.5 Y) P^2 + 0.5 Y^3 = 0`` elementwise.
 

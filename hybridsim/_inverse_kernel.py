@@ -201,11 +201,7 @@ def run_inverse(
     table,
     x1_initial,
     out,
-    event_t,
-    event_x1,
-    event_from,
-    event_to,
-    event_cause,
+    events,
     summary,
 ):
     """Integrate ``x1' = chi^-1(kappa(x - x1))`` by RK4 from ``t_start`` to ``stop_t[-1]``.
@@ -254,7 +250,7 @@ def run_inverse(
                 x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
                 new_mode = _mode_of(spring_force(x - x1, fy, k), fy)
                 if new_mode != mode:
-                    n_events = _log_event(n_events, t, x1, mode, new_mode, CAUSE_FIELD_STEP, event_t, event_x1, event_from, event_to, event_cause)
+                    n_events = _log_event(n_events, t, x1, mode, new_mode, CAUSE_FIELD_STEP, events)
                     mode = new_mode
             if code & STOP_WINDOW_START:
                 summary[SUM_WORK_START] = work
@@ -335,13 +331,13 @@ def run_inverse(
                 t_event = _locate_band(t, t_end, t, h, mode, corner, x1, x1_new, r1, v1_end, motion_code, params, tt, xx, vv, aa)
                 if not (t_event == t_event):
                     return EVENT_LOCATION_FAILED, n_events, n_steps, t
-                n_events = _log_event(n_events, t_event, _hermite(t_event - t, h, x1, x1_new, r1, v1_end), mode, 0, CAUSE_FLOW_REVERSAL, event_t, event_x1, event_from, event_to, event_cause)
+                n_events = _log_event(n_events, t_event, _hermite(t_event - t, h, x1, x1_new, r1, v1_end), mode, 0, CAUSE_FLOW_REVERSAL, events)
                 t_from = t_event
             if new_mode != 0:
                 t_event = _locate_band(t_from, t_end, t, h, new_mode, corner, x1, x1_new, r1, v1_end, motion_code, params, tt, xx, vv, aa)
                 if not (t_event == t_event):
                     return EVENT_LOCATION_FAILED, n_events, n_steps, t
-                n_events = _log_event(n_events, t_event, _hermite(t_event - t, h, x1, x1_new, r1, v1_end), 0, new_mode, CAUSE_UNLOCK, event_t, event_x1, event_from, event_to, event_cause)
+                n_events = _log_event(n_events, t_event, _hermite(t_event - t, h, x1, x1_new, r1, v1_end), 0, new_mode, CAUSE_UNLOCK, events)
             mode = new_mode
         x1 = x1_new
         t = t_end

@@ -81,6 +81,14 @@ CAUSE_FIELD_STEP = 2
 EVENT_UNLOCK = 0
 EVENT_REVERSAL = 1
 
+# event log columns
+EVENT_T = 0
+EVENT_X1 = 1
+EVENT_FROM = 2
+EVENT_TO = 3
+EVENT_CAUSE = 4
+N_EVENT = 5
+
 MAX_NEWTON = 60
 MAX_BISECTIONS = 200
 
@@ -182,12 +190,25 @@ def solve_flow_step(driving, stiffness_half_step, inverse_k1, beta, yield_force,
             return yield_force * w, yield_force * (e - y) * inverse_k1, y, it
         slope = w * g
         if slope > 0.0 and it < MAX_NEWTON:
+            curvature = g + 3.0 * (1.0 + beta) * w  # Q''
             step = q / slope
-            y_next = y - step
+            if curvature * step * step > 4e-16 * slope * (1.0 + y):
+                # Newton alone would need another iteration: take Halley's third-order step instead
+                denominator = 1.0 - 0.5 * step * curvature / slope
+                if denominator > 0.5:
+                    step = step / denominator
+                    y_next = y - step
+                    ratio = curvature * step / slope
+                    converged = ratio * ratio * abs(step) <= 4e-16 * (1.0 + y_next)
+                else:
+                    y_next = y - step
+                    converged = False
+            else:
+                # Newton's error after this step is about C step^2 with C = Q'' / (2 Q'): below rounding
+                y_next = y - step
+                converged = True
             if low <= y_next <= high:
-                # Newton's error after this step is about C step^2, C = Q'' / (2 Q')
-                curvature = g + 3.0 * (1.0 + beta) * w
-                if curvature * step * step <= 4e-16 * slope * (1.0 + y_next):
+                if converged:
                     return yield_force * (1.0 + y_next), yield_force * (e - y_next) * inverse_k1, y_next, it + 1
             else:
                 y_next = 0.5 * (low + high)
@@ -250,13 +271,14 @@ def locate_event(kind, a, b, fa, fb, t0, direction, x1, v1, stiffness, yield_for
 
 
 @inline_kernel
-def _log_event(n_events, t, x1, mode_from, mode_to, cause, event_t, event_x1, event_from, event_to, event_cause):
-    if n_events < event_t.shape[0]:
-        event_t[n_events] = t
-        event_x1[n_events] = x1
-        event_from[n_events] = mode_from
-        event_to[n_events] = mode_to
-        event_cause[n_events] = cause
+def _log_event(n_events, t, x1, mode_from, mode_to, cause, events):
+    """Append (t, x1, from, to, cause) as a row of ``events``; rows past its length are counted only."""
+    if n_events < events.shape[0]:
+        events[n_events, EVENT_T] = t
+        events[n_events, EVENT_X1] = x1
+        events[n_events, EVENT_FROM] = mode_from
+        events[n_events, EVENT_TO] = mode_to
+        events[n_events, EVENT_CAUSE] = cause
     return n_events + 1
 
 
@@ -283,11 +305,7 @@ def run_lock_logic(
     max_switches_per_step,
     locate_events,
     out,
-    event_t,
-    event_x1,
-    event_from,
-    event_to,
-    event_cause,
+    events,
     summary,
 ):
     """Integrate the seed model with lock logic from ``t_start`` to ``stop_t[-1]``.
@@ -318,8 +336,9 @@ def run_lock_logic(
         0 to switch only at step ends (for convergence studies only).
     out : float64[n_samples, N_OUT]
         Filled at the STOP_SAMPLE stops, in order.
-    event_t, event_x1, event_from, event_to, event_cause : arrays, shape (capacity,)
-        Event log; entries past the capacity are counted, not written.
+    events : float64[capacity, N_EVENT]
+        Event log, one row per mode change (columns EVENT_*); rows past the
+        capacity are counted, not written.
     summary : float64[N_SUMMARY]
         Work/dissipation at the window ends, Newton statistics, peak force.
 
@@ -389,7 +408,7 @@ def run_lock_logic(
                         v1 = new_mode * flow_velocity_for_force(
                             abs(force_spring), fy_new, damping, hedstrom_loss, transition_speed
                         )
-                        n_events = _log_event(n_events, t, x1, mode, new_mode, CAUSE_FIELD_STEP, event_t, event_x1, event_from, event_to, event_cause)
+                        n_events = _log_event(n_events, t, x1, mode, new_mode, CAUSE_FIELD_STEP, events)
                         mode = new_mode
                         excess_guess = 0.0
                         history = 0
@@ -401,7 +420,7 @@ def run_lock_logic(
                         excess_guess = 0.0
                         history = 0
                     else:
-                        n_events = _log_event(n_events, t, x1, mode, LOCKED, CAUSE_FIELD_STEP, event_t, event_x1, event_from, event_to, event_cause)
+                        n_events = _log_event(n_events, t, x1, mode, LOCKED, CAUSE_FIELD_STEP, events)
                         mode = LOCKED
                         v1 = 0.0
                 fy = fy_new
@@ -475,7 +494,7 @@ def run_lock_logic(
                         t_piece = t_end
                         force_a = force_b
                         x_a, v_a, a_a = x_b, v_b, a_b
-                        n_events = _log_event(n_events, t_piece, x1, LOCKED, direction, CAUSE_UNLOCK, event_t, event_x1, event_from, event_to, event_cause)
+                        n_events = _log_event(n_events, t_piece, x1, LOCKED, direction, CAUSE_UNLOCK, events)
                         mode = direction
                         v1 = 0.0
                         excess_guess = 0.0
@@ -503,7 +522,7 @@ def run_lock_logic(
                         work += 0.5 * (force_a * v_a + force_e * v_e) * (t_event - t_piece)
                         t_piece = t_event
                         x_a, v_a, a_a, force_a = x_e, v_e, a_e, force_e
-                    n_events = _log_event(n_events, t_piece, x1, LOCKED, direction, CAUSE_UNLOCK, event_t, event_x1, event_from, event_to, event_cause)
+                    n_events = _log_event(n_events, t_piece, x1, LOCKED, direction, CAUSE_UNLOCK, events)
                     mode = direction
                     v1 = 0.0
                     excess_guess = 0.0
@@ -572,7 +591,7 @@ def run_lock_logic(
                     x_a, v_a, a_a = x_e, v_e, a_e
                     # the spring force at lock, from the state (equals s F_y up to rounding)
                     force_a = spring_force(x_a - x1, fy, k) + mass * a_a
-                    n_events = _log_event(n_events, t_piece, x1, mode, LOCKED, CAUSE_FLOW_REVERSAL, event_t, event_x1, event_from, event_to, event_cause)
+                    n_events = _log_event(n_events, t_piece, x1, mode, LOCKED, CAUSE_FLOW_REVERSAL, events)
                     mode = LOCKED
                     history = 0
                     switches += 1

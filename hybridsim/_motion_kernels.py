@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from ._jit import inline_kernel, kernel
 
 MOTION_SINE = 0
@@ -83,3 +85,61 @@ def sine_state(sin_phase, cos_phase, params):
     amplitude = params[0]
     omega = params[1]
     return params[3] + amplitude * sin_phase, amplitude * omega * cos_phase, -amplitude * omega * omega * sin_phase
+
+
+@kernel
+def merge_stops(sample_times, switch_times, switch_values, window_start, window_end, t_end, tolerance,
+                yield_coeff, yield_exponent, sample_code, field_code, window_start_code, window_end_code):
+    """Merge sorted sample times, field switches, the loop-area window and the end into one stop list.
+
+    Stops closer than ``tolerance`` become one, their codes OR-ed and the
+    switch's control value kept; each stop's yield force follows the yield law
+    ``coeff |u|^exponent`` of its control value.
+
+    Returns
+    -------
+    stop_t, stop_code, stop_control, stop_yield_force : arrays of the merged length
+    """
+    extra_t = np.empty(3)
+    extra_code = np.zeros(3, dtype=np.int64)
+    extra_t[0], extra_code[0] = window_start, window_start_code
+    extra_t[1], extra_code[1] = window_end, window_end_code
+    extra_t[2] = t_end
+    if extra_t[2] < extra_t[1]:  # window ends are never after the end, but keep the list sorted
+        extra_t[1], extra_t[2] = extra_t[2], extra_t[1]
+        extra_code[1], extra_code[2] = extra_code[2], extra_code[1]
+    n = sample_times.shape[0] + switch_times.shape[0] + 3
+    stop_t = np.empty(n)
+    stop_code = np.zeros(n, dtype=np.int64)
+    stop_control = np.zeros(n)
+    i = j = e = 0
+    m = 0
+    while i < sample_times.shape[0] or j < switch_times.shape[0] or e < 3:
+        t = math.inf
+        source = -1
+        if i < sample_times.shape[0] and sample_times[i] < t:
+            t = sample_times[i]
+            source = 0
+        if j < switch_times.shape[0] and switch_times[j] < t:
+            t = switch_times[j]
+            source = 1
+        if e < 3 and extra_t[e] < t:
+            t = extra_t[e]
+            source = 2
+        if m == 0 or t - stop_t[m - 1] > tolerance:
+            stop_t[m] = t
+            m += 1
+        if source == 0:
+            stop_code[m - 1] |= sample_code
+            i += 1
+        elif source == 1:
+            stop_code[m - 1] |= field_code
+            stop_control[m - 1] = switch_values[j]
+            j += 1
+        else:
+            stop_code[m - 1] |= extra_code[e]
+            e += 1
+    stop_yield_force = np.empty(m)
+    for k in range(m):
+        stop_yield_force[k] = yield_coeff * abs(stop_control[k]) ** yield_exponent if stop_control[k] != 0.0 else 0.0
+    return stop_t[:m].copy(), stop_code[:m].copy(), stop_control[:m].copy(), stop_yield_force

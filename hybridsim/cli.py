@@ -101,6 +101,95 @@ def _command_compare(args):
     return 0
 
 
+def _load_ranges(path):
+    """RANGES.toml: ``[ranges]`` dotted config keys -> list or {start, stop, num}; optional ``[job]``."""
+    import tomllib
+
+    import numpy as np
+
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+        data = tomllib.loads(text)
+    except FileNotFoundError:
+        raise InputError("ranges file not found", file=path) from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
+        raise InputError(f"cannot read ranges: {error}", file=path) from None
+    unknown = set(data) - {"ranges", "job"}
+    if unknown:
+        raise InputError(f"unknown section [{sorted(unknown)[0]}] (known: [ranges], [job])", file=path)
+    ranges = {}
+    for key, spec in data.get("ranges", {}).items():
+        if isinstance(spec, list) and spec and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in spec):
+            ranges[key] = [float(v) for v in spec]
+        elif isinstance(spec, dict) and set(spec) == {"start", "stop", "num"}:
+            try:
+                ranges[key] = list(np.linspace(float(spec["start"]), float(spec["stop"]), int(spec["num"])))
+            except (TypeError, ValueError):
+                raise InputError("start, stop must be numbers and num an integer", file=path, key=f"ranges.{key}") from None
+        else:
+            raise InputError("must be a list of numbers or {start, stop, num}", file=path, key=f"ranges.{key}")
+    if not ranges:
+        raise InputError("no [ranges] given", file=path, key="ranges")
+    job = data.get("job", {})
+    allowed = {"amplitude_mm": 8.0, "frequency_hz": 2.0, "field_kv_mm": 2.0, "field_schedule": None,
+               "duration_s": 1.0, "dt": 1e-5, "sample_hz": 1000.0}
+    for key in job:
+        if key not in allowed:
+            raise InputError(f"unknown key (known: {', '.join(allowed)})", file=path, key=f"job.{key}")
+    settings = {**allowed, **job}
+    return ranges, settings
+
+
+def _command_sweep(args):
+    import numpy as np
+
+    from .batch import parameter_grid, sweep
+    from .config import load_config
+    from .inputs import FieldSchedule, SineMotion
+
+    ranges, job = _load_ranges(args.ranges)
+    config = load_config(args.config)
+    sets = parameter_grid(ranges)
+    motion = SineMotion(float(job["amplitude_mm"]) * 1e-3, float(job["frequency_hz"]))
+    field = (FieldSchedule.parse(job["field_schedule"]) if job["field_schedule"] is not None
+             else FieldSchedule.constant(float(job["field_kv_mm"])))
+    options = dict(duration_s=float(job["duration_s"]), dt_s=float(job["dt"]), sample_hz=float(job["sample_hz"]))
+    client = None
+    executor = None
+    if args.scheduler:
+        try:
+            from dask.distributed import Client
+        except ImportError:
+            raise InputError("--scheduler needs dask.distributed: pip install 'hybridsim[distributed]'", key="--scheduler") from None
+        client = Client(args.scheduler)
+        executor = client
+    try:
+        result = sweep(config, motion, field, sets, executor=executor, progress=True, **options)
+    finally:
+        if client is not None:
+            client.close()
+    keys = list(ranges)
+    columns = {key: np.array([s[key] for s in sets]) for key in keys}
+    columns.update(loop_area_J=result.loop_area_J, dissipated_J=result.dissipated_J,
+                   peak_force_N=result.peak_force_N, status=result.status)
+    out = Path(args.out)
+    if out.suffix == ".parquet":
+        try:
+            import pyarrow
+            import pyarrow.parquet
+        except ImportError:
+            raise InputError("writing Parquet needs pyarrow (or give a .csv path)", key="--out") from None
+        pyarrow.parquet.write_table(pyarrow.table(columns), out)
+    else:
+        with open(out, "w", encoding="utf-8") as handle:
+            handle.write(",".join(columns) + "\n")
+            for i in range(len(sets)):
+                handle.write(",".join(repr(float(columns[c][i])) if c != "status" else str(int(columns[c][i])) for c in columns) + "\n")
+    failed = int(np.count_nonzero(result.status))
+    print(f"sweep: {len(sets)} sets in {result.elapsed_s:.3g} s of kernel time -> {out}" + (f" ({failed} failed)" if failed else ""))
+    return 0
+
+
 def _command_demo(args):
     from .demo import run_demo
 
@@ -118,6 +207,12 @@ def build_parser():
     comp = sub.add_parser("compare", help="run technique 1, technique 2 and the SciPy reference on the same inputs")
     _add_simulation_options(comp)
     comp.set_defaults(handler=_command_compare)
+    sw = sub.add_parser("sweep", help="run a grid of parameter sets (technique 1, parallel), one table row per set")
+    sw.add_argument("ranges", help="RANGES.toml: [ranges] dotted config keys -> list or {start, stop, num}; optional [job]")
+    sw.add_argument("--config", help="base rig config (default: the nominal rig preset)")
+    sw.add_argument("--out", required=True, help="output table (.csv, or .parquet with pyarrow)")
+    sw.add_argument("--scheduler", help="dask.distributed scheduler address: run the chunks on its workers")
+    sw.set_defaults(handler=_command_sweep)
     demo = sub.add_parser("demo", help="the whole story on built-in data")
     demo.add_argument("--out", default="hybridsim-demo", help="output folder (default ./hybridsim-demo)")
     demo.set_defaults(handler=_command_demo)

@@ -83,9 +83,15 @@ class RigConfig:
         """``"full"`` or ``"lumped"``."""
         return "full" if self.geometry is not None else "lumped"
 
+    def __post_init__(self):
+        if (self.geometry is None) == (self.lumped is None):
+            raise ValueError("a RigConfig holds either geometry or lumped parameters")
+        # derived once: the config is frozen, and solvers ask for it on every call
+        object.__setattr__(self, "_damper", self.geometry.damper() if self.geometry is not None else self.lumped)
+
     def damper(self):
         """The lumped model both solvers take."""
-        return self.geometry.damper() if self.geometry is not None else self.lumped
+        return self._damper
 
     def to_toml(self):
         """TOML text that :func:`load_config` reads back to an equal config."""

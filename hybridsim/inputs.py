@@ -188,6 +188,11 @@ class FieldSchedule:
             raise InputError("field schedule times must be strictly increasing")
         self.times_s = times
         self.values = values
+        gaps = np.diff(times)
+        self.min_interval_s = float(gaps.min()) if gaps.size else math.inf
+        self.max_abs_value = float(np.max(np.abs(values)))
+        self._times_list = times.tolist()
+        self._values_list = values.tolist()
 
     @classmethod
     def constant(cls, value):
@@ -232,11 +237,17 @@ class FieldSchedule:
 
     def value_at(self, t):
         """Control value at times ``t`` (right-continuous)."""
+        if isinstance(t, float):
+            import bisect
+
+            return self._values_list[max(bisect.bisect_right(self._times_list, t) - 1, 0)]
         index = np.searchsorted(self.times_s, np.asarray(t, dtype=float), side="right") - 1
         return self.values[np.clip(index, 0, None)]
 
     def switches_within(self, t_start, t_end):
         """(times, values) of the switches strictly after ``t_start`` and before ``t_end``."""
+        if self.times_s.size == 1:
+            return self.times_s[:0], self.values[:0]
         inside = (self.times_s > t_start) & (self.times_s < t_end)
         return self.times_s[inside], self.values[inside]
 
@@ -248,8 +259,8 @@ class FieldSchedule:
                 "give the value from the start (nothing is assumed before it)",
                 key=key,
             )
-        gaps = np.diff(self.times_s)
-        if gaps.size and gaps.min() < MIN_SWITCH_INTERVAL_S:
+        if self.min_interval_s < MIN_SWITCH_INTERVAL_S:
+            gaps = np.diff(self.times_s)
             i = int(np.argmin(gaps))
             raise InputError(
                 f"switches {gaps.min() * 1e3:.3g} ms apart (at {self.times_s[i]} s and {self.times_s[i + 1]} s): "

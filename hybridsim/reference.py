@@ -170,7 +170,7 @@ def run_reference(job, *, rtol=1e-11, method="DOP853"):
                 return piece
         return pieces[-1]
 
-    out = np.zeros((job.sample_times.size, 11))
+    out = np.zeros((job.sample_times.size, 11))  # the kernels' OUT_* channel layout
     for i, ts in enumerate(job.sample_times):
         t0, t1, dense, mode_i, fy = piece_at(ts)
         state = dense(min(max(ts, t0), t1))

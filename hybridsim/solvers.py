@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -23,6 +24,7 @@ from . import _lock_kernel as lock_kernel
 from . import status as codes
 from .config import RigConfig
 from .errors import InputError, NumericalError
+from ._motion_kernels import merge_stops
 from .inputs import FieldSchedule, SampledMotion, SineMotion
 from .lookup import InverseTable, build_inverse_table
 from .params import DamperParameters
@@ -36,8 +38,7 @@ RK4_STABILITY_LIMIT = 2.5
 MIN_STEPS_PER_PERIOD = 50
 
 
-@dataclass(frozen=True)
-class Event:
+class Event(NamedTuple):
     """One mode change: time (s), from-mode, to-mode (-1, 0, 1), its cause, and ``x1`` (m) there."""
 
     t_s: float
@@ -55,13 +56,21 @@ class Event:
         }
 
 
+def _column(index, doc):
+    def get(self):
+        return self.samples[:, index]
+
+    return property(get, doc=doc)
+
+
 @dataclass(frozen=True)
 class SimulationResult:
     """Outputs of one simulation, sampled at the requested times only.
 
+    The sampled channels are views of one block, ``samples[n, N_OUT]``:
+
     Attributes
     ----------
-    method : str
     t, x, v, a : ndarray, shape (n,)
         Sample times (s), piston displacement (m), velocity (m/s), acceleration (m/s^2).
     x1, x1_velocity : ndarray
@@ -75,6 +84,7 @@ class SimulationResult:
     work, dissipation : ndarray
         Running ``integral F dx`` and ``integral chi(x1') x1' dt`` from the start, J.
     events : list of Event
+        Built on access from ``event_log`` (the kernel's ``[n, 5]`` array, or a list).
     status : int
         0 on success; see :mod:`hybridsim.status`.
     message : str
@@ -88,26 +98,16 @@ class SimulationResult:
     elapsed_s : float
         Wall time inside the compiled kernel (compilation excluded).
     newton_per_step : float
-        Mean Newton iterations per flow step (technique 1).
+        Mean Newton iterations per step (technique 1).
     peak_force_N : float
         Largest ``|F|`` over all steps.
     warnings : tuple of str
     """
 
     method: str
-    t: np.ndarray
-    x: np.ndarray
-    v: np.ndarray
-    a: np.ndarray
-    x1: np.ndarray
-    x1_velocity: np.ndarray
-    force: np.ndarray
+    samples: np.ndarray
     field: np.ndarray
-    yield_force: np.ndarray
-    mode: np.ndarray
-    work: np.ndarray
-    dissipation: np.ndarray
-    events: list
+    event_log: object
     status: int
     message: str
     loop_area_J: float
@@ -119,6 +119,31 @@ class SimulationResult:
     newton_per_step: float = float("nan")
     peak_force_N: float = float("nan")
     warnings: tuple = field(default_factory=tuple)
+
+    t = _column(lock_kernel.OUT_T, "sample times, s")
+    x = _column(lock_kernel.OUT_X, "piston displacement, m")
+    v = _column(lock_kernel.OUT_V, "piston velocity, m/s")
+    a = _column(lock_kernel.OUT_A, "piston acceleration, m/s^2")
+    x1 = _column(lock_kernel.OUT_X1, "damper displacement, m")
+    x1_velocity = _column(lock_kernel.OUT_V1, "damper velocity, m/s")
+    force = _column(lock_kernel.OUT_FORCE, "piston force, N")
+    yield_force = _column(lock_kernel.OUT_YIELD_FORCE, "yield force F_y, N")
+    work = _column(lock_kernel.OUT_WORK, "running integral of F dx, J")
+    dissipation = _column(lock_kernel.OUT_DISSIPATION, "running damper dissipation, J")
+
+    @property
+    def events(self):
+        """Mode changes as a list of :class:`Event` (built from the kernel's log on access)."""
+        log = self.event_log
+        if isinstance(log, list):
+            return log
+        names = codes.CAUSE_NAMES
+        return [Event(row[0], int(row[2]), int(row[3]), names[int(row[4])], row[1]) for row in log.tolist()]
+
+    @property
+    def mode(self):
+        """-1 flow backward, 0 locked, 1 flow forward, per sample."""
+        return self.samples[:, lock_kernel.OUT_MODE].astype(np.int64)
 
     def summary(self):
         """The ``simulate --json`` mapping (DESIGN.md section 9)."""
@@ -170,7 +195,7 @@ def _schedule_of(field_input):
     raise TypeError(f"field must be a number or a FieldSchedule, got {type(field_input).__name__}")
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class _Job:
     """A validated simulation job in kernel units (internal)."""
 
@@ -244,7 +269,7 @@ def prepare(model, motion, field_input, *, duration_s=None, t_start_s=0.0, dt_s=
         )
     schedule.check(t_start, key="field")
     values = schedule.values
-    if np.any(np.abs(values) > damper.control_max):
+    if schedule.max_abs_value > damper.control_max:
         bad = values[np.argmax(np.abs(values))]
         unit = damper.control_unit.replace("_per_", "/")
         raise InputError(
@@ -253,7 +278,7 @@ def prepare(model, motion, field_input, *, duration_s=None, t_start_s=0.0, dt_s=
             key="field",
         )
     switch_times, switch_values = schedule.switches_within(t_start, t_end)
-    if switch_times.size:
+    if switch_times.size and schedule.min_interval_s < 4.0 * dt:
         gaps = np.diff(np.concatenate([[t_start], switch_times]))
         if gaps.min() < 4.0 * dt and gaps.min() > 0:
             raise InputError(
@@ -264,12 +289,12 @@ def prepare(model, motion, field_input, *, duration_s=None, t_start_s=0.0, dt_s=
         if not (math.isfinite(sample_hz) and sample_hz > 0):
             raise InputError(f"sample rate must be > 0, got {sample_hz}", key="sample_hz")
         n = int(math.floor(duration * sample_hz + 1e-9)) + 1
-        sample_times = t_start + np.arange(n) / float(sample_hz)
+        sample_times = t_start + np.arange(n, dtype=np.float64) / float(sample_hz)
     else:
-        sample_times = np.asarray(sample_times_s, dtype=float)
-        if sample_times.ndim != 1 or sample_times.size == 0 or np.any(np.diff(sample_times) <= 0):
+        sample_times = np.ascontiguousarray(sample_times_s, dtype=np.float64)
+        if sample_times.ndim != 1 or sample_times.size == 0 or (sample_times.size > 1 and np.any(np.diff(sample_times) <= 0)):
             raise InputError("sample times must be a strictly increasing 1-D array", key="sample_times_s")
-        if sample_times[0] < t_start - 1e-12 or sample_times[-1] > t_end + 1e-12:
+        if float(sample_times[0]) < t_start - 1e-12 or float(sample_times[-1]) > t_end + 1e-12:
             raise InputError("sample times must lie within the simulated interval", key="sample_times_s")
 
     if loop_window_s is None:
@@ -283,32 +308,11 @@ def prepare(model, motion, field_input, *, duration_s=None, t_start_s=0.0, dt_s=
             raise InputError(f"loop window {window} must lie within {t_start}..{t_end} s", key="loop_window_s")
 
     # stops: samples, field switches, window ends, end time -- merged where they coincide
-    times = np.concatenate([sample_times, switch_times, [window[0], window[1], t_end]])
-    kinds = np.concatenate(
-        [
-            np.full(sample_times.size, lock_kernel.STOP_SAMPLE),
-            np.full(switch_times.size, lock_kernel.STOP_FIELD),
-            [lock_kernel.STOP_WINDOW_START, lock_kernel.STOP_WINDOW_END, 0],
-        ]
-    ).astype(np.int64)
-    control_after = np.concatenate([np.zeros(sample_times.size), switch_values, [0.0, 0.0, 0.0]])
-    order = np.argsort(times, kind="stable")
-    times, kinds, control_after = times[order], kinds[order], control_after[order]
-    tolerance = 1e-9 * dt
-    merged_t, merged_code, merged_control = [], [], []
-    for t, kind, control in zip(times, kinds, control_after):
-        if merged_t and t - merged_t[-1] <= tolerance:
-            merged_code[-1] |= int(kind)
-            if kind & lock_kernel.STOP_FIELD:
-                merged_control[-1] = control
-        else:
-            merged_t.append(float(t))
-            merged_code.append(int(kind))
-            merged_control.append(float(control))
-    stop_t = np.asarray(merged_t, dtype=np.float64)
-    stop_code = np.asarray(merged_code, dtype=np.int64)
-    stop_control = np.asarray(merged_control, dtype=np.float64)
-    stop_yield_force = np.asarray(damper.yield_force(stop_control), dtype=np.float64)
+    stop_t, stop_code, stop_control, stop_yield_force = merge_stops(
+        sample_times, switch_times, switch_values, window[0], window[1], t_end, 1e-9 * dt,
+        damper.yield_force_coeff_N, damper.yield_exponent,
+        lock_kernel.STOP_SAMPLE, lock_kernel.STOP_FIELD, lock_kernel.STOP_WINDOW_START, lock_kernel.STOP_WINDOW_END,
+    )
     control_initial = float(schedule.value_at(t_start))
     return _Job(
         damper=damper,
@@ -323,7 +327,7 @@ def prepare(model, motion, field_input, *, duration_s=None, t_start_s=0.0, dt_s=
         stop_code=stop_code,
         stop_yield_force=stop_yield_force,
         stop_control=stop_control,
-        yield_force_initial=float(damper.yield_force(control_initial)),
+        yield_force_initial=damper.yield_force_coeff_N * abs(control_initial) ** damper.yield_exponent,
         control_initial=control_initial,
         x1_initial=float(x1_initial_m),
         warnings=tuple(warnings),
@@ -332,7 +336,8 @@ def prepare(model, motion, field_input, *, duration_s=None, t_start_s=0.0, dt_s=
 
 def _event_capacity(job):
     cycles = (job.t_end - job.t_start) / (job.motion.period_s or 0.05)
-    return int(64 + 8 * cycles + 4 * np.count_nonzero(job.stop_code & lock_kernel.STOP_FIELD))
+    switches = job.schedule.times_s.size
+    return int(64 + 8 * cycles + 4 * switches)
 
 
 def _default_table(job):
@@ -352,71 +357,61 @@ _WARM = set()  # methods whose kernel this process has already loaded
 def _run_kernel(job, method, *, max_switches_per_step, inverse, table, locate_events=True):
     damper = job.damper
     motion_code, params, tt, xx, vv, aa = job.motion.kernel_arguments()
-    capacity = _event_capacity(job)
     inverse_code = inverse_kernel.INVERSE_EXACT
     if method == "inverse":
         if inverse == "table":
             inverse_code = inverse_kernel.INVERSE_TABLE
             if table is None:
                 table = _default_table(job)
-            if np.max(np.abs(job.schedule.values)) > table.control_max + 1e-12:
+            if job.schedule.max_abs_value > table.control_max + 1e-12:
                 raise InputError(f"the lookup table covers controls up to {table.control_max}", key="table")
         elif inverse == "exact":
             if damper.hedstrom_loss > 0.0:
                 inverse_code = inverse_kernel.INVERSE_NEWTON
         else:
             raise InputError(f"unknown inverse route {inverse!r} (known: exact, table)", key="inverse")
-    table_array = table.velocities_m_s if table is not None else np.zeros((2, 2))
+    table_array = table.velocities_m_s if table is not None else _DUMMY_TABLE
     control_step = table.control_step if table is not None else 1.0
     force_step = table.force_step_N if table is not None else 1.0
-    stop_t, stop_code = job.stop_t, job.stop_code
-    first = method not in _WARM
-    while True:
-        if first:
-            # one call on a single stop loads (or compiles) the kernel, so elapsed_s below
-            # is the compiled kernel's own time
-            stop_t, stop_code = job.stop_t[:1] * 0 + job.t_start, job.stop_code[:1] * 0
-        out = np.zeros((job.sample_times.size, lock_kernel.N_OUT))
-        event_t = np.zeros(capacity)
-        event_x1 = np.zeros(capacity)
-        event_from = np.zeros(capacity, dtype=np.int64)
-        event_to = np.zeros(capacity, dtype=np.int64)
-        event_cause = np.zeros(capacity, dtype=np.int64)
-        summary = np.zeros(lock_kernel.N_SUMMARY)
-        started = time.perf_counter()
+
+    def call(stop_t, stop_code, out, events, summary):
         if method == "lock":
-            status, n_events, n_steps, t_reached = lock_kernel.run_lock_logic(
+            return lock_kernel.run_lock_logic(
                 job.t_start, job.dt, motion_code, params, tt, xx, vv, aa,
                 stop_t, stop_code, job.stop_yield_force, job.yield_force_initial,
                 damper.damping_N_s_m, damper.stiffness_N_m, damper.mass_kg,
                 damper.hedstrom_loss, damper.hedstrom_transition_speed_m_s,
-                job.x1_initial, int(max_switches_per_step), int(bool(locate_events)),
-                out, event_t, event_x1, event_from, event_to, event_cause, summary,
+                job.x1_initial, int(max_switches_per_step), 1 if locate_events else 0,
+                out, events, summary,
             )  # fmt: skip
-        else:
-            status, n_events, n_steps, t_reached = inverse_kernel.run_inverse(
-                job.t_start, job.dt, motion_code, params, tt, xx, vv, aa,
-                stop_t, stop_code, job.stop_yield_force, job.stop_control,
-                job.yield_force_initial, job.control_initial,
-                damper.damping_N_s_m, damper.stiffness_N_m, damper.mass_kg,
-                damper.hedstrom_loss, damper.hedstrom_transition_speed_m_s,
-                inverse_code, control_step, force_step, table_array,
-                job.x1_initial, out, event_t, event_x1, event_from, event_to, event_cause, summary,
-            )  # fmt: skip
+        return inverse_kernel.run_inverse(
+            job.t_start, job.dt, motion_code, params, tt, xx, vv, aa,
+            stop_t, stop_code, job.stop_yield_force, job.stop_control,
+            job.yield_force_initial, job.control_initial,
+            damper.damping_N_s_m, damper.stiffness_N_m, damper.mass_kg,
+            damper.hedstrom_loss, damper.hedstrom_transition_speed_m_s,
+            inverse_code, control_step, force_step, table_array,
+            job.x1_initial, out, events, summary,
+        )  # fmt: skip
+
+    out = np.empty((job.sample_times.size, lock_kernel.N_OUT))
+    summary = np.zeros(lock_kernel.N_SUMMARY)
+    if method not in _WARM:
+        # one call on a single stop loads (or compiles) the kernel, so elapsed_s below is the kernel's own time
+        call(job.stop_t[:1] * 0.0 + job.t_start, job.stop_code[:1] * 0, out, np.zeros((1, lock_kernel.N_EVENT)), summary)
+        summary[:] = 0.0
+        _WARM.add(method)
+    capacity = _event_capacity(job)
+    while True:
+        events = np.empty((capacity, lock_kernel.N_EVENT))
+        started = time.perf_counter()
+        status, n_events, n_steps, t_reached = call(job.stop_t, job.stop_code, out, events, summary)
         elapsed = time.perf_counter() - started
-        if first:
-            _WARM.add(method)
-            first = False
-            stop_t, stop_code = job.stop_t, job.stop_code
-            continue
         if n_events <= capacity:
             break
         capacity = n_events + 16
-    events = [
-        Event(float(event_t[i]), int(event_from[i]), int(event_to[i]), codes.CAUSE_NAMES[int(event_cause[i])],
-              float(event_x1[i]))
-        for i in range(n_events)
-    ]
+        summary[:] = 0.0
+    event_list = events[:n_events]
     extra = {}
     if method == "lock":
         solves = summary[lock_kernel.SUM_FLOW_SOLVES]
@@ -424,7 +419,10 @@ def _run_kernel(job, method, *, max_switches_per_step, inverse, table, locate_ev
         extra["newton_per_flow_solve"] = float(summary[lock_kernel.SUM_NEWTON_ITERATIONS] / solves) if solves else 0.0
     else:
         extra["table_extrapolations"] = int(summary[inverse_kernel.SUM_TABLE_EXTRAPOLATIONS])
-    return status, events, n_steps, t_reached, out, summary, elapsed, extra
+    return status, event_list, n_steps, t_reached, out, summary, elapsed, extra
+
+
+_DUMMY_TABLE = np.zeros((2, 2))
 
 
 def simulate(model, motion, field=0.0, *, method="lock", duration_s=None, t_start_s=0.0, dt_s=1e-5,
@@ -494,34 +492,13 @@ def simulate(model, motion, field=0.0, *, method="lock", duration_s=None, t_star
 
 
 def _wrap(job, method, out, events, status, message, loop_area, dissipated, n_steps, elapsed, peak, newton, warnings):
-    column = lambda i: np.ascontiguousarray(out[:, i])  # noqa: E731
-    return SimulationResult(
-        method=method,
-        t=column(lock_kernel.OUT_T),
-        x=column(lock_kernel.OUT_X),
-        v=column(lock_kernel.OUT_V),
-        a=column(lock_kernel.OUT_A),
-        x1=column(lock_kernel.OUT_X1),
-        x1_velocity=column(lock_kernel.OUT_V1),
-        force=column(lock_kernel.OUT_FORCE),
-        field=np.asarray(job.schedule.value_at(out[:, lock_kernel.OUT_T]), dtype=float),
-        yield_force=column(lock_kernel.OUT_YIELD_FORCE),
-        mode=out[:, lock_kernel.OUT_MODE].astype(np.int64),
-        work=column(lock_kernel.OUT_WORK),
-        dissipation=column(lock_kernel.OUT_DISSIPATION),
-        events=events,
-        status=int(status),
-        message=message,
-        loop_area_J=loop_area,
-        dissipated_J=dissipated,
-        loop_window_s=job.window,
-        dt_s=job.dt,
-        steps=int(n_steps),
-        elapsed_s=float(elapsed),
-        newton_per_step=newton,
-        peak_force_N=peak,
-        warnings=tuple(warnings),
-    )
+    schedule = job.schedule
+    if schedule.values.size == 1:
+        field_values = np.full(out.shape[0], schedule.values[0])
+    else:
+        field_values = np.asarray(schedule.value_at(out[:, lock_kernel.OUT_T]), dtype=float)
+    return SimulationResult(method, out, field_values, events, int(status), message, loop_area, dissipated,
+                            job.window, job.dt, int(n_steps), float(elapsed), newton, peak, tuple(warnings))
 
 
 @dataclass(frozen=True)

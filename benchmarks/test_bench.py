@@ -1,0 +1,165 @@
+"""Performance figures (pytest-benchmark): not pass/fail tests.
+
+Run:  python -m pytest benchmarks --benchmark-only -s
+
+Every comparison is measured in one run, ours beside the peer's, and printed as a ratio.
+"""
+
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+import pytest
+
+from hybridsim import FieldSchedule, SineMotion, nominal_config, simulate
+from hybridsim import _inverse_kernel as inverse_kernel
+from hybridsim import _lock_kernel as lock_kernel
+from hybridsim.batch import simulate_batch
+from hybridsim.solvers import prepare
+from peer_scipy import peer_loop_area
+
+CONFIG = nominal_config()
+DAMPER = CONFIG.damper()
+MOTION = SineMotion(8e-3, 2.0)
+FIGURES = {}
+
+
+def _kernel_call(method, dt=1e-5):
+    """A prepared benchmark job (2 Hz, 8 mm, 2 kV/mm, 1 s) and a closure calling the kernel only."""
+    job = prepare(CONFIG, MOTION, 2.0, duration_s=1.0, dt_s=dt, method=method)
+    code, params, tt, xx, vv, aa = MOTION.kernel_arguments()
+    out = np.zeros((job.sample_times.size, lock_kernel.N_OUT))
+    events = [np.zeros(64), np.zeros(64), np.zeros(64, np.int64), np.zeros(64, np.int64), np.zeros(64, np.int64)]
+    summary = np.zeros(lock_kernel.N_SUMMARY)
+    d = DAMPER
+    if method == "lock":
+        def call():
+            return lock_kernel.run_lock_logic(job.t_start, job.dt, code, params, tt, xx, vv, aa, job.stop_t, job.stop_code,
+                                              job.stop_yield_force, job.yield_force_initial, d.damping_N_s_m, d.stiffness_N_m,
+                                              d.mass_kg, 0.0, math.inf, 0.0, 8, 1, out, *events, summary)
+    else:
+        table = np.zeros((2, 2))
+
+        def call():
+            return inverse_kernel.run_inverse(job.t_start, job.dt, code, params, tt, xx, vv, aa, job.stop_t, job.stop_code,
+                                              job.stop_yield_force, job.stop_control, job.yield_force_initial,
+                                              job.control_initial, d.damping_N_s_m, d.stiffness_N_m, d.mass_kg, 0.0, math.inf,
+                                              0, 1.0, 1.0, table, 0.0, out, *events, summary)
+    call()  # compile / load outside the timed part
+    return call
+
+
+@pytest.mark.parametrize("method", ["lock", "inverse"])
+def test_ns_per_step(benchmark, method):
+    call = _kernel_call(method)
+    status, _, steps, _ = benchmark.pedantic(call, rounds=15, iterations=1, warmup_rounds=2)
+    assert status == 0
+    ns = benchmark.stats.stats.min / steps * 1e9
+    benchmark.extra_info["ns_per_step_min"] = ns
+    FIGURES[f"technique {1 if method == 'lock' else 2} ns/step (min)"] = ns
+    print(f"\n{method}: {ns:.1f} ns per step (min of 15), {steps} steps")
+
+
+def _best_time(function, repeat=5):
+    best = math.inf
+    for _ in range(repeat):
+        started = time.perf_counter()
+        value = function()
+        best = min(best, time.perf_counter() - started)
+    return best, value
+
+
+JOBS = {
+    "constant field (2 Hz, 2 kV/mm)": (2.0, FieldSchedule.constant(2.0)),
+    "field switching (4 Hz, 0 <-> 4 kV/mm each half cycle)": (4.0, FieldSchedule.square_wave(4.0, 0.0, 4.0, 1.0, cycles_on=0.5, cycles_off=0.5)),
+}
+
+
+@pytest.mark.parametrize("job_name", list(JOBS))
+def test_whole_job_against_scipy(benchmark, job_name):
+    frequency, schedule = JOBS[job_name]
+    motion = SineMotion(8e-3, frequency)
+    truth = simulate(CONFIG, motion, schedule, method="reference", duration_s=1.0, reference_rtol=1e-12).loop_area_J
+    accuracy = 1e-4
+    # ours: the coarsest fixed step that meets the accuracy (technique 1); the same job as the
+    # peer's -- the loop area of the last cycle -- so only the end state is sampled
+    ours_dt = None
+    job = dict(duration_s=1.0, sample_times_s=[1.0])
+    for dt in (1.0 / (50 * frequency), 4e-3, 3e-3, 2.5e-3, 2e-3, 1.5e-3, 1e-3, 5e-4, 2.5e-4, 1e-4, 5e-5, 2.5e-5, 1e-5):
+        if dt > 1.0 / (50 * frequency):
+            continue
+        area = simulate(CONFIG, motion, schedule, dt_s=dt, **job).loop_area_J
+        if abs(area / truth - 1) <= accuracy:
+            ours_dt = dt
+            break
+    run = lambda: simulate(CONFIG, motion, schedule, dt_s=ours_dt, **job)  # noqa: E731
+    result = benchmark.pedantic(run, rounds=20, iterations=1, warmup_rounds=2)
+    ours = benchmark.stats.stats.min
+    ours_error = abs(result.loop_area_J / truth - 1)
+    # the peer: best of RK45, LSODA, Radau, each at the loosest rtol that meets the accuracy
+    peers = {}
+    for method in ("RK45", "LSODA", "Radau"):
+        for rtol in (1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 1e-8, 1e-9):
+            area, nfev = peer_loop_area(DAMPER, 8e-3, frequency, schedule.times_s, schedule.values, 1.0, method=method, rtol=rtol)
+            if abs(area / truth - 1) <= accuracy:
+                elapsed, _ = _best_time(lambda: peer_loop_area(DAMPER, 8e-3, frequency, schedule.times_s, schedule.values,
+                                                               1.0, method=method, rtol=rtol), repeat=3)
+                peers[method] = (elapsed, rtol, nfev, abs(area / truth - 1))
+                break
+    best_method = min(peers, key=lambda name: peers[name][0])
+    peer_time = peers[best_method][0]
+    ratio = peer_time / ours
+    benchmark.extra_info.update(ours_dt=ours_dt, ours_error=ours_error, peer=best_method, peer_rtol=peers[best_method][1],
+                                peer_s=peer_time, ratio=ratio)
+    FIGURES[f"{job_name}: scipy / hybridsim"] = ratio
+    print(f"\n{job_name}: truth {truth:.9g} J (reference rtol 1e-12)")
+    print(f"  hybridsim technique 1: coarsest dt meeting {accuracy:g}: {ours_dt:g} s, whole job {ours * 1e3:.3f} ms, error {ours_error:.1e}")
+    for name, (elapsed, rtol, nfev, error) in peers.items():
+        print(f"  scipy {name:5s}: rtol {rtol:g}, {elapsed * 1e3:.1f} ms, {nfev} RHS calls, error {error:.1e}")
+    print(f"  ratio (best scipy {best_method} / hybridsim): {ratio:.0f}x")
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_batch_throughput(benchmark, threads):
+    dampers = [DAMPER.replace(damping_N_s_m=DAMPER.damping_N_s_m * (0.5 + 0.02 * i)) for i in range(32)]
+    simulate_batch(dampers[:2], MOTION, 2.0, duration_s=1.0, dt_s=1e-5)
+    result = benchmark.pedantic(lambda: simulate_batch(dampers, MOTION, 2.0, duration_s=1.0, dt_s=1e-5, threads=threads),
+                                rounds=5, iterations=1, warmup_rounds=1)
+    throughput = len(dampers) / benchmark.stats.stats.min
+    benchmark.extra_info["sets_per_s"] = throughput
+    FIGURES[f"batch sets/s on {threads} thread(s)"] = throughput
+    print(f"\nbatch on {threads} thread(s): {throughput:.1f} sets/s (32 sets x 1e5 steps), kernel {result.elapsed_s:.3f} s")
+    if threads == 2 and "batch sets/s on 1 thread(s)" in FIGURES:
+        scale = throughput / FIGURES["batch sets/s on 1 thread(s)"]
+        FIGURES["batch speed-up 2 threads / 1 thread"] = scale
+        print(f"  speed-up 2 threads / 1 thread: {scale:.2f}x")
+
+
+def test_startup_cold_and_warm(benchmark):
+    """Wall time of `hybridsim simulate` with an empty numba cache (cold) and a filled one (warm)."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        command = [sys.executable, "-m", "hybridsim", "simulate", "--duration-s", "1", "--dt", "1e-5"]
+
+        def once():
+            started = time.perf_counter()
+            subprocess.run(command, env=env, check=True, capture_output=True)
+            return time.perf_counter() - started
+
+        cold = once()
+        warm = benchmark.pedantic(once, rounds=3, iterations=1)
+    warm = benchmark.stats.stats.min
+    benchmark.extra_info.update(cold_s=cold, warm_s=warm)
+    FIGURES["hybridsim simulate, cold cache (s)"] = cold
+    FIGURES["hybridsim simulate, warm cache (s)"] = warm
+    print(f"\nhybridsim simulate: cold numba cache {cold:.2f} s, warm {warm:.2f} s (wall, including Python start-up)")
+
+
+def test_zz_print_figures():
+    print("\n\nfigures of this run:")
+    for name, value in FIGURES.items():
+        print(f"  {name}: {value:.4g}")

@@ -1,0 +1,59 @@
+"""Batch runs: many parameter sets through technique 1 in one numba call, parallel over cores.
+
+Each set runs the serial kernel :func:`~hybridsim._lock_kernel.run_lock_logic`
+unchanged, so a set's result is bit-identical to a single run.  Scratch arrays
+are allocated once per set, never inside the step loop.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from ._lock_kernel import N_EVENT, N_OUT, N_SUMMARY, OUT_FORCE, run_lock_logic
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def run_lock_batch(
+    t_start, dt, motion_code, params, tt, xx, vv, aa,
+    stop_t, stop_code, stop_yield_force, yield_force_initial,
+    damping, stiffness, mass, hedstrom_loss, transition_speed,
+    x1_initial, max_switches_per_step, n_samples,
+    force_out, target_force, squared_error, summaries, status, steps,
+):  # fmt: skip
+    """Run ``n_sets = damping.shape[0]`` parameter sets.
+
+    Per-set arrays: ``stop_yield_force[n_sets, n_stops]``, ``yield_force_initial``,
+    ``damping``, ``stiffness``, ``mass``, ``hedstrom_loss``, ``transition_speed``
+    (each ``[n_sets]``).  Outputs: ``force_out[n_sets, n_samples]`` when its
+    second dimension is ``n_samples`` (else no traces), ``squared_error[n_sets]``
+    (sum over samples of ``(F - target)^2``, when ``target_force`` has
+    ``n_samples`` entries), ``summaries[n_sets, N_SUMMARY]``, ``status``, ``steps``.
+    """
+    n_sets = damping.shape[0]
+    keep_traces = force_out.shape[1] == n_samples
+    compare = target_force.shape[0] == n_samples
+    for i in prange(n_sets):
+        out = np.zeros((n_samples, N_OUT))
+        events = np.zeros((1, N_EVENT))
+        summary = np.zeros(N_SUMMARY)
+        code, _, n_steps, _ = run_lock_logic(
+            t_start, dt, motion_code, params, tt, xx, vv, aa,
+            stop_t, stop_code, stop_yield_force[i], yield_force_initial[i],
+            damping[i], stiffness[i], mass[i], hedstrom_loss[i], transition_speed[i],
+            x1_initial, max_switches_per_step, 1,
+            out, events, summary,
+        )  # fmt: skip
+        status[i] = code
+        steps[i] = n_steps
+        for j in range(N_SUMMARY):
+            summaries[i, j] = summary[j]
+        if keep_traces:
+            for j in range(n_samples):
+                force_out[i, j] = out[j, OUT_FORCE]
+        if compare:
+            total = 0.0
+            for j in range(n_samples):
+                difference = out[j, OUT_FORCE] - target_force[j]
+                total += difference * difference
+            squared_error[i] = total

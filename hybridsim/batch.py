@@ -1,0 +1,256 @@
+"""Batch simulation and parameter sweeps (robust-control studies, fit Jacobians).
+
+:func:`simulate_batch` runs many parameter sets of technique 1 in one numba
+call, parallel over cores (``threads``).  :func:`sweep` splits a list of
+parameter sets into chunks for any :class:`concurrent.futures.Executor`, or a
+``dask.distributed`` client (its workers run the chunks); chunk results are
+bit-identical to the in-process batch because every set runs the same serial
+kernel on the same inputs.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import sys
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from . import status as codes
+from ._batch_kernel import run_lock_batch
+from ._lock_kernel import (
+    N_SUMMARY,
+    SUM_DISSIPATION_END,
+    SUM_DISSIPATION_START,
+    SUM_PEAK_FORCE,
+    SUM_WORK_END,
+    SUM_WORK_START,
+)
+from .config import RigConfig
+from .errors import InputError
+from .params import DamperParameters
+from .solvers import prepare
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """Per-set summaries of a batch (arrays of shape ``(n_sets,)`` unless noted).
+
+    Attributes
+    ----------
+    loop_area_J, dissipated_J, peak_force_N : ndarray
+    status : ndarray of int
+        Kernel status per set (0 success; see :mod:`hybridsim.status`).
+    steps : ndarray of int
+    nrmse : ndarray or None
+        ``rms(F_model - F_target) / rms(F_target)`` when a target force was given.
+    force : ndarray, shape (n_sets, n_samples), or None
+        Force traces at ``t`` when asked for.
+    t : ndarray
+        Sample times, s.
+    elapsed_s : float
+        Wall time of the numba call(s).
+    """
+
+    loop_area_J: np.ndarray
+    dissipated_J: np.ndarray
+    peak_force_N: np.ndarray
+    status: np.ndarray
+    steps: np.ndarray
+    nrmse: np.ndarray | None
+    force: np.ndarray | None
+    t: np.ndarray
+    elapsed_s: float
+
+    def messages(self):
+        """Status message per set."""
+        return [codes.MESSAGES[int(s)] for s in self.status]
+
+
+def _as_dampers(model, sets):
+    if isinstance(model, DamperParameters):
+        if sets and not all(isinstance(s, DamperParameters) for s in sets):
+            raise TypeError("with a DamperParameters model, sets must be DamperParameters")
+    return sets
+
+
+def simulate_batch(dampers, motion, field=0.0, *, duration_s=None, t_start_s=0.0, dt_s=1e-5, sample_hz=1000.0,
+                   sample_times_s=None, loop_window_s=None, x1_initial_m=0.0, traces=False, target_force_N=None,
+                   threads=None, max_switches_per_step=8):
+    """Technique 1 for many parameter sets in one parallel numba call.
+
+    Parameters
+    ----------
+    dampers : sequence of DamperParameters
+        One per set; all share the motion, field schedule and sample times.
+    traces : bool
+        Return the force at the sample times for every set (what a fit's
+        Jacobian columns need).
+    target_force_N : ndarray, optional
+        A measured force at the sample times: the batch returns each set's NRMSE against it.
+    threads : int, optional
+        Numba threads (default: all cores).
+
+    Other parameters are those of :func:`hybridsim.simulate`.
+    """
+    import numba
+
+    dampers = list(dampers)
+    if not dampers:
+        raise InputError("a batch needs at least one parameter set", key="sets")
+    jobs = [prepare(d, motion, field, duration_s=duration_s, t_start_s=t_start_s, dt_s=dt_s, sample_hz=sample_hz,
+                    sample_times_s=sample_times_s, loop_window_s=loop_window_s, x1_initial_m=x1_initial_m, method="lock")
+            if i == 0 else None for i, d in enumerate(dampers)]
+    job = jobs[0]
+    # the stop list depends only on times; each set's yield forces come from its own yield law
+    for damper in dampers[1:]:
+        _check_damper_like(job, damper)
+    n_sets = len(dampers)
+    n_samples = job.sample_times.size
+    stop_yield_force = np.ascontiguousarray(np.vstack([np.asarray(d.yield_force(job.stop_control), dtype=float) for d in dampers]))
+    yield_initial = np.array([float(d.yield_force(job.control_initial)) for d in dampers])
+    column = lambda name: np.array([float(getattr(d, name)) for d in dampers])  # noqa: E731
+    motion_code, params, tt, xx, vv, aa = job.motion.kernel_arguments()
+    force_out = np.zeros((n_sets, n_samples if traces else 0))
+    if target_force_N is not None:
+        target = np.ascontiguousarray(target_force_N, dtype=np.float64)
+        if target.shape != (n_samples,):
+            raise InputError(f"target force must have one value per sample ({n_samples}), got {target.shape}", key="target_force_N")
+    else:
+        target = np.zeros(0)
+    squared = np.zeros(n_sets)
+    summaries = np.zeros((n_sets, N_SUMMARY))
+    status = np.zeros(n_sets, dtype=np.int64)
+    steps = np.zeros(n_sets, dtype=np.int64)
+    previous = numba.get_num_threads()
+    if threads is not None:
+        numba.set_num_threads(int(threads))
+    try:
+        started = time.perf_counter()
+        run_lock_batch(job.t_start, job.dt, motion_code, params, tt, xx, vv, aa, job.stop_t, job.stop_code,
+                       stop_yield_force, yield_initial, column("damping_N_s_m"), column("stiffness_N_m"),
+                       column("mass_kg"), column("hedstrom_loss"), column("hedstrom_transition_speed_m_s"),
+                       job.x1_initial, int(max_switches_per_step), n_samples,
+                       force_out, target, squared, summaries, status, steps)
+        elapsed = time.perf_counter() - started
+    finally:
+        numba.set_num_threads(previous)
+    nrmse = None
+    if target.size:
+        nrmse = np.sqrt(squared / n_samples) / np.sqrt(np.mean(target**2))
+    return BatchResult(
+        loop_area_J=summaries[:, SUM_WORK_END] - summaries[:, SUM_WORK_START],
+        dissipated_J=summaries[:, SUM_DISSIPATION_END] - summaries[:, SUM_DISSIPATION_START],
+        peak_force_N=summaries[:, SUM_PEAK_FORCE].copy(),
+        status=status,
+        steps=steps,
+        nrmse=nrmse,
+        force=force_out if traces else None,
+        t=job.sample_times,
+        elapsed_s=elapsed,
+    )
+
+
+def _check_damper_like(job, damper):
+    """The per-set checks of :func:`prepare` that depend on the parameters."""
+    if not isinstance(damper, DamperParameters):
+        raise TypeError(f"batch sets must be DamperParameters, got {type(damper).__name__}")
+    if np.any(np.abs(job.schedule.values) > damper.control_max):
+        raise InputError("a set's rated control range excludes the field schedule", key="control_max")
+    for name in ("damping_N_s_m", "stiffness_N_m"):
+        value = getattr(damper, name)
+        if not (math.isfinite(value) and value > 0):
+            raise InputError(f"{name} must be > 0 in every set, got {value}", key=name)
+
+
+# --- sweeps ---------------------------------------------------------------------------------------
+
+
+def apply_overrides(config: RigConfig, overrides):
+    """A config with dotted keys (``fluid.viscosity_Pa_s``, ``lumped.stiffness_N_m``) replaced.
+
+    Raises
+    ------
+    InputError
+        For a key the config's form does not have.
+    """
+    from .config import _FULL_SCHEMA, _LUMPED_SCHEMA
+
+    schema = _FULL_SCHEMA if config.form == "full" else _LUMPED_SCHEMA
+    changes = {}
+    for dotted, value in overrides.items():
+        section, _, key = dotted.partition(".")
+        if section not in schema or key not in schema[section] or key == "control_unit":
+            raise InputError(f"not a numeric key of a {config.form} config", key=dotted)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise InputError(f"must be a finite number, got {value!r}", key=dotted)
+        changes[key] = float(value)
+    if config.form == "full":
+        return replace(config, geometry=config.geometry.replace(**changes))
+    return replace(config, lumped=config.lumped.replace(**changes))
+
+
+def parameter_grid(ranges):
+    """Cartesian product of ``{key: [values]}`` as a list of ``{key: value}`` dicts."""
+    keys = list(ranges)
+    return [dict(zip(keys, values)) for values in itertools.product(*(ranges[k] for k in keys))]
+
+
+def _run_chunk(dampers, motion, field, options):
+    result = simulate_batch(dampers, motion, field, **options)
+    return result.loop_area_J, result.dissipated_J, result.peak_force_N, result.status, result.steps, result.force, result.elapsed_s
+
+
+def sweep(config, motion, field, sets, *, executor=None, chunk_size=None, progress=False, **options):
+    """Run parameter sets (dicts of dotted config keys) and return a :class:`BatchResult`.
+
+    Parameters
+    ----------
+    config : RigConfig
+        The base config; each set overrides some of its keys.
+    sets : sequence of dict
+        e.g. ``[{"fluid.viscosity_Pa_s": 0.1}, {"fluid.viscosity_Pa_s": 0.2}]``.
+    executor : concurrent.futures.Executor or dask.distributed.Client, optional
+        Where the chunks run; ``None`` runs one in-process batch.
+    chunk_size : int, optional
+        Sets per chunk (default: split into about 4 chunks per executor worker).
+    progress : bool
+        Print ``sweep: k/n sets`` to stderr as chunks finish.
+    options
+        Passed to :func:`simulate_batch` (``duration_s``, ``dt_s``, ``traces`` ...).
+    """
+    dampers = [apply_overrides(config, overrides).damper() for overrides in sets]
+    if executor is None:
+        return simulate_batch(dampers, motion, field, **options)
+    if hasattr(executor, "get_executor"):  # a dask.distributed Client
+        executor = executor.get_executor()
+    if chunk_size is None:
+        chunk_size = max(1, math.ceil(len(dampers) / 8))
+    chunks = [dampers[i:i + chunk_size] for i in range(0, len(dampers), chunk_size)]
+    futures = [executor.submit(_run_chunk, chunk, motion, field, options) for chunk in chunks]
+    results = []
+    done = 0
+    for future, chunk in zip(futures, chunks):
+        results.append(future.result())
+        done += len(chunk)
+        if progress:
+            print(f"\rsweep: {done}/{len(dampers)} sets", end="", file=sys.stderr, flush=True)
+    if progress:
+        print(file=sys.stderr)
+    loop, dissipated, peak, status, steps, force, elapsed = zip(*results)
+    t = prepare(dampers[0], motion, field, **{k: v for k, v in options.items()
+                                             if k in ("duration_s", "t_start_s", "dt_s", "sample_hz", "sample_times_s",
+                                                      "loop_window_s", "x1_initial_m")}).sample_times
+    return BatchResult(
+        loop_area_J=np.concatenate(loop),
+        dissipated_J=np.concatenate(dissipated),
+        peak_force_N=np.concatenate(peak),
+        status=np.concatenate(status),
+        steps=np.concatenate(steps),
+        nrmse=None,
+        force=np.vstack(force) if force[0] is not None else None,
+        t=t,
+        elapsed_s=float(sum(elapsed)),
+    )

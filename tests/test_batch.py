@@ -1,0 +1,81 @@
+"""Batch runs and sweeps: identical to single runs, in-process, on an executor and on Dask."""
+
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+
+from hybridsim import SineMotion, nominal_config, simulate
+from hybridsim.batch import apply_overrides, parameter_grid, simulate_batch, sweep
+from hybridsim.cli import main
+from hybridsim.errors import InputError
+
+CONFIG = nominal_config()
+MOTION = SineMotion(8e-3, 2.0)
+OPTIONS = dict(duration_s=0.6, dt_s=2e-5, sample_hz=500.0)
+SETS = parameter_grid({"fluid.viscosity_Pa_s": [0.1, 0.2], "model.stiffness_N_m": [1e6, 3.5e6], "fluid.yield_coeff_Pa": [800.0, 1200.0]})
+
+
+def test_batch_is_bit_identical_to_single_runs():
+    dampers = [apply_overrides(CONFIG, s).damper() for s in SETS]
+    batch = simulate_batch(dampers, MOTION, 2.0, traces=True, **OPTIONS)
+    for i in (0, 3, 7):
+        single = simulate(dampers[i], MOTION, 2.0, **OPTIONS)
+        assert batch.loop_area_J[i] == single.loop_area_J
+        assert np.array_equal(batch.force[i], single.force)
+        assert batch.peak_force_N[i] == single.peak_force_N
+    assert np.all(batch.status == 0)
+    # the parameters matter: different sets give different loops
+    assert np.unique(batch.loop_area_J).size == len(SETS)
+
+
+def test_batch_nrmse_against_a_target():
+    dampers = [apply_overrides(CONFIG, s).damper() for s in SETS[:3]]
+    target = simulate(dampers[1], MOTION, 2.0, **OPTIONS).force
+    batch = simulate_batch(dampers, MOTION, 2.0, traces=True, target_force_N=target, **OPTIONS)
+    expected = np.sqrt(np.mean((batch.force - target) ** 2, axis=1)) / np.sqrt(np.mean(target**2))
+    np.testing.assert_allclose(batch.nrmse, expected, rtol=1e-12)
+    assert batch.nrmse[1] == 0.0 and batch.nrmse[0] > 0.01
+
+
+def test_sweep_on_an_executor_matches_in_process():
+    local = sweep(CONFIG, MOTION, 2.0, SETS, **OPTIONS)
+    with ThreadPoolExecutor(2) as pool:
+        remote = sweep(CONFIG, MOTION, 2.0, SETS, executor=pool, chunk_size=3, **OPTIONS)
+    assert np.array_equal(local.loop_area_J, remote.loop_area_J)
+    assert np.array_equal(local.peak_force_N, remote.peak_force_N)
+
+
+def test_sweep_on_a_dask_local_cluster_is_bit_identical():
+    distributed = pytest.importorskip("dask.distributed")
+    local = sweep(CONFIG, MOTION, 2.0, SETS, traces=True, **OPTIONS)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        with distributed.Client(cluster) as client:
+            remote = sweep(CONFIG, MOTION, 2.0, SETS, executor=client, chunk_size=2, traces=True, **OPTIONS)
+            assert len(client.scheduler_info()["workers"]) == 2
+    assert np.array_equal(local.loop_area_J, remote.loop_area_J)
+    assert np.array_equal(local.force, remote.force)
+
+
+def test_overrides_refuse_unknown_keys():
+    with pytest.raises(InputError) as caught:
+        apply_overrides(CONFIG, {"fluid.viscosity": 0.1})
+    assert caught.value.key == "fluid.viscosity"
+
+
+def test_sweep_command_writes_a_table(tmp_path):
+    ranges = tmp_path / "ranges.toml"
+    ranges.write_text('[job]\nduration_s = 0.5\ndt = 2e-5\n[ranges]\n"fluid.viscosity_Pa_s" = [0.1, 0.2, 0.3]\n'
+                      '"model.stiffness_N_m" = { start = 1e6, stop = 3e6, num = 2 }\n')
+    out = tmp_path / "table.csv"
+    assert main(["sweep", str(ranges), "--out", str(out)]) == 0
+    lines = out.read_text().splitlines()
+    assert lines[0] == "fluid.viscosity_Pa_s,model.stiffness_N_m,loop_area_J,dissipated_J,peak_force_N,status"
+    assert len(lines) == 1 + 6
+    rows = np.array([[float(v) for v in line.split(",")] for line in lines[1:]])
+    single = simulate(apply_overrides(CONFIG, {"fluid.viscosity_Pa_s": 0.3, "model.stiffness_N_m": 3e6}).damper(),
+                      SineMotion(8e-3, 2.0), 2.0, duration_s=0.5, dt_s=2e-5)
+    assert rows[-1, 2] == single.loop_area_J
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[ranges]\n"fluid.viscosity_Pa_s" = "lots"\n')
+    assert main(["sweep", str(bad), "--out", str(out)]) == 2

@@ -190,6 +190,36 @@ def _command_sweep(args):
     return 0
 
 
+def _command_fit(args):
+    from .calibration import fit_recordings, prepare_recording
+    from .config import load_config
+    from .plots import plot_recording_overlay
+    from .recordings import read_recording_set
+
+    config = load_config(args.config)
+    recordings = read_recording_set(args.directory, config=config)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"fit: {len(recordings)} recordings from {args.directory}, {config.form} config {config.source}", file=sys.stderr)
+    result = fit_recordings(recordings, config, progress=True)
+    _write_json(out / "fit.json", result.to_json())
+    result.config.save(out / "fitted.toml")
+    figures = out / "figures"
+    figures.mkdir(exist_ok=True)
+    for recording in recordings:
+        mask = prepare_recording(recording).mask
+        role = "hold-out" if recording.name in result.holdout else "fit"
+        plot_recording_overlay(recording, result.forces[recording.name], figures / f"{Path(recording.name).stem}.png",
+                               mask=mask, title=f"{recording.name} ({role}): NRMSE {result.nrmse[recording.name]:.3f}",
+                               label="calibrated seed model")
+    for key, value in result.params.items():
+        error = result.stderr.get(key)
+        print(f"  {key} = {value:.6g}" + (f" +/- {error:.2g}" if error is not None else " (fixed)"))
+    print(f"NRMSE: fit {result.nrmse_fit:.4f}, hold-out {result.nrmse_holdout:.4f} ({', '.join(result.holdout) or 'none'})")
+    print(f"wrote {out / 'fit.json'}, {out / 'fitted.toml'} and {len(recordings)} figures in {figures}")
+    return 0
+
+
 def _command_demo(args):
     from .demo import run_demo
 
@@ -213,6 +243,11 @@ def build_parser():
     sw.add_argument("--out", required=True, help="output table (.csv, or .parquet with pyarrow)")
     sw.add_argument("--scheduler", help="dask.distributed scheduler address: run the chunks on its workers")
     sw.set_defaults(handler=_command_sweep)
+    fit = sub.add_parser("fit", help="calibrate the seed model to a recording set (seed section 7)")
+    fit.add_argument("directory", help="folder of recordings (.csv or .mat)")
+    fit.add_argument("--config", help="nominal config (default: the nominal rig preset)")
+    fit.add_argument("--out", required=True, help="output folder: fit.json, fitted.toml, figures/")
+    fit.set_defaults(handler=_command_fit)
     demo = sub.add_parser("demo", help="the whole story on built-in data")
     demo.add_argument("--out", default="hybridsim-demo", help="output folder (default ./hybridsim-demo)")
     demo.set_defaults(handler=_command_demo)

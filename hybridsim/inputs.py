@@ -175,9 +175,12 @@ class FieldSchedule:
         of any simulation that uses the schedule.
     values : sequence of float
         The control value held from each time to the next.
+    recorded : bool
+        The schedule comes from a recording's control column: its switches are
+        data, so the switching-rate check of :meth:`check` does not apply.
     """
 
-    def __init__(self, times_s, values):
+    def __init__(self, times_s, values, *, recorded=False):
         times = np.asarray(times_s, dtype=float)
         values = np.asarray(values, dtype=float)
         if times.ndim != 1 or times.size == 0 or times.shape != values.shape:
@@ -188,6 +191,7 @@ class FieldSchedule:
             raise InputError("field schedule times must be strictly increasing")
         self.times_s = times
         self.values = values
+        self.recorded = recorded
         gaps = np.diff(times)
         self.min_interval_s = float(gaps.min()) if gaps.size else math.inf
         self.max_abs_value = float(np.max(np.abs(values)))
@@ -259,7 +263,7 @@ class FieldSchedule:
                 "give the value from the start (nothing is assumed before it)",
                 key=key,
             )
-        if self.min_interval_s < MIN_SWITCH_INTERVAL_S:
+        if self.min_interval_s < MIN_SWITCH_INTERVAL_S and not self.recorded:
             gaps = np.diff(self.times_s)
             i = int(np.argmin(gaps))
             raise InputError(

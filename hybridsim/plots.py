@@ -90,3 +90,28 @@ def plot_damper_functions(damper, path=None, *, fields=(0.0, 1.0, 2.0, 3.0), spe
         ax.legend(fontsize=8)
     fig.tight_layout()
     return _finish(fig, path)
+
+
+def plot_recording_overlay(recording, model_force, path=None, *, mask=None, title=None, label="model"):
+    """Measured vs model force against velocity, displacement and time for one recording."""
+    plt = _pyplot()
+    motion = recording.motion()
+    mask = np.ones(recording.t_s.size, dtype=bool) if mask is None else mask
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    axes[0].plot(motion.v_m_s[mask], recording.force_N[mask], ".", ms=1.5, color="0.55", label="measured")
+    axes[0].plot(motion.v_m_s[mask], model_force[mask], "-", lw=0.8, color="#c0392b", label=label)
+    axes[1].plot(recording.x_m[mask] * 1e3, recording.force_N[mask], ".", ms=1.5, color="0.55", label="measured")
+    axes[1].plot(recording.x_m[mask] * 1e3, model_force[mask], "-", lw=0.8, color="#c0392b", label=label)
+    axes[2].plot(recording.t_s, recording.force_N, "-", lw=0.8, color="0.55", label="measured")
+    axes[2].plot(recording.t_s, model_force, "-", lw=0.8, color="#c0392b", label=label)
+    if not np.all(mask):
+        axes[2].axvspan(recording.t_s[0], recording.t_s[mask][0], color="#f4d03f", alpha=0.3, label="start-up window")
+    axes[0].set(xlabel="velocity (m/s)", ylabel="force (N)", title="force / velocity")
+    axes[1].set(xlabel="displacement (mm)", ylabel="force (N)", title="force / displacement")
+    axes[2].set(xlabel="time (s)", ylabel="force (N)", title="force / time")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, markerscale=4)
+    fig.suptitle(title or recording.name)
+    fig.tight_layout()
+    return _finish(fig, path)

@@ -1,0 +1,528 @@
+"""Calibration to rig recordings (seed section 7; DESIGN.md section 5).
+
+The seed's updating procedure, one function per step, each reported:
+
+1. :func:`viscosity_from_zero_field` -- a straight line through the zero-field
+   force/velocity response; its slope is the damping ``c`` (so the viscosity).
+2. :func:`stiffness_from_flow_reversal` -- the force/displacement slope just
+   after each piston reversal, where the damper is locked and the spring is
+   on its ``2 k`` branch.
+3. :func:`yield_by_error` -- per control level the yield force that minimises
+   the force error, then the yield law through those levels.
+
+then :func:`fit_recordings`: a joint bounded least-squares fit (SciPy ``trf``)
+of all free parameters over the whole set, simulated with technique 1 at the
+recordings' own sample times, with standard errors from the Jacobian, AIC/BIC
+and per-recording NRMSE ``rms(F_meas - F_model) / rms(F_meas)``.
+
+**Initial state.** A recording starts mid-motion in an unknown damper state.
+The model starts relaxed (``x1 = x``, no spring force) at the first sample and
+the first motion cycle is left out of every residual and NRMSE: the *start-up
+window* (its length is reported).  A start-up transient is not missing physics.
+
+**Hold-out.** By default, within each constant control level with two or more
+recordings, the one at the highest frequency is held out of the fit and only
+predicted.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .batch import simulate_batch
+from .config import RigConfig
+from .errors import InputError
+from .params import DamperParameters
+
+#: Largest simulation step used for recordings, s (an integer fraction of the sample interval).
+MAX_STEP_S = 2.5e-4
+
+#: Lumped parameter names the fit can free, and their config keys.
+LUMPED_KEYS = {
+    "damping_N_s_m": "lumped.damping_N_s_m",
+    "yield_force_coeff_N": "lumped.yield_force_coeff_N",
+    "yield_exponent": "lumped.yield_exponent",
+    "stiffness_N_m": "lumped.stiffness_N_m",
+    "mass_kg": "lumped.mass_kg",
+}
+FULL_KEYS = {
+    "damping_N_s_m": "fluid.viscosity_Pa_s",
+    "yield_force_coeff_N": "fluid.yield_coeff_Pa",
+    "yield_exponent": "fluid.yield_exponent",
+    "stiffness_N_m": "model.stiffness_N_m",
+    "mass_kg": "model.mass_kg",
+}
+
+
+@dataclass(frozen=True)
+class PreparedRecording:
+    """A recording turned into a simulation job (internal to calibration and diagnosis).
+
+    Attributes
+    ----------
+    recording : Recording
+    motion : SampledMotion
+    schedule : FieldSchedule
+    dt_s : float
+    mask : ndarray of bool
+        Samples outside the start-up window (the ones every residual uses).
+    startup_s : float
+    """
+
+    recording: object
+    motion: object
+    schedule: object
+    dt_s: float
+    mask: np.ndarray
+    startup_s: float
+
+    @property
+    def name(self):
+        return self.recording.name
+
+    def simulate_forces(self, dampers, *, threads=None):
+        """Force traces at the recording's sample times, one row per damper (technique 1, batch)."""
+        result = simulate_batch(
+            dampers, self.motion, self.schedule, duration_s=self.recording.t_s[-1] - self.recording.t_s[0],
+            t_start_s=self.recording.t_s[0], dt_s=self.dt_s, sample_times_s=self.recording.t_s,
+            x1_initial_m=float(self.motion.x_m[0]), traces=True, threads=threads,
+        )
+        if np.any(result.status != 0):
+            bad = int(np.flatnonzero(result.status != 0)[0])
+            raise RuntimeError(f"{self.name}: {result.messages()[bad]}")
+        return result.force
+
+
+def prepare_recording(recording, *, startup_cycles=1.0):
+    """Build the simulation job of one recording (motion, control schedule, step, start-up window)."""
+    interval = recording.sample_interval_s
+    substeps = max(1, math.ceil(interval / MAX_STEP_S - 1e-9))
+    motion = recording.motion()
+    startup = startup_cycles / recording.frequency_Hz
+    mask = recording.t_s >= recording.t_s[0] + startup
+    if np.count_nonzero(mask) < 10:
+        raise InputError(f"fewer than 10 samples after the {startup:.3g} s start-up window", file=recording.path)
+    return PreparedRecording(recording, motion, recording.schedule(), interval / substeps, mask, startup)
+
+
+def nrmse(measured, model):
+    """``rms(measured - model) / rms(measured)``."""
+    measured = np.asarray(measured)
+    return float(np.sqrt(np.mean((measured - model) ** 2)) / np.sqrt(np.mean(measured**2)))
+
+
+# --- the seed's updating procedure ---------------------------------------------------------------
+
+
+def viscosity_from_zero_field(prepared):
+    """Step 1: damping ``c`` from a straight line through the zero-field force/velocity response.
+
+    Returns
+    -------
+    dict or None
+        ``damping_N_s_m`` (the slope), ``intercept_N``, ``r_squared``, ``recordings``;
+        None when no recording is at zero field.
+    """
+    chosen = [p for p in prepared if p.recording.control_level == 0.0]
+    if not chosen:
+        return None
+    velocity = np.concatenate([p.motion.v_m_s[p.mask] for p in chosen])
+    force = np.concatenate([p.recording.force_N[p.mask] for p in chosen])
+    slope, intercept = np.polyfit(velocity, force, 1)
+    predicted = slope * velocity + intercept
+    r_squared = 1.0 - np.sum((force - predicted) ** 2) / np.sum((force - force.mean()) ** 2)
+    return {"damping_N_s_m": float(slope), "intercept_N": float(intercept), "r_squared": float(r_squared),
+            "recordings": [p.name for p in chosen]}
+
+
+def stiffness_from_flow_reversal(prepared, *, mass_kg=0.0, swing_fraction=0.5):
+    """Step 2: ``k`` from the force/displacement slope just after piston reversals.
+
+    After the piston reverses the damper is locked and the force runs along the
+    spring's ``2 k`` branch (seed Fig. 16).  For each reversal, the samples from
+    the reversal until the force has covered ``swing_fraction`` of its swing
+    towards the opposite peak are fitted with a line ``F - m a = s x + b``;
+    ``k`` is half the median slope.  Zero-field recordings have no lock and are skipped.
+
+    Returns
+    -------
+    dict or None
+        ``stiffness_N_m``, ``slopes_N_m`` (per reversal), ``recordings``; None if no reversal qualified.
+    """
+    slopes = []
+    used = []
+    for p in prepared:
+        level = p.recording.control_level
+        if level == 0.0:
+            continue
+        v = p.motion.v_m_s
+        x = p.recording.x_m
+        force = p.recording.force_N - mass_kg * p.motion.a_m_s2
+        peak = np.percentile(np.abs(force[p.mask]), 95)
+        reversals = np.flatnonzero((np.signbit(v[1:]) != np.signbit(v[:-1])) & p.mask[1:]) + 1
+        count = 0
+        for r in reversals:
+            start_force = force[r]
+            target = start_force - np.sign(start_force) * swing_fraction * (abs(start_force) + peak)
+            end = r
+            while end + 1 < force.size and abs(force[end + 1] - start_force) < abs(target - start_force) \
+                    and np.signbit(v[end + 1]) == np.signbit(v[r]):
+                end += 1
+            if end - r < 3:
+                continue
+            slope = np.polyfit(x[r:end + 1], force[r:end + 1], 1)[0]
+            if slope > 0:
+                slopes.append(slope)
+                count += 1
+        if count:
+            used.append(p.name)
+    if not slopes:
+        return None
+    return {"stiffness_N_m": float(np.median(slopes) / 2.0), "slopes_N_m": [float(s) for s in slopes], "recordings": used}
+
+
+def yield_by_error(prepared, damper, *, exponent_free=True):
+    """Step 3: per control level, the yield force minimising the force error; then the yield law.
+
+    Returns
+    -------
+    dict
+        ``levels`` (control, best yield force N, NRMSE), ``yield_force_coeff_N``,
+        ``yield_exponent`` (a log-log line through the levels when two or more
+        non-zero levels exist and ``exponent_free``, else the config's exponent).
+    """
+    from scipy.optimize import minimize_scalar
+
+    by_level = {}
+    for p in prepared:
+        level = p.recording.control_level
+        if level is not None and level != 0.0:
+            by_level.setdefault(abs(level), []).append(p)
+    levels = []
+    for level, group in sorted(by_level.items()):
+        nominal = float(damper.yield_force(level))
+
+        def error(log_yield, group=group, level=level):
+            coeff = math.exp(log_yield) / level**damper.yield_exponent
+            trial = damper.replace(yield_force_coeff_N=coeff)
+            total = 0.0
+            for p in group:
+                model = p.simulate_forces([trial])[0]
+                total += nrmse(p.recording.force_N[p.mask], model[p.mask]) ** 2
+            return total
+
+        guess = math.log(max(nominal, 1.0))
+        best = minimize_scalar(error, bounds=(guess - math.log(20.0), guess + math.log(20.0)), method="bounded",
+                               options={"xatol": 1e-3})
+        levels.append({"control": level, "yield_force_N": float(math.exp(best.x)),
+                       "nrmse": float(math.sqrt(best.fun / len(group)))})
+    if not levels:
+        return {"levels": [], "yield_force_coeff_N": damper.yield_force_coeff_N, "yield_exponent": damper.yield_exponent}
+    controls = np.array([lv["control"] for lv in levels])
+    forces = np.array([lv["yield_force_N"] for lv in levels])
+    if exponent_free and controls.size >= 2:
+        exponent, log_coeff = np.polyfit(np.log(controls), np.log(forces), 1)
+        exponent = float(np.clip(exponent, 0.1, 4.0))
+        coeff = float(np.exp(np.mean(np.log(forces) - exponent * np.log(controls))))
+    else:
+        exponent = damper.yield_exponent
+        coeff = float(np.exp(np.mean(np.log(forces) - exponent * np.log(controls))))
+    return {"levels": levels, "yield_force_coeff_N": coeff, "yield_exponent": exponent}
+
+
+# --- the joint fit -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """Outcome of :func:`fit_recordings` (lmfit-like).
+
+    Attributes
+    ----------
+    params, stderr : dict
+        Fitted values and standard errors keyed by dotted config keys.
+    damper : DamperParameters
+        The fitted lumped model.
+    config : RigConfig
+        The fitted config (``fitted.toml``).
+    nrmse : dict
+        Per-recording NRMSE (file name -> value), fit and hold-out alike.
+    nrmse_fit, nrmse_holdout : float
+        Pooled over the fit and hold-out recordings: ``sqrt(sum r^2 / sum F^2)``.
+    holdout : list of str
+    aic, bic : float
+        ``N ln(SSR/N) + 2p`` and ``N ln(SSR/N) + p ln N`` with the weighted
+        residuals of the fit (each recording normalised by its rms force).
+    nfev : int
+    free : list of str
+        Lumped names of the free parameters.
+    steps : dict
+        The updating procedure's reports (viscosity, stiffness, yield).
+    startup_s : dict
+        Start-up window per recording, s.
+    forces : dict
+        Model force per recording at its sample times (for figures).
+    elapsed_s : float
+    """
+
+    params: dict
+    stderr: dict
+    damper: DamperParameters
+    config: RigConfig
+    nrmse: dict
+    nrmse_fit: float
+    nrmse_holdout: float
+    holdout: list
+    aic: float
+    bic: float
+    nfev: int
+    free: list
+    steps: dict
+    startup_s: dict
+    forces: dict = field(repr=False, default_factory=dict)
+    elapsed_s: float = 0.0
+
+    def to_json(self):
+        """The ``fit.json`` mapping (DESIGN.md section 9)."""
+        return {
+            "params": self.params,
+            "stderr": self.stderr,
+            "nrmse": self.nrmse,
+            "nrmse_fit": self.nrmse_fit,
+            "nrmse_holdout": self.nrmse_holdout,
+            "holdout": self.holdout,
+            "aic": self.aic,
+            "bic": self.bic,
+            "nfev": self.nfev,
+            "free": [LUMPED_KEYS[name] for name in self.free],
+            "updating_steps": self.steps,
+            "startup_window_s": self.startup_s,
+            "elapsed_s": self.elapsed_s,
+        }
+
+
+def default_holdout(recordings):
+    """Names held out: per constant control level with >= 2 recordings, the highest frequency one."""
+    groups = {}
+    for r in recordings:
+        level = r.control_level
+        if level is None:
+            continue
+        groups.setdefault(round(level, 9), []).append(r)
+    held = []
+    for group in groups.values():
+        if len(group) >= 2:
+            held.append(max(group, key=lambda r: (r.frequency_Hz, r.name)).name)
+    return sorted(held)
+
+
+def _config_params(config, damper):
+    """Dotted config keys -> values for a lumped damper, in the config's own form."""
+    if config.form == "lumped":
+        return {LUMPED_KEYS[name]: float(getattr(damper, name)) for name in LUMPED_KEYS}
+    g = config.geometry
+    scale_c = 12.0 * g.length_m * g.area_m2**2 / (g.breadth_m * g.gap_m**3)
+    scale_y = g.area_m2 * 2.0 * g.length_m / g.gap_m
+    return {
+        "fluid.viscosity_Pa_s": damper.damping_N_s_m / scale_c,
+        "fluid.yield_coeff_Pa": damper.yield_force_coeff_N / scale_y,
+        "fluid.yield_exponent": damper.yield_exponent,
+        "model.stiffness_N_m": damper.stiffness_N_m,
+        "model.mass_kg": damper.mass_kg,
+    }
+
+
+def config_with_damper(config, damper):
+    """The config (same form) whose lumped model is ``damper``."""
+    values = _config_params(config, damper)
+    if config.form == "lumped":
+        return replace(config, lumped=damper)
+    geometry = config.geometry.replace(
+        viscosity_Pa_s=values["fluid.viscosity_Pa_s"], yield_coeff_Pa=values["fluid.yield_coeff_Pa"],
+        yield_exponent=values["fluid.yield_exponent"], stiffness_N_m=values["model.stiffness_N_m"],
+        mass_kg=values["model.mass_kg"],
+    )
+    return replace(config, geometry=geometry)
+
+
+def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, updating=True, threads=None,
+                   progress=False, max_nfev=60):
+    """Calibrate the seed model to a recording set.
+
+    Parameters
+    ----------
+    recordings : list of Recording
+    config : RigConfig
+        The nominal ("manufacturer's") config: the starting point.
+    free : sequence of str, optional
+        Lumped names to fit (default: damping, yield coefficient, stiffness,
+        and the yield exponent when two or more non-zero control levels exist).
+    holdout : sequence of str, optional
+        Recording names kept out of the fit (default :func:`default_holdout`).
+    start : DamperParameters, optional
+        Start here instead of running the updating procedure from the config.
+    updating : bool
+        Run the seed's three updating steps to get the start (default True).
+    progress : bool
+        Report progress on stderr.
+
+    Returns
+    -------
+    FitResult
+    """
+    from scipy.optimize import least_squares
+
+    started = time.perf_counter()
+    say = (lambda text: print(f"fit: {text}", file=sys.stderr, flush=True)) if progress else (lambda text: None)
+    prepared = [prepare_recording(r) for r in recordings]
+    names = [p.name for p in prepared]
+    holdout = default_holdout(recordings) if holdout is None else sorted(holdout)
+    unknown = set(holdout) - set(names)
+    if unknown:
+        raise InputError(f"hold-out recording {sorted(unknown)[0]!r} is not in the set", key="holdout")
+    fit_set = [p for p in prepared if p.name not in holdout]
+    if not fit_set:
+        raise InputError("every recording is held out: nothing to fit", key="holdout")
+    damper = start if start is not None else config.damper()
+    steps = {}
+    if updating and start is None:
+        step = viscosity_from_zero_field(fit_set)
+        steps["viscosity"] = step
+        if step is not None and step["damping_N_s_m"] > 0:
+            damper = damper.replace(damping_N_s_m=step["damping_N_s_m"])
+            say(f"step 1, viscosity: c = {step['damping_N_s_m']:.4g} N s/m (zero-field slope, r^2 {step['r_squared']:.3f})")
+        step = stiffness_from_flow_reversal(fit_set, mass_kg=damper.mass_kg)
+        steps["stiffness"] = step
+        if step is not None:
+            damper = damper.replace(stiffness_N_m=step["stiffness_N_m"])
+            say(f"step 2, stiffness: k = {step['stiffness_N_m']:.4g} N/m (median of {len(step['slopes_N_m'])} reversals)")
+        levels = {abs(p.recording.control_level) for p in fit_set if p.recording.control_level not in (None, 0.0)}
+        step = yield_by_error(fit_set, damper, exponent_free=len(levels) >= 2)
+        steps["yield"] = step
+        damper = damper.replace(yield_force_coeff_N=step["yield_force_coeff_N"], yield_exponent=step["yield_exponent"])
+        say(f"step 3, yield: coeff {step['yield_force_coeff_N']:.4g} N, exponent {step['yield_exponent']:.3g}")
+
+    if free is None:
+        levels = {abs(p.recording.control_level) for p in fit_set if p.recording.control_level not in (None, 0.0)}
+        free = ["damping_N_s_m", "yield_force_coeff_N", "stiffness_N_m"]
+        if len(levels) >= 2:
+            free.append("yield_exponent")
+    free = list(free)
+    for name in free:
+        if name not in LUMPED_KEYS:
+            raise InputError(f"unknown free parameter {name!r} (known: {', '.join(LUMPED_KEYS)})", key="free")
+    log_scaled = [name != "yield_exponent" for name in free]
+
+    def to_theta(d):
+        return np.array([math.log(getattr(d, n)) if log else getattr(d, n) for n, log in zip(free, log_scaled)])
+
+    def from_theta(theta):
+        changes = {n: (math.exp(v) if log else v) for n, v, log in zip(free, theta, log_scaled)}
+        return damper.replace(**changes)
+
+    theta0 = to_theta(damper)
+    lower = np.array([v - math.log(1e3) if log else 0.1 for v, log in zip(theta0, log_scaled)])
+    upper = np.array([v + math.log(1e3) if log else 4.0 for v, log in zip(theta0, log_scaled)])
+    theta0 = np.clip(theta0, lower + 1e-12, upper - 1e-12)
+    weights = {p.name: 1.0 / (np.sqrt(np.mean(p.recording.force_N[p.mask] ** 2)) * math.sqrt(np.count_nonzero(p.mask)))
+               for p in fit_set}
+    cache = {}
+    counter = {"nfev": 0}
+    relative_step = 1e-6
+
+    def evaluate(theta, with_jacobian):
+        key = theta.tobytes()
+        if key in cache and (not with_jacobian or cache[key][1] is not None):
+            return cache[key]
+        base = from_theta(theta)
+        dampers = [base]
+        if with_jacobian:
+            for j in range(len(free)):
+                shifted = theta.copy()
+                shifted[j] += relative_step * max(1.0, abs(theta[j]))
+                dampers.append(from_theta(shifted))
+        residual_parts, jacobian_parts = [], []
+        for p in fit_set:
+            forces = p.simulate_forces(dampers, threads=threads)
+            measured = p.recording.force_N[p.mask]
+            w = weights[p.name]
+            residual_parts.append((forces[0][p.mask] - measured) * w)
+            if with_jacobian:
+                columns = [(forces[j + 1][p.mask] - forces[0][p.mask]) * w / (relative_step * max(1.0, abs(theta[j])))
+                           for j in range(len(free))]
+                jacobian_parts.append(np.column_stack(columns))
+        counter["nfev"] += 1
+        residual = np.concatenate(residual_parts)
+        jacobian = np.vstack(jacobian_parts) if with_jacobian else None
+        cache.clear()
+        cache[key] = (residual, jacobian)
+        if progress:
+            print(f"\rfit: evaluation {counter['nfev']}, cost {0.5 * residual @ residual:.6g}   ", end="", file=sys.stderr, flush=True)
+        return residual, jacobian
+
+    solution = least_squares(lambda th: evaluate(th, False)[0], theta0, jac=lambda th: evaluate(th, True)[1],
+                             bounds=(lower, upper), method="trf", x_scale="jac", max_nfev=max_nfev,
+                             xtol=1e-8, ftol=1e-8, gtol=1e-8)
+    if progress:
+        print(file=sys.stderr)
+    fitted = from_theta(solution.x)
+    residual, jacobian = evaluate(solution.x, True)
+    n = residual.size
+    p_count = len(free)
+    ssr = float(residual @ residual)
+    dof = max(n - p_count, 1)
+    try:
+        covariance = np.linalg.inv(jacobian.T @ jacobian) * ssr / dof
+        theta_err = np.sqrt(np.clip(np.diag(covariance), 0, None))
+    except np.linalg.LinAlgError:
+        theta_err = np.full(p_count, np.nan)
+    value_err = {n_: (theta_err[j] * getattr(fitted, n_) if log_scaled[j] else theta_err[j]) for j, n_ in enumerate(free)}
+
+    forces = {}
+    per = {}
+    pooled = {"fit": [0.0, 0.0], "holdout": [0.0, 0.0]}
+    for p in prepared:
+        model = p.simulate_forces([fitted], threads=threads)[0]
+        forces[p.name] = model
+        measured = p.recording.force_N[p.mask]
+        per[p.name] = nrmse(measured, model[p.mask])
+        bucket = pooled["holdout" if p.name in holdout else "fit"]
+        bucket[0] += float(np.sum((measured - model[p.mask]) ** 2))
+        bucket[1] += float(np.sum(measured**2))
+
+    def pooled_nrmse(bucket):
+        return math.sqrt(bucket[0] / bucket[1]) if bucket[1] > 0 else float("nan")
+
+    fitted_config = config_with_damper(config, fitted)
+    params = _config_params(config, fitted)
+    keys = LUMPED_KEYS if config.form == "lumped" else FULL_KEYS
+    stderr = {}
+    for name in free:
+        key = keys[name]
+        if config.form == "full" and name in ("damping_N_s_m", "yield_force_coeff_N"):
+            stderr[key] = value_err[name] / getattr(fitted, name) * params[key]
+        else:
+            stderr[key] = value_err[name]
+    return FitResult(
+        params=params,
+        stderr=stderr,
+        damper=fitted,
+        config=fitted_config,
+        nrmse=per,
+        nrmse_fit=pooled_nrmse(pooled["fit"]),
+        nrmse_holdout=pooled_nrmse(pooled["holdout"]),
+        holdout=list(holdout),
+        aic=n * math.log(ssr / n) + 2 * p_count,
+        bic=n * math.log(ssr / n) + p_count * math.log(n),
+        nfev=int(solution.nfev),
+        free=free,
+        steps=steps,
+        startup_s={p.name: p.startup_s for p in prepared},
+        forces=forces,
+        elapsed_s=time.perf_counter() - started,
+    )

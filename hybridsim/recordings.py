@@ -1,0 +1,369 @@
+"""Rig recordings: read, validate, convert units (DESIGN.md section 4).
+
+A recording is one test on the rig: time, piston displacement, force and the
+control input (ER field, MR coil current or driver voltage), optionally the
+temperature.  CSV format::
+
+    # hybridsim recording v1
+    # frequency_Hz: 2.0            <- optional "# key: value" metadata lines
+    t_s,x_m,F_N,E_kV_per_mm
+    0.000,0.000000,12.3,2.0
+
+MATLAB ``.mat`` files hold the same names as variables (vectors of equal
+length) and optional ``meta_<key>`` strings.  A recording set is a folder of
+such files.  Every problem is refused with an :class:`InputError` naming the
+file, line and column; nothing is dropped, clipped, repaired or guessed.
+
+Units are converted on the way in: time to s, displacement to m, force to N,
+field to kV/mm, temperature to K.  Velocity and acceleration are derived from
+the measured displacement by the Savitzky-Golay smoothing differentiator of
+:func:`hybridsim.inputs.smooth_derivatives`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+from .inputs import FieldSchedule, SampledMotion
+
+MAGIC = "# hybridsim recording v1"
+
+#: column name -> (quantity, factor to the internal unit, internal unit)
+COLUMNS = {
+    "t_s": ("time", 1.0, "s"),
+    "t_ms": ("time", 1e-3, "s"),
+    "x_m": ("displacement", 1.0, "m"),
+    "x_mm": ("displacement", 1e-3, "m"),
+    "F_N": ("force", 1.0, "N"),
+    "F_kN": ("force", 1e3, "N"),
+    "E_kV_per_mm": ("control", 1.0, "kV_per_mm"),
+    "E_V_per_m": ("control", 1e-6, "kV_per_mm"),
+    "I_A": ("control", 1.0, "A"),
+    "U_V": ("control", 1.0, "V"),
+    "T_C": ("temperature", 1.0, "K"),  # + 273.15, applied below
+    "T_K": ("temperature", 1.0, "K"),
+}
+REQUIRED = ("time", "displacement", "force", "control")
+
+#: Largest relative deviation of a sampling interval from the median one.
+SAMPLING_TOLERANCE = 0.01
+#: Largest |displacement| accepted when the config gives no stroke, m.
+DEFAULT_STROKE_M = 0.5
+MIN_CYCLES = 2
+
+
+@dataclass(frozen=True)
+class Recording:
+    """One validated test, in SI units (control in its own unit).
+
+    Attributes
+    ----------
+    path : str
+    t_s, x_m, force_N, control : ndarray, shape (n,)
+    control_unit : str
+        ``"kV_per_mm"``, ``"A"`` or ``"V"``.
+    temperature_K : ndarray or None
+    metadata : dict of str
+        The ``# key: value`` lines.
+    sample_interval_s : float
+        Median sampling interval.
+    cycles : float
+        Number of displacement cycles (from zero crossings of the mean-removed displacement).
+    """
+
+    path: str
+    t_s: np.ndarray
+    x_m: np.ndarray
+    force_N: np.ndarray
+    control: np.ndarray
+    control_unit: str
+    temperature_K: np.ndarray | None
+    metadata: dict = field(default_factory=dict)
+    sample_interval_s: float = float("nan")
+    cycles: float = float("nan")
+
+    @property
+    def name(self):
+        return Path(self.path).name
+
+    @property
+    def frequency_Hz(self):
+        """From metadata ``frequency_Hz`` when given, else from the zero crossings."""
+        if "frequency_Hz" in self.metadata:
+            try:
+                return float(self.metadata["frequency_Hz"])
+            except ValueError:
+                pass
+        return self.cycles / (self.t_s[-1] - self.t_s[0])
+
+    @property
+    def control_level(self):
+        """The control value if it is constant over the test, else None."""
+        return float(self.control[0]) if np.all(self.control == self.control[0]) else None
+
+    def motion(self, *, window=None):
+        """The measured motion, smoothed and differentiated (:class:`SampledMotion`).
+
+        The default window is about 1/50 of the motion period (odd, at least 7 samples).
+        """
+        if window is None:
+            per_period = 1.0 / (self.frequency_Hz * self.sample_interval_s)
+            window = max(7, int(per_period / 50) | 1)
+        return SampledMotion.from_samples(self.t_s, self.x_m, window=window)
+
+    def schedule(self):
+        """The control column as a right-continuous schedule: each change takes effect at its sample."""
+        changes = np.flatnonzero(np.diff(self.control) != 0.0) + 1
+        times = np.concatenate([[self.t_s[0]], self.t_s[changes]])
+        values = np.concatenate([[self.control[0]], self.control[changes]])
+        # a recording's switches fall on its own sample clock: no rate check (that is for user schedules)
+        return FieldSchedule(times, values, recorded=True)
+
+
+def _fail(message, path, line=None, column=None):
+    raise InputError(message, file=path, line=line, column=column)
+
+
+def _parse_header(names, path, line):
+    roles = {}
+    for index, name in enumerate(names):
+        if name not in COLUMNS:
+            known = ", ".join(COLUMNS)
+            _fail(f"unknown column or unit {name!r} (known: {known})", path, line, index + 1)
+        quantity = COLUMNS[name][0]
+        if quantity in roles:
+            _fail(f"two {quantity} columns ({names[roles[quantity]]!r} and {name!r})", path, line, name)
+        roles[quantity] = index
+    for quantity in REQUIRED:
+        if quantity not in roles:
+            hint = {"time": "t_s or t_ms", "displacement": "x_m or x_mm", "force": "F_N or F_kN",
+                    "control": "E_kV_per_mm, E_V_per_m, I_A or U_V"}[quantity]
+            _fail(f"missing {quantity} column ({hint})", path, line)
+    return roles
+
+
+def read_csv(path):
+    """Parse a recording CSV: (columns dict name -> ndarray, metadata, data line numbers, header line)."""
+    path = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        _fail("recording not found", path)
+    except (OSError, UnicodeDecodeError) as error:
+        _fail(f"cannot read as text: {error}", path)
+    lines = text.splitlines()
+    if not lines or lines[0].strip() != MAGIC:
+        _fail(f"not a hybridsim recording: the first line must be {MAGIC!r}", path, 1)
+    metadata = {}
+    header = None
+    rows = []
+    numbers = []
+    for number, raw in enumerate(lines[1:], start=2):
+        line = raw.strip()
+        if not line:
+            continue
+        if line.startswith("#"):
+            if header is not None:
+                _fail("comment line among the data", path, number)
+            body = line[1:].strip()
+            if ":" in body:
+                key, value = body.split(":", 1)
+                metadata[key.strip()] = value.strip()
+            continue
+        cells = [cell.strip() for cell in line.split(",")]
+        if header is None:
+            header = (cells, number)
+            continue
+        if len(cells) != len(header[0]):
+            _fail(f"{len(cells)} cells, the header has {len(header[0])}", path, number)
+        rows.append(cells)
+        numbers.append(number)
+    if header is None:
+        _fail("no header line (e.g. t_s,x_m,F_N,E_kV_per_mm)", path)
+    names, header_line = header
+    roles = _parse_header(names, path, header_line)
+    if not rows:
+        _fail("no data rows", path, header_line)
+    columns = {}
+    for index, name in enumerate(names):
+        values = np.empty(len(rows))
+        for r, cells in enumerate(rows):
+            try:
+                value = float(cells[index])
+            except ValueError:
+                _fail(f"not a number: {cells[index]!r}", path, numbers[r], name)
+            if not math.isfinite(value):
+                _fail(f"not finite: {cells[index]!r}", path, numbers[r], name)
+            values[r] = value
+        columns[name] = values
+    return columns, roles, names, metadata, numbers
+
+
+def read_mat(path):
+    """Parse a MATLAB recording (same variable names as the CSV columns)."""
+    from scipy.io import loadmat
+
+    path = str(path)
+    try:
+        data = loadmat(path, squeeze_me=True)
+    except Exception as error:  # scipy raises several types for a file that is not MAT
+        _fail(f"not a readable MATLAB file: {error}", path)
+    names = [key for key in data if not key.startswith("__") and not key.startswith("meta_")]
+    metadata = {key[5:]: str(data[key]) for key in data if key.startswith("meta_")}
+    roles = _parse_header(names, path, None)
+    columns = {}
+    length = None
+    for name in names:
+        values = np.atleast_1d(np.asarray(data[name], dtype=float)).ravel()
+        if length is None:
+            length = values.size
+        if values.size != length:
+            _fail(f"{values.size} values, other variables have {length}", path, None, name)
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            _fail(f"not finite at element {bad[0] + 1}", path, None, name)
+        columns[name] = values
+    numbers = list(range(1, (length or 0) + 1))  # element numbers stand in for line numbers
+    return columns, roles, names, metadata, numbers
+
+
+def read_recording(path, *, config=None):
+    """Read and validate one recording (CSV or ``.mat``).
+
+    Parameters
+    ----------
+    path : str or Path
+    config : RigConfig, optional
+        Checks the control unit and the rated control range, and the stroke.
+
+    Raises
+    ------
+    InputError
+        Naming the file, line and column of the first problem.
+    """
+    path = str(path)
+    if path.lower().endswith(".mat"):
+        columns, roles, names, metadata, numbers = read_mat(path)
+        where = "element"
+    else:
+        columns, roles, names, metadata, numbers = read_csv(path)
+        where = "line"
+    scaled = {}
+    for quantity, index in roles.items():
+        name = names[index]
+        values = columns[name] * COLUMNS[name][1]
+        if name == "T_C":
+            values = values + 273.15
+        scaled[quantity] = values
+    time_name = names[roles["time"]]
+    t = scaled["time"]
+    if t.size < 4:
+        _fail(f"only {t.size} samples", path)
+    steps = np.diff(t)
+    bad = np.flatnonzero(steps <= 0.0)
+    if bad.size:
+        _fail(f"time not strictly increasing ({t[bad[0]]:g} then {t[bad[0] + 1]:g} s)", path, numbers[bad[0] + 1], time_name)
+    interval = float(np.median(steps))
+    uneven = np.flatnonzero(np.abs(steps - interval) > SAMPLING_TOLERANCE * interval)
+    if uneven.size:
+        i = uneven[0]
+        _fail(f"uneven sampling: interval {steps[i]:g} s against the median {interval:g} s "
+              f"(tolerance {SAMPLING_TOLERANCE:.0%})", path, numbers[i + 1], time_name)
+    control_name = names[roles["control"]]
+    unit = COLUMNS[control_name][2]
+    x = scaled["displacement"]
+    if config is not None:
+        damper = config.damper()
+        if unit != damper.control_unit:
+            _fail(f"control column {control_name!r} is in {unit}, the config's control is in {damper.control_unit}",
+                  path, None, control_name)
+        over = np.flatnonzero(np.abs(scaled["control"]) > damper.control_max)
+        if over.size:
+            i = over[0]
+            _fail(f"control {columns[control_name][i]:g} is beyond the config's rated range "
+                  f"(|u| <= {damper.control_max:g} {unit})", path, numbers[i], control_name)
+    stroke = DEFAULT_STROKE_M
+    far = np.flatnonzero(np.abs(x) > stroke)
+    if far.size:
+        i = far[0]
+        _fail(f"displacement {x[i]:g} m is beyond the stroke (|x| <= {stroke:g} m): wrong unit?",
+              path, numbers[i], names[roles["displacement"]])
+    cycles = count_cycles(t, x)
+    if cycles < MIN_CYCLES:
+        _fail(f"only {cycles:g} displacement cycles; at least {MIN_CYCLES} are needed", path)
+    return Recording(
+        path=path,
+        t_s=np.ascontiguousarray(t),
+        x_m=np.ascontiguousarray(x),
+        force_N=np.ascontiguousarray(scaled["force"]),
+        control=np.ascontiguousarray(scaled["control"]),
+        control_unit=unit,
+        temperature_K=scaled.get("temperature"),
+        metadata=metadata,
+        sample_interval_s=interval,
+        cycles=cycles,
+    )
+
+
+def count_cycles(t, x):
+    """Displacement cycles in a test: duration times the zero-crossing frequency.
+
+    The frequency is taken between the first and last crossings of the
+    mean-removed displacement (linearly interpolated), so a test that starts at
+    a crossing is not over-counted.
+    """
+    centred = x - np.mean(x)
+    index = np.flatnonzero(np.signbit(centred[1:]) != np.signbit(centred[:-1]))
+    if index.size < 2:
+        return index.size / 2.0
+    fraction = centred[index] / (centred[index] - centred[index + 1])
+    times = t[index] + fraction * (t[index + 1] - t[index])
+    frequency = (times.size - 1) / (2.0 * (times[-1] - times[0]))
+    return float(frequency * (t[-1] - t[0]))
+
+
+def read_recording_set(folder, *, config=None):
+    """Read every ``*.csv`` and ``*.mat`` in ``folder`` (sorted by name).
+
+    Raises
+    ------
+    InputError
+        An empty folder, a folder that does not exist, or any bad file (its
+        own message); other files in the folder are refused too, so nothing is
+        silently left out.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError("recording set folder not found", file=folder)
+    files = sorted(p for p in folder.iterdir() if not p.name.startswith("."))
+    recordings = []
+    for path in files:
+        if path.is_dir():
+            continue
+        if path.suffix.lower() not in (".csv", ".mat"):
+            if path.name in ("LICENSE", "README.md", "README", "config.toml"):
+                continue
+            raise InputError("not a recording (expected .csv or .mat)", file=path)
+        recordings.append(read_recording(path, config=config))
+    if not recordings:
+        raise InputError("no recordings (.csv or .mat) in the folder", file=folder)
+    units = {r.control_unit for r in recordings}
+    if len(units) > 1:
+        raise InputError(f"the recordings mix control units ({', '.join(sorted(units))})", file=folder)
+    return recordings
+
+
+def write_recording(path, t_s, x_m, force_N, control, *, control_column="E_kV_per_mm", metadata=None, digits=9):
+    """Write a recording CSV (SI columns ``t_s, x_m, F_N`` and the control column)."""
+    with open(path, "w", encoding="utf-8") as handle:
+        handle.write(MAGIC + "\n")
+        for key, value in (metadata or {}).items():
+            handle.write(f"# {key}: {value}\n")
+        handle.write(f"t_s,x_m,F_N,{control_column}\n")
+        for row in zip(t_s, x_m, force_N, control):
+            handle.write(",".join(f"{v:.{digits}g}" for v in row) + "\n")

@@ -1,0 +1,156 @@
+"""Recording I/O: units, metadata, .mat, and one clear refusal per kind of bad input."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hybridsim.config import load_config, nominal_config
+from hybridsim.errors import InputError
+from hybridsim.recordings import read_recording, read_recording_set
+
+SHIPPED = Path(__file__).parent.parent / "hybridsim" / "data" / "mr_damper_utfsm"
+MR_CONFIG = load_config(Path(__file__).parent.parent / "hybridsim" / "data" / "mr_lumped_default.toml")
+
+
+def good_csv(n=400, dt=0.005, header="t_s,x_mm,F_kN,E_kV_per_mm", frequency=2.0, extra_meta=""):
+    t = np.arange(n) * dt
+    lines = ["# hybridsim recording v1", f"# frequency_Hz: {frequency}", "# operator: test" + extra_meta, header]
+    for ti in t:
+        lines.append(f"{ti:.4f},{8 * np.sin(2 * np.pi * frequency * ti):.6f},{1.2 * np.cos(2 * np.pi * frequency * ti):.6f},2.0")
+    return lines
+
+
+def write(tmp_path, lines, name="rec.csv"):
+    path = tmp_path / name
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_units_converted_and_metadata_kept(tmp_path):
+    recording = read_recording(write(tmp_path, good_csv()), config=nominal_config())
+    assert recording.x_m.max() == pytest.approx(8e-3, rel=1e-3)
+    assert recording.force_N[0] == pytest.approx(1200.0)
+    assert recording.control_unit == "kV_per_mm"
+    assert recording.metadata == {"frequency_Hz": "2.0", "operator": "test"}
+    assert recording.frequency_Hz == 2.0
+    assert recording.sample_interval_s == pytest.approx(0.005)
+
+
+@pytest.mark.parametrize("header, column, factor", [("t_ms,x_m,F_N,E_V_per_m", "E_V_per_m", 1e-6)])
+def test_other_units(tmp_path, header, column, factor):
+    lines = good_csv(header=header)
+    # times in ms, field in V/m: rewrite the data accordingly
+    rows = []
+    for line in lines[4:]:
+        t, x, f, e = (float(v) for v in line.split(","))
+        rows.append(f"{t * 1e3:.3f},{x * 1e-3:.9f},{f * 1e3:.6f},{e * 1e6:.1f}")
+    recording = read_recording(write(tmp_path, lines[:4] + rows))
+    assert recording.sample_interval_s == pytest.approx(0.005)
+    assert recording.control[0] == pytest.approx(2.0)
+    assert recording.force_N[0] == pytest.approx(1200.0)
+
+
+def test_temperature_column(tmp_path):
+    lines = good_csv(header="t_s,x_mm,F_kN,E_kV_per_mm,T_C")
+    lines = lines[:4] + [line + ",25.0" for line in lines[4:]]
+    assert read_recording(write(tmp_path, lines)).temperature_K[0] == pytest.approx(298.15)
+
+
+def test_mat_file_with_the_same_names(tmp_path):
+    from scipy.io import savemat
+
+    t = np.arange(600) * 0.002
+    savemat(tmp_path / "rec.mat", {"t_s": t, "x_mm": 5 * np.sin(2 * np.pi * 2 * t), "F_N": 100 * np.cos(2 * np.pi * 2 * t),
+                                   "I_A": np.full(t.size, 0.5), "meta_frequency_Hz": "2"})
+    recording = read_recording(tmp_path / "rec.mat", config=MR_CONFIG)
+    assert recording.control_unit == "A" and recording.frequency_Hz == 2.0
+    assert recording.x_m.max() == pytest.approx(5e-3, rel=1e-3)
+
+
+def test_shipped_subset_reads_with_licence():
+    recordings = read_recording_set(SHIPPED, config=MR_CONFIG)
+    assert len(recordings) == 9
+    assert (SHIPPED / "LICENSE").read_text().startswith("MIT License")
+    assert {r.control_level for r in recordings} == {0.0, 0.5, 1.0}
+
+
+def replace_cell(lines, line_index, column, value):
+    cells = lines[line_index].split(",")
+    cells[column] = value
+    lines[line_index] = ",".join(cells)
+    return lines
+
+
+# line numbers: 1 magic, 2-3 metadata, 4 header, data from line 5 (lines[4])
+BAD = [
+    ("missing column", lambda L: L[:3] + ["t_s,x_mm,F_kN"] + [",".join(l.split(",")[:3]) for l in L[4:]], 4, None, "missing control column"),
+    ("unknown column", lambda L: L[:3] + ["t_s,x_mm,F_kN,B_T"] + L[4:], 4, 4, "unknown column or unit 'B_T'"),
+    ("unknown unit", lambda L: L[:3] + ["t_s,x_in,F_kN,E_kV_per_mm"] + L[4:], 4, 2, "unknown column or unit 'x_in'"),
+    ("non-numeric", lambda L: replace_cell(L, 14, 2, "abc"), 15, "F_kN", "not a number"),
+    ("nan", lambda L: replace_cell(L, 20, 1, "nan"), 21, "x_mm", "not finite"),
+    ("inf", lambda L: replace_cell(L, 21, 2, "inf"), 22, "F_kN", "not finite"),
+    ("time not increasing", lambda L: replace_cell(L, 30, 0, "0.1000"), 31, "t_s", "not strictly increasing"),
+    ("uneven sampling", lambda L: replace_cell(L, 30, 0, "0.1310"), 31, "t_s", "uneven sampling"),
+    ("short row", lambda L: L[:40] + [",".join(L[40].split(",")[:3])] + L[41:], 41, None, "3 cells"),
+    ("field out of range", lambda L: replace_cell(L, 50, 3, "40"), 51, "E_kV_per_mm", "beyond the config's rated range"),
+    ("displacement in the wrong unit", lambda L: L[:3] + ["t_s,x_m,F_kN,E_kV_per_mm"] + L[4:], 6, "x_m", "beyond the stroke"),
+]
+
+
+@pytest.mark.parametrize("name, mutate, line, column, words", BAD, ids=[b[0] for b in BAD])
+def test_bad_input_names_file_line_and_column(tmp_path, name, mutate, line, column, words):
+    path = write(tmp_path, mutate(good_csv()))
+    with pytest.raises(InputError) as caught:
+        read_recording(path, config=nominal_config())
+    error = caught.value
+    assert words in str(error)
+    assert error.file == str(path)
+    assert error.line == line
+    assert error.column == column
+
+
+def test_fewer_than_two_cycles(tmp_path):
+    path = write(tmp_path, good_csv(n=150))  # 0.75 s of a 2 Hz sine: 1.5 cycles
+    with pytest.raises(InputError, match="cycles") as caught:
+        read_recording(path)
+    assert caught.value.file == str(path)
+
+
+def test_not_a_recording(tmp_path):
+    path = tmp_path / "notes.csv"
+    path.write_text("a,b,c\n1,2,3\n")
+    with pytest.raises(InputError, match="not a hybridsim recording") as caught:
+        read_recording(path)
+    assert caught.value.line == 1
+
+
+def test_wrong_control_unit_for_config(tmp_path):
+    with pytest.raises(InputError, match="config's control is in A") as caught:
+        read_recording(write(tmp_path, good_csv()), config=MR_CONFIG)
+    assert caught.value.column == "E_kV_per_mm"
+
+
+def test_empty_folder_and_stray_files(tmp_path):
+    with pytest.raises(InputError, match="no recordings"):
+        read_recording_set(tmp_path)
+    write(tmp_path, good_csv())
+    (tmp_path / "photo.jpg").write_bytes(b"\xff\xd8")
+    with pytest.raises(InputError, match="not a recording") as caught:
+        read_recording_set(tmp_path)
+    assert caught.value.file.endswith("photo.jpg")
+    with pytest.raises(InputError, match="not found"):
+        read_recording_set(tmp_path / "absent")
+
+
+def test_cli_exit_2_on_bad_recording(tmp_path):
+    folder = tmp_path / "set"
+    folder.mkdir()
+    write(folder, replace_cell(good_csv(), 14, 2, "abc"))
+    run = subprocess.run([sys.executable, "-m", "hybridsim", "fit", str(folder), "--out", str(tmp_path / "out")],
+                         capture_output=True, text=True)
+    assert run.returncode == 2
+    assert "rec.csv" in run.stderr and "line 15" in run.stderr and "column F_kN" in run.stderr
+    assert "Traceback" not in run.stderr

@@ -1,7 +1,8 @@
 """Batch runs: many parameter sets through technique 1 in one numba call, parallel over cores.
 
-Each set runs the serial kernel :func:`~hybridsim._lock_kernel.run_lock_logic`
-unchanged, so a set's result is bit-identical to a single run.  Scratch arrays
+Each set runs the serial kernel :func:`~hybridsim._extended_kernel.run_extended`
+(which, with no extension active, is the seed kernel itself), so a set's result
+is bit-identical to a single run.  Scratch arrays
 are allocated once per set, never inside the step loop.
 """
 
@@ -10,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ._lock_kernel import N_EVENT, N_OUT, N_SUMMARY, OUT_FORCE, run_lock_logic
+from ._extended_kernel import run_extended
+from ._lock_kernel import N_EVENT, N_OUT, N_SUMMARY, OUT_FORCE
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -18,14 +20,15 @@ def run_lock_batch(
     t_start, dt, motion_code, params, tt, xx, vv, aa,
     stop_t, stop_code, stop_yield_force, yield_force_initial,
     damping, stiffness, mass, hedstrom_loss, transition_speed,
-    x1_initial, max_switches_per_step, n_samples,
+    x1_initial, max_switches_per_step, n_samples, ext,
     force_out, target_force, squared_error, summaries, status, steps,
 ):  # fmt: skip
     """Run ``n_sets = damping.shape[0]`` parameter sets.
 
     Per-set arrays: ``stop_yield_force[n_sets, n_stops]``, ``yield_force_initial``,
     ``damping``, ``stiffness``, ``mass``, ``hedstrom_loss``, ``transition_speed``
-    (each ``[n_sets]``).  Outputs: ``force_out[n_sets, n_samples]`` when its
+    (each ``[n_sets]``) and the extension sizes ``ext[n_sets, N_EXT]`` (zeros: the
+    seed model, run by the seed kernel itself).  Outputs: ``force_out[n_sets, n_samples]`` when its
     second dimension is ``n_samples`` (else no traces), ``squared_error[n_sets]``
     (sum over samples of ``(F - target)^2``, when ``target_force`` has
     ``n_samples`` entries), ``summaries[n_sets, N_SUMMARY]``, ``status``, ``steps``.
@@ -37,11 +40,11 @@ def run_lock_batch(
         out = np.zeros((n_samples, N_OUT))
         events = np.zeros((1, N_EVENT))
         summary = np.zeros(N_SUMMARY)
-        code, _, n_steps, _ = run_lock_logic(
+        code, _, n_steps, _ = run_extended(
             t_start, dt, motion_code, params, tt, xx, vv, aa,
             stop_t, stop_code, stop_yield_force[i], yield_force_initial[i],
             damping[i], stiffness[i], mass[i], hedstrom_loss[i], transition_speed[i],
-            x1_initial, max_switches_per_step, 1,
+            x1_initial, max_switches_per_step, 1, ext[i],
             out, events, summary,
         )  # fmt: skip
         status[i] = code

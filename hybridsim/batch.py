@@ -78,7 +78,7 @@ def _as_dampers(model, sets):
 
 def simulate_batch(dampers, motion, field=0.0, *, duration_s=None, t_start_s=0.0, dt_s=1e-5, sample_hz=1000.0,
                    sample_times_s=None, loop_window_s=None, x1_initial_m=0.0, traces=False, target_force_N=None,
-                   threads=None, max_switches_per_step=8):
+                   threads=None, max_switches_per_step=8, extensions=None):
     """Technique 1 for many parameter sets in one parallel numba call.
 
     Parameters
@@ -92,6 +92,8 @@ def simulate_batch(dampers, motion, field=0.0, *, duration_s=None, t_start_s=0.0
         A measured force at the sample times: the batch returns each set's NRMSE against it.
     threads : int, optional
         Numba threads (default: all cores).
+    extensions : ndarray, shape (n_sets, N_EXT), optional
+        Extension sizes per set (see :mod:`hybridsim._extended_kernel`); zeros by default.
 
     Other parameters are those of :func:`hybridsim.simulate`.
     """
@@ -124,6 +126,13 @@ def simulate_batch(dampers, motion, field=0.0, *, duration_s=None, t_start_s=0.0
     summaries = np.zeros((n_sets, N_SUMMARY))
     status = np.zeros(n_sets, dtype=np.int64)
     steps = np.zeros(n_sets, dtype=np.int64)
+    from ._extended_kernel import N_EXT
+
+    if extensions is None:
+        extensions = np.zeros((n_sets, N_EXT))
+    extensions = np.ascontiguousarray(extensions, dtype=np.float64)
+    if extensions.shape != (n_sets, N_EXT):
+        raise InputError(f"extensions must have shape ({n_sets}, {N_EXT}), got {extensions.shape}", key="extensions")
     previous = numba.get_num_threads()
     if threads is not None:
         numba.set_num_threads(int(threads))
@@ -132,7 +141,7 @@ def simulate_batch(dampers, motion, field=0.0, *, duration_s=None, t_start_s=0.0
         run_lock_batch(job.t_start, job.dt, motion_code, params, tt, xx, vv, aa, job.stop_t, job.stop_code,
                        stop_yield_force, yield_initial, column("damping_N_s_m"), column("stiffness_N_m"),
                        column("mass_kg"), column("hedstrom_loss"), column("hedstrom_transition_speed_m_s"),
-                       job.x1_initial, int(max_switches_per_step), n_samples,
+                       job.x1_initial, int(max_switches_per_step), n_samples, extensions,
                        force_out, target, squared, summaries, status, steps)
         elapsed = time.perf_counter() - started
     finally:

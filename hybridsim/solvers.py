@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -24,6 +24,7 @@ from . import _lock_kernel as lock_kernel
 from . import status as codes
 from .config import RigConfig
 from .errors import InputError, NumericalError
+from ._extended_kernel import run_extended
 from ._motion_kernels import merge_stops
 from .inputs import FieldSchedule, SampledMotion, SineMotion
 from .lookup import InverseTable, build_inverse_table
@@ -354,7 +355,7 @@ def _default_table(job):
 _WARM = set()  # methods whose kernel this process has already loaded
 
 
-def _run_kernel(job, method, *, max_switches_per_step, inverse, table, locate_events=True):
+def _run_kernel(job, method, *, max_switches_per_step, inverse, table, locate_events=True, ext=None):
     damper = job.damper
     motion_code, params, tt, xx, vv, aa = job.motion.kernel_arguments()
     inverse_code = inverse_kernel.INVERSE_EXACT
@@ -375,6 +376,15 @@ def _run_kernel(job, method, *, max_switches_per_step, inverse, table, locate_ev
     force_step = table.force_step_N if table is not None else 1.0
 
     def call(stop_t, stop_code, out, events, summary):
+        if method == "lock" and ext is not None:
+            return run_extended(
+                job.t_start, job.dt, motion_code, params, tt, xx, vv, aa,
+                stop_t, stop_code, job.stop_yield_force, job.yield_force_initial,
+                damper.damping_N_s_m, damper.stiffness_N_m, damper.mass_kg,
+                damper.hedstrom_loss, damper.hedstrom_transition_speed_m_s,
+                job.x1_initial, int(max_switches_per_step), 1 if locate_events else 0, ext,
+                out, events, summary,
+            )  # fmt: skip
         if method == "lock":
             return lock_kernel.run_lock_logic(
                 job.t_start, job.dt, motion_code, params, tt, xx, vv, aa,
@@ -396,11 +406,12 @@ def _run_kernel(job, method, *, max_switches_per_step, inverse, table, locate_ev
 
     out = np.empty((job.sample_times.size, lock_kernel.N_OUT))
     summary = np.zeros(lock_kernel.N_SUMMARY)
-    if method not in _WARM:
+    warm_key = method if ext is None else "extended"
+    if warm_key not in _WARM:
         # one call on a single stop loads (or compiles) the kernel, so elapsed_s below is the kernel's own time
         call(job.stop_t[:1] * 0.0 + job.t_start, job.stop_code[:1] * 0, out, np.zeros((1, lock_kernel.N_EVENT)), summary)
         summary[:] = 0.0
-        _WARM.add(method)
+        _WARM.add(warm_key)
     capacity = _event_capacity(job)
     while True:
         events = np.empty((capacity, lock_kernel.N_EVENT))
@@ -428,7 +439,7 @@ _DUMMY_TABLE = np.zeros((2, 2))
 def simulate(model, motion, field=0.0, *, method="lock", duration_s=None, t_start_s=0.0, dt_s=1e-5,
              sample_hz=1000.0, sample_times_s=None, loop_window_s=None, x1_initial_m=0.0,
              inverse="exact", table=None, max_switches_per_step=8, locate_events=True, check=True,
-             reference_rtol=1e-11):
+             reference_rtol=1e-11, effects=None, effect_context=None):
     """Simulate the seed's spring-mass-damper model under a prescribed motion.
 
     Parameters
@@ -462,11 +473,37 @@ def simulate(model, motion, field=0.0, *, method="lock", duration_s=None, t_star
         Raise :class:`NumericalError` on a non-zero status (else return it in ``status``).
     reference_rtol : float
         Relative tolerance of the SciPy reference.
+    effects : dict, optional
+        Candidate physics to switch on, ``{name: {parameter: value}}`` (see
+        :mod:`hybridsim.effects`); technique 1 only.  Missing parameters take
+        their start values.
+    effect_context : EffectContext, optional
+        Rig constants some effects need (area, column volume); nominal rig by default.
 
     Returns
     -------
     SimulationResult
     """
+    ext = None
+    delay = 0.0
+    if effects:
+        if method != "lock":
+            raise InputError("the candidate physics are built into technique 1 only (method 'lock')", key="method")
+        from .effects import extension_array
+
+        for name in effects:
+            from .effects import get
+
+            try:
+                get(name)
+            except KeyError as error:
+                raise InputError(str(error.args[0]), key="effects") from None
+        ext, model, delay = extension_array(effects, _damper_of(model), effect_context)
+    if delay != 0.0:
+        return _simulate_skewed(model, motion, field, delay, duration_s=duration_s, t_start_s=t_start_s, dt_s=dt_s,
+                                sample_hz=sample_hz, sample_times_s=sample_times_s, loop_window_s=loop_window_s,
+                                x1_initial_m=x1_initial_m, max_switches_per_step=max_switches_per_step,
+                                locate_events=locate_events, check=check, ext=ext)
     job = prepare(model, motion, field, duration_s=duration_s, t_start_s=t_start_s, dt_s=dt_s, sample_hz=sample_hz,
                   sample_times_s=sample_times_s, loop_window_s=loop_window_s, x1_initial_m=x1_initial_m, method=method)
     if method == "reference":
@@ -475,7 +512,7 @@ def simulate(model, motion, field=0.0, *, method="lock", duration_s=None, t_star
         return run_reference(job, rtol=reference_rtol)
     status, events, n_steps, t_reached, out, summary, elapsed, extra = _run_kernel(
         job, method, max_switches_per_step=max_switches_per_step, inverse=inverse, table=table,
-        locate_events=locate_events,
+        locate_events=locate_events, ext=ext,
     )
     message = codes.MESSAGES[status]
     warnings = list(job.warnings)
@@ -489,6 +526,39 @@ def simulate(model, motion, field=0.0, *, method="lock", duration_s=None, t_star
     dissipated = float(summary[lock_kernel.SUM_DISSIPATION_END] - summary[lock_kernel.SUM_DISSIPATION_START])
     return _wrap(job, method, out, events, status, message, loop_area, dissipated, n_steps, elapsed,
                  float(summary[lock_kernel.SUM_PEAK_FORCE]), extra.get("newton_per_step", float("nan")), warnings)
+
+
+def skewed_times(sample_times, delay, t_start, t_end):
+    """Model times ``t - delay`` for a delayed force channel, held inside the simulated interval.
+
+    Returns (unique model times, index of each sample's model time).
+    """
+    shifted = np.clip(np.asarray(sample_times, dtype=float) - delay, t_start, t_end)
+    return np.unique(shifted, return_inverse=True)
+
+
+def _simulate_skewed(model, motion, field, delay, *, sample_times_s, sample_hz, duration_s, t_start_s, dt_s,
+                     loop_window_s, x1_initial_m, max_switches_per_step, locate_events, check, ext):
+    """The force channel delayed by ``delay``: the model sampled at ``t - delay`` (channel_skew)."""
+    requested = prepare(model, motion, field, duration_s=duration_s, t_start_s=t_start_s, sample_hz=sample_hz,
+                        sample_times_s=sample_times_s, dt_s=dt_s, method="lock")
+    times, index = skewed_times(requested.sample_times, delay, requested.t_start, requested.t_end)
+    job = prepare(model, motion, field, duration_s=duration_s, t_start_s=t_start_s, sample_times_s=times, dt_s=dt_s,
+                  loop_window_s=loop_window_s, x1_initial_m=x1_initial_m, method="lock")
+    status, events, n_steps, t_reached, out, summary, elapsed, extra = _run_kernel(
+        job, "lock", max_switches_per_step=max_switches_per_step, inverse="exact", table=None,
+        locate_events=locate_events, ext=ext,
+    )
+    message = codes.MESSAGES[status]
+    if status != codes.SUCCESS and check:
+        raise NumericalError(f"{message} (at t = {t_reached:.9g} s, dt = {job.dt:g} s)", status=status, time_s=t_reached)
+    samples = out[index].copy()
+    samples[:, lock_kernel.OUT_T] = requested.sample_times
+    job.sample_times = requested.sample_times
+    return _wrap(job, "lock", samples, events, status, message,
+                 float(summary[lock_kernel.SUM_WORK_END] - summary[lock_kernel.SUM_WORK_START]),
+                 float(summary[lock_kernel.SUM_DISSIPATION_END] - summary[lock_kernel.SUM_DISSIPATION_START]),
+                 n_steps, elapsed, float(summary[lock_kernel.SUM_PEAK_FORCE]), float("nan"), list(job.warnings))
 
 
 def _wrap(job, method, out, events, status, message, loop_area, dissipated, n_steps, elapsed, peak, newton, warnings):

@@ -1,0 +1,36 @@
+"""The catalogue of candidate physics the seed model leaves out (DESIGN.md section 6).
+
+One module per effect, each defining ``EFFECT``; the registry below is the only
+other place an effect is named.  Every effect is built into the simulator
+(:mod:`hybridsim._extended_kernel`), not regressed on a residual.
+
+>>> from hybridsim import effects
+>>> effects.names()
+['fluid_inertia', 'seal_friction', 'entrained_air', 'thermal_drift', 'field_lag', 'flow_yield_loss', 'channel_skew']
+"""
+
+from __future__ import annotations
+
+from ._base import Effect, EffectContext, Parameter, extension_array
+from . import channel_skew, entrained_air, field_lag, flow_yield_loss, fluid_inertia, seal_friction, thermal_drift
+
+REGISTRY = {
+    module.EFFECT.name: module.EFFECT
+    for module in (fluid_inertia, seal_friction, entrained_air, thermal_drift, field_lag, flow_yield_loss, channel_skew)
+}
+
+
+def names():
+    """The fixed vocabulary, in catalogue order."""
+    return list(REGISTRY)
+
+
+def get(name):
+    """The :class:`Effect` called ``name`` (KeyError names the vocabulary)."""
+    try:
+        return REGISTRY[name]
+    except KeyError:
+        raise KeyError(f"unknown effect {name!r} (known: {', '.join(REGISTRY)})") from None
+
+
+__all__ = ["Effect", "EffectContext", "Parameter", "REGISTRY", "extension_array", "get", "names"]

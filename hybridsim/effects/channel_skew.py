@@ -1,0 +1,22 @@
+"""channel_skew: a time offset between the force and displacement channels of the recorder."""
+
+from ._base import Effect, Parameter
+
+
+def _apply(values, ext, damper, context):
+    return values["delay_s"]
+
+
+EFFECT = Effect(
+    name="channel_skew",
+    physics=(
+        "Not the damper but the measurement: the force and displacement channels are sampled, filtered "
+        "or aligned with different delays, so the recorded force is the damper's force a little earlier "
+        "or later than the recorded displacement says (F_recorded(t) = F(t - delay))."
+    ),
+    signature="a residual proportional to dF/dt: largest where the force changes fastest (unlocks, field steps)",
+    parameters=(
+        Parameter("delay_s", "s", -0.02, 0.02, 1e-4, "delay of the force channel behind the displacement channel"),
+    ),
+    apply=_apply,
+)

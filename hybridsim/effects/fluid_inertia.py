@@ -1,0 +1,27 @@
+"""fluid_inertia: the fluid in the valve has mass -- an extra degree of freedom and true stick-slip."""
+
+from .._extended_kernel import EXT_FLUID_MASS
+from ._base import Effect, Parameter
+
+
+def _apply(values, ext, damper, context):
+    ext[EXT_FLUID_MASS] = values["fluid_mass_kg"]
+    return damper
+
+
+EFFECT = Effect(
+    name="fluid_inertia",
+    physics=(
+        "The seed lumps all the fluid's mass at the piston head, so the spring drives the valve "
+        "directly and the damper locks the instant its flow stops.  The fluid in and near the valve "
+        "has mass of its own (referred to the piston by (A / (b h))^2, kilograms for a slit valve): "
+        "between the compressibility spring and the valve it adds a degree of freedom, so the spring "
+        "and that mass ring when the valve sticks or slips -- true stick-slip, the seed's own suspect "
+        "for the overshoots of its Fig. 20."
+    ),
+    signature="ringing of the force after field steps and unlocks (a few hundred Hz), at every field",
+    parameters=(
+        Parameter("fluid_mass_kg", "kg", 0.0, 20.0, 0.05, "fluid mass between spring and valve, referred to the piston"),
+    ),
+    apply=_apply,
+)

@@ -1,0 +1,30 @@
+"""thermal_drift: the fluid warms with the dissipated energy and its viscosity falls."""
+
+from .._extended_kernel import EXT_COOLING, EXT_HEAT_CAPACITY, EXT_THERMAL_COEFF
+from ._base import Effect, Parameter
+
+
+def _apply(values, ext, damper, context):
+    ext[EXT_THERMAL_COEFF] = values["viscosity_temperature_coeff_per_K"]
+    ext[EXT_HEAT_CAPACITY] = values["heat_capacity_J_per_K"]
+    ext[EXT_COOLING] = values["cooling_conductance_W_per_K"]
+    return damper
+
+
+EFFECT = Effect(
+    name="thermal_drift",
+    physics=(
+        "All the energy the damper dissipates heats the fluid in and near the valve.  A temperature "
+        "rise theta obeys C theta' = P - G theta (heat capacity C, cooling conductance G to the bath), "
+        "and the viscosity -- hence the damping c -- falls as exp(-b theta).  Within a test lasting "
+        "seconds the rise is nearly linear in the dissipated energy, so the size of the effect is the "
+        "temperature coefficient b at the given heat capacity."
+    ),
+    signature="the post-yield slope (and zero-field force) drifting down from cycle to cycle within a test",
+    parameters=(
+        Parameter("viscosity_temperature_coeff_per_K", "1/K", 0.0, 2.0, 0.005, "relative fall of viscosity per kelvin"),
+        Parameter("heat_capacity_J_per_K", "J/K", 10.0, 1e6, 500.0, "heat capacity of the fluid that warms"),
+        Parameter("cooling_conductance_W_per_K", "W/K", 0.0, 1e4, 2.0, "heat conductance to the cooling bath"),
+    ),
+    apply=_apply,
+)

@@ -159,7 +159,23 @@ def test_startup_cold_and_warm(benchmark):
     print(f"\nhybridsim simulate: cold numba cache {cold:.2f} s, warm {warm:.2f} s (wall, including Python start-up)")
 
 
-def test_zz_print_figures():
+@pytest.mark.parametrize("name", ["none", "fluid_inertia", "seal_friction", "entrained_air", "thermal_drift",
+                                  "field_lag", "flow_yield_loss", "channel_skew"])
+def test_ns_per_step_with_each_extension(benchmark, name):
+    """Technique 1 per-step cost with one candidate effect switched on (2 Hz, 2 kV/mm, dt 1e-5, 1 s)."""
+    from hybridsim.synthetic import CONCEALED
+
+    effects = None if name == "none" else {name: CONCEALED[name]}
+    run = lambda: simulate(CONFIG, MOTION, 2.0, duration_s=1.0, dt_s=1e-5, sample_hz=1000.0, effects=effects)  # noqa: E731
+    run()
+    result = benchmark.pedantic(run, rounds=3, iterations=1)
+    ns = result.elapsed_s / result.steps * 1e9
+    benchmark.extra_info["ns_per_step"] = ns
+    FIGURES[f"technique 1 with {name}: ns/step"] = ns
+    print(f"\n{name}: {ns:.0f} ns per step")
+
+
+def test_zz_print_figures():  # last in the file: pytest runs in file order
     print("\n\nfigures of this run:")
     for name, value in FIGURES.items():
         print(f"  {name}: {value:.4g}")

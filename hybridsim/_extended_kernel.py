@@ -203,7 +203,7 @@ def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffn
     g = low
     side = 0
     for it in range(MAX_ITER):
-        g = (low * f_high - high * f_low) / (f_high - f_low)
+        g = (low * f_high - high * f_low) / (f_high - f_low) if it < 60 else 0.5 * (low + high)
         if not (low < g < high):
             g = 0.5 * (low + high)
         u = _speed_of(g, direction, x_end, x1, v1, h, yield_force, stiffness, ext)
@@ -257,8 +257,13 @@ def solve_inertia_step(v1, force_a, chi_a, x_end, x1, h, fluid_mass, yield_force
         f_high = _inertia_residual(high, v1, force_a, chi_a, x_end, x1, h, fluid_mass, yield_force, damping, stiffness, loss, speed_c, ext)
     side = 0
     v = 0.5 * (low + high)
-    for it in range(MAX_ITER):
-        v = (low * f_high - high * f_low) / (f_high - f_low)
+    for it in range(2 * MAX_ITER):
+        # Illinois secant steps while they make progress, then plain bisection: 340 halvings close any
+        # bracket, so the loop ends converged (a non-finite state is caught by the caller)
+        if it < 60 and f_high != f_low:
+            v = (low * f_high - high * f_low) / (f_high - f_low)
+        else:
+            v = 0.5 * (low + high)
         if not (low < v < high):
             v = 0.5 * (low + high)
         r = _inertia_residual(v, v1, force_a, chi_a, x_end, x1, h, fluid_mass, yield_force, damping, stiffness, loss, speed_c, ext)
@@ -275,7 +280,7 @@ def solve_inertia_step(v1, force_a, chi_a, x_end, x1, h, fluid_mass, yield_force
         # the residual jumps at v = 0 (chi changes sign): an absolute floor lets the bracket close there
         if high - low <= 4e-16 * max(abs(high), abs(low)) + STOPPED_SPEED or r == 0.0:
             return v, it + 1
-    return v, -1
+    return 0.5 * (low + high), 2 * MAX_ITER
 
 
 # --- the integrator ------------------------------------------------------------------------------
@@ -487,16 +492,24 @@ def run_extended(
                     mode = LOCKED
                     switches += 1
             else:
-                # slipping fluid with inertia
+                # slipping fluid with inertia.  The trapezoidal residual R(v) increases with v, so the
+                # step can end still slipping in direction s exactly when s R(s 0+) < 0; where that
+                # quantity crosses zero inside the step the fluid sticks (a simple root, unlike the
+                # fluid velocity itself, which touches zero tangentially as it follows chi^-1).
                 chi_a = damper_force(v1, fy, c, hedstrom_loss, transition_speed) if v1 != 0.0 else mode * fy
-                v_b1, iterations = solve_inertia_step(v1, spring_a, chi_a, x_b, x1, h, fluid_mass, fy, c, k,
-                                                      hedstrom_loss, transition_speed, ext)
-                if iterations < 0:
-                    return SOLVE_FAILED, n_events, n_steps, t_piece
-                if v1 == 0.0 and mode * v_b1 <= STOPPED_SPEED:
-                    # just unlocked (|kappa| > F_y): the fluid starts from rest in the flow direction
-                    v_b1 = mode * max(mode * v_b1, 0.0)
-                if mode * v_b1 > STOPPED_SPEED or v1 == 0.0:
+                zero_plus = mode * 1e-300
+                q_end = mode * _inertia_residual(zero_plus, v1, spring_a, chi_a, x_b, x1, h, fluid_mass, fy, c, k,
+                                                 hedstrom_loss, transition_speed, ext)
+                # from rest with the spring still above yield at the piece end, the fluid keeps slipping
+                # (a rounding-level q_end >= 0 on a sliver of a step after an unlock is no stop)
+                resting_push = v1 == 0.0 and mode * spring_force_general(x_b - x1, fy, k, ext) > fy
+                if q_end < 0.0 or resting_push:
+                    v_b1, iterations = solve_inertia_step(v1, spring_a, chi_a, x_b, x1, h, fluid_mass, fy, c, k,
+                                                          hedstrom_loss, transition_speed, ext)
+                    if iterations < 0:
+                        return SOLVE_FAILED, n_events, n_steps, t_piece
+                    if mode * v_b1 < 0.0:
+                        v_b1 = 0.0  # the residual's jump at v = 0: the root sits at the jump itself
                     x1_b = x1 + 0.5 * h * (v1 + v_b1)
                     spring_b = spring_force_general(x_b - x1_b, fy, k, ext)
                     force_b = spring_b + mass * a_b + _seal(v_b, ext)
@@ -508,42 +521,39 @@ def run_extended(
                     force_a, spring_a = force_b, spring_b
                     x_a, v_a, a_a = x_b, v_b, a_b
                 else:
-                    # the fluid velocity reaches zero inside the step: locate the substep ending at v = 0
                     if locate_events == 0:
                         t_event = t_end
-                        v_stop = v_b1
                     else:
                         low = t_piece
                         high = t_end
-                        g_low = mode * v1 if v1 != 0.0 else 1e-300
-                        g_high = mode * v_b1
-                        t_event = high
+                        # s R at tau = 0 with end velocity s 0+; from rest it starts at 0- (the spring force
+                        # is above yield there, so R is negative just after the piece start)
+                        q_low = -fluid_mass * abs(v1) if v1 != 0.0 else -1e-300
+                        q_high = q_end
                         side = 0
                         for _ in range(MAX_ITER):
-                            tau = (low * g_high - high * g_low) / (g_high - g_low)
+                            tau = (low * q_high - high * q_low) / (q_high - q_low)
                             if not (low < tau < high):
                                 tau = 0.5 * (low + high)
                             x_tau, _, _ = motion_state(tau, motion_code, params, tt, xx, vv, aa)
-                            v_tau, it_tau = solve_inertia_step(v1, spring_a, chi_a, x_tau, x1, tau - t_piece, fluid_mass, fy,
-                                                               c, k, hedstrom_loss, transition_speed, ext)
-                            g_tau = mode * v_tau
-                            if g_tau > STOPPED_SPEED:
-                                low, g_low = tau, g_tau
+                            q_tau = mode * _inertia_residual(zero_plus, v1, spring_a, chi_a, x_tau, x1, tau - t_piece,
+                                                             fluid_mass, fy, c, k, hedstrom_loss, transition_speed, ext)
+                            if q_tau < 0.0:
+                                low, q_low = tau, q_tau
                                 if side == 1:
-                                    g_high *= 0.5
+                                    q_high *= 0.5
                                 side = 1
                             else:
-                                high, g_high = tau, g_tau
+                                high, q_high = tau, q_tau
                                 if side == -1:
-                                    g_low *= 0.5
+                                    q_low *= 0.5
                                 side = -1
-                            if high - low <= 4e-16 * max(abs(high), 1e-300) or g_tau == 0.0:
+                            if high - low <= 4e-16 * max(abs(high), 1e-300) or q_tau == 0.0:
                                 break
                         t_event = high
-                        v_stop = 0.0
                     h = t_event - t_piece
                     x_e, v_e, a_e = motion_state(t_event, motion_code, params, tt, xx, vv, aa)
-                    x1 = x1 + 0.5 * h * (v1 + v_stop)
+                    x1 = x1 + 0.5 * h * v1
                     spring_e = spring_force_general(x_e - x1, fy, k, ext)
                     force_e = spring_e + mass * a_e + _seal(v_e, ext)
                     work += 0.5 * (force_a * v_a + force_e * v_e) * h

@@ -37,10 +37,22 @@ import numpy as np
 from .batch import simulate_batch
 from .config import RigConfig
 from .errors import InputError
+from . import effects as effects_registry
+from .effects import EffectContext
 from .params import DamperParameters
 
 #: Largest simulation step used for recordings, s (an integer fraction of the sample interval).
 MAX_STEP_S = 2.5e-4
+#: Relative finite-difference step of the Jacobian columns.
+relative_fd = 1e-6
+
+
+def eff_scale(effect_name, parameter_name):
+    """The start value of an effect parameter: the scale of its finite-difference step."""
+    for parameter in effects_registry.get(effect_name).parameters:
+        if parameter.name == parameter_name:
+            return parameter.start
+    raise KeyError(parameter_name)
 
 #: Lumped parameter names the fit can free, and their config keys.
 LUMPED_KEYS = {
@@ -85,17 +97,35 @@ class PreparedRecording:
     def name(self):
         return self.recording.name
 
-    def simulate_forces(self, dampers, *, threads=None):
-        """Force traces at the recording's sample times, one row per damper (technique 1, batch)."""
-        result = simulate_batch(
-            dampers, self.motion, self.schedule, duration_s=self.recording.t_s[-1] - self.recording.t_s[0],
-            t_start_s=self.recording.t_s[0], dt_s=self.dt_s, sample_times_s=self.recording.t_s,
-            x1_initial_m=float(self.motion.x_m[0]), traces=True, threads=threads,
-        )
-        if np.any(result.status != 0):
-            bad = int(np.flatnonzero(result.status != 0)[0])
-            raise RuntimeError(f"{self.name}: {result.messages()[bad]}")
-        return result.force
+    def simulate_forces(self, models, *, threads=None, context=None):
+        """Force traces at the recording's sample times, one row per model (technique 1, batch).
+
+        ``models``: DamperParameters, or ``(damper, effects)`` pairs with
+        ``effects = {name: {parameter: value}}`` (:mod:`hybridsim.effects`).
+        Models with the same channel delay share one parallel batch call.
+        """
+        from .effects import extension_array
+        from .solvers import skewed_times
+
+        expanded = []
+        for model in models:
+            damper, active = (model, None) if isinstance(model, DamperParameters) else model
+            expanded.append(extension_array(active or {}, damper, context))
+        forces = np.empty((len(models), self.recording.t_s.size))
+        t0, t1 = self.recording.t_s[0], self.recording.t_s[-1]
+        for delay in sorted({e[2] for e in expanded}):
+            rows = [i for i, e in enumerate(expanded) if e[2] == delay]
+            times, index = skewed_times(self.recording.t_s, delay, t0, t1) if delay else (self.recording.t_s, None)
+            result = simulate_batch(
+                [expanded[i][1] for i in rows], self.motion, self.schedule, duration_s=t1 - t0, t_start_s=t0,
+                dt_s=self.dt_s, sample_times_s=times, x1_initial_m=float(self.motion.x_m[0]), traces=True,
+                threads=threads, extensions=np.vstack([expanded[i][0] for i in rows]),
+            )
+            if np.any(result.status != 0):
+                bad = int(np.flatnonzero(result.status != 0)[0])
+                raise RuntimeError(f"{self.name}: {result.messages()[bad]}")
+            forces[rows] = result.force if index is None else result.force[:, index]
+        return forces
 
 
 def prepare_recording(recording, *, startup_cycles=1.0):
@@ -286,6 +316,9 @@ class FitResult:
     startup_s: dict
     forces: dict = field(repr=False, default_factory=dict)
     elapsed_s: float = 0.0
+    effects: dict = field(default_factory=dict)
+    n_samples: int = 0
+    ssr: float = float("nan")
 
     def to_json(self):
         """The ``fit.json`` mapping (DESIGN.md section 9)."""
@@ -351,7 +384,7 @@ def config_with_damper(config, damper):
 
 
 def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, updating=True, threads=None,
-                   progress=False, max_nfev=60):
+                   progress=False, max_nfev=60, effects=None):
     """Calibrate the seed model to a recording set.
 
     Parameters
@@ -370,6 +403,10 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
         Run the seed's three updating steps to get the start (default True).
     progress : bool
         Report progress on stderr.
+    effects : dict, optional
+        Candidate physics to include, ``{name: {parameter: start value}}``; their
+        fittable parameters are freed along with the base parameters (all fitted
+        together, so the base cannot hide the effect by re-tuning).
 
     Returns
     -------
@@ -416,45 +453,65 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
     for name in free:
         if name not in LUMPED_KEYS:
             raise InputError(f"unknown free parameter {name!r} (known: {', '.join(LUMPED_KEYS)})", key="free")
-    log_scaled = [name != "yield_exponent" for name in free]
+    context = EffectContext.of(config)
+    active = {}
+    for effect_name, values in (effects or {}).items():
+        active[effect_name] = effects_registry.get(effect_name).complete(values)
+    # slots: (effect name or None, parameter, log-scaled, lower, upper)
+    slots = [(None, name, name != "yield_exponent", None, None) for name in free]
+    for effect_name, values in active.items():
+        for parameter in effects_registry.get(effect_name).parameters:
+            if parameter.fit:
+                slots.append((effect_name, parameter.name, False, parameter.lower, parameter.upper))
 
-    def to_theta(d):
-        return np.array([math.log(getattr(d, n)) if log else getattr(d, n) for n, log in zip(free, log_scaled)])
+    def to_theta(d, eff):
+        values = []
+        for effect_name, name, log, _, _ in slots:
+            value = getattr(d, name) if effect_name is None else eff[effect_name][name]
+            values.append(math.log(value) if log else value)
+        return np.array(values)
 
     def from_theta(theta):
-        changes = {n: (math.exp(v) if log else v) for n, v, log in zip(free, theta, log_scaled)}
-        return damper.replace(**changes)
+        changes = {}
+        eff = {k: dict(v) for k, v in active.items()}
+        for (effect_name, name, log, _, _), value in zip(slots, theta):
+            if effect_name is None:
+                changes[name] = math.exp(value) if log else value
+            else:
+                eff[effect_name][name] = float(value)
+        return damper.replace(**changes), eff
 
-    theta0 = to_theta(damper)
-    lower = np.array([v - math.log(1e3) if log else 0.1 for v, log in zip(theta0, log_scaled)])
-    upper = np.array([v + math.log(1e3) if log else 4.0 for v, log in zip(theta0, log_scaled)])
-    theta0 = np.clip(theta0, lower + 1e-12, upper - 1e-12)
+    theta0 = to_theta(damper, active)
+    lower = np.array([v - math.log(1e3) if log else (0.1 if e is None else lo)
+                      for v, (e, _, log, lo, _) in zip(theta0, slots)])
+    upper = np.array([v + math.log(1e3) if log else (4.0 if e is None else hi)
+                      for v, (e, _, log, _, hi) in zip(theta0, slots)])
+    theta0 = np.clip(theta0, lower + 1e-12 * (upper - lower), upper - 1e-12 * (upper - lower))
+    steps_fd = np.array([relative_fd * max(1.0, abs(v)) if (log or e is None) else relative_fd * max(abs(v), abs(eff_scale(e, n)))
+                         for v, (e, n, log, _, _) in zip(theta0, slots)])
     weights = {p.name: 1.0 / (np.sqrt(np.mean(p.recording.force_N[p.mask] ** 2)) * math.sqrt(np.count_nonzero(p.mask)))
                for p in fit_set}
     cache = {}
     counter = {"nfev": 0}
-    relative_step = 1e-6
 
     def evaluate(theta, with_jacobian):
         key = theta.tobytes()
         if key in cache and (not with_jacobian or cache[key][1] is not None):
             return cache[key]
-        base = from_theta(theta)
-        dampers = [base]
+        models = [from_theta(theta)]
         if with_jacobian:
-            for j in range(len(free)):
+            for j in range(len(slots)):
                 shifted = theta.copy()
-                shifted[j] += relative_step * max(1.0, abs(theta[j]))
-                dampers.append(from_theta(shifted))
+                shifted[j] += steps_fd[j]
+                models.append(from_theta(shifted))
         residual_parts, jacobian_parts = [], []
         for p in fit_set:
-            forces = p.simulate_forces(dampers, threads=threads)
+            forces = p.simulate_forces(models, threads=threads, context=context)
             measured = p.recording.force_N[p.mask]
             w = weights[p.name]
             residual_parts.append((forces[0][p.mask] - measured) * w)
             if with_jacobian:
-                columns = [(forces[j + 1][p.mask] - forces[0][p.mask]) * w / (relative_step * max(1.0, abs(theta[j])))
-                           for j in range(len(free))]
+                columns = [(forces[j + 1][p.mask] - forces[0][p.mask]) * w / steps_fd[j] for j in range(len(slots))]
                 jacobian_parts.append(np.column_stack(columns))
         counter["nfev"] += 1
         residual = np.concatenate(residual_parts)
@@ -465,15 +522,31 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
             print(f"\rfit: evaluation {counter['nfev']}, cost {0.5 * residual @ residual:.6g}   ", end="", file=sys.stderr, flush=True)
         return residual, jacobian
 
+    # parameters whose error is not smooth (see Parameter.scan): start from the best of their scan values
+    for j, (effect_name, name, _, _, _) in enumerate(slots):
+        if effect_name is None:
+            continue
+        parameter = next(p_ for p_ in effects_registry.get(effect_name).parameters if p_.name == name)
+        if parameter.scan:
+            best = None
+            for value in parameter.scan:
+                trial = theta0.copy()
+                trial[j] = min(max(value, lower[j]), upper[j])
+                cost = float(np.sum(evaluate(trial, False)[0] ** 2))
+                if best is None or cost < best[0]:
+                    best = (cost, trial[j])
+            theta0[j] = best[1]
+            say(f"scan of {effect_name}.{name}: start at {best[1]:.4g}")
+
     solution = least_squares(lambda th: evaluate(th, False)[0], theta0, jac=lambda th: evaluate(th, True)[1],
                              bounds=(lower, upper), method="trf", x_scale="jac", max_nfev=max_nfev,
                              xtol=1e-8, ftol=1e-8, gtol=1e-8)
     if progress:
         print(file=sys.stderr)
-    fitted = from_theta(solution.x)
+    fitted, fitted_effects = from_theta(solution.x)
     residual, jacobian = evaluate(solution.x, True)
     n = residual.size
-    p_count = len(free)
+    p_count = len(slots)
     ssr = float(residual @ residual)
     dof = max(n - p_count, 1)
     try:
@@ -481,13 +554,19 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
         theta_err = np.sqrt(np.clip(np.diag(covariance), 0, None))
     except np.linalg.LinAlgError:
         theta_err = np.full(p_count, np.nan)
-    value_err = {n_: (theta_err[j] * getattr(fitted, n_) if log_scaled[j] else theta_err[j]) for j, n_ in enumerate(free)}
+    value_err = {}
+    effect_err = {}
+    for j, (effect_name, name, log, _, _) in enumerate(slots):
+        if effect_name is None:
+            value_err[name] = theta_err[j] * getattr(fitted, name) if log else theta_err[j]
+        else:
+            effect_err[f"effects.{effect_name}.{name}"] = float(theta_err[j])
 
     forces = {}
     per = {}
     pooled = {"fit": [0.0, 0.0], "holdout": [0.0, 0.0]}
     for p in prepared:
-        model = p.simulate_forces([fitted], threads=threads)[0]
+        model = p.simulate_forces([(fitted, fitted_effects)], threads=threads, context=context)[0]
         forces[p.name] = model
         measured = p.recording.force_N[p.mask]
         per[p.name] = nrmse(measured, model[p.mask])
@@ -508,6 +587,10 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
             stderr[key] = value_err[name] / getattr(fitted, name) * params[key]
         else:
             stderr[key] = value_err[name]
+    for effect_name, values in fitted_effects.items():
+        for name, value in values.items():
+            params[f"effects.{effect_name}.{name}"] = float(value)
+    stderr.update(effect_err)
     return FitResult(
         params=params,
         stderr=stderr,
@@ -525,4 +608,7 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
         startup_s={p.name: p.startup_s for p in prepared},
         forces=forces,
         elapsed_s=time.perf_counter() - started,
+        effects=fitted_effects,
+        n_samples=n,
+        ssr=ssr,
     )

@@ -220,6 +220,32 @@ def _command_fit(args):
     return 0
 
 
+def _command_synth(args):
+    import json
+
+    from . import effects
+    from .calibration import fit_recordings
+    from .config import load_config
+    from .recordings import read_recording_set
+    from .synthetic import write_set
+
+    if args.effect != "none" and args.effect not in effects.names():
+        raise InputError(f"unknown effect {args.effect!r} (known: none, {', '.join(effects.names())})", key="--effect")
+    out = Path(args.out)
+    truth, truth_path = write_set(args.effect, args.seed, out, truth_path=args.truth)
+    print(f"synth: {len(truth['recordings'])} recordings with {args.effect} concealed (seed {args.seed}) in {out}; truth in {truth_path}")
+    if not args.no_check:
+        # how plausible does the recalibrated seed model look?  (the report the issue asks for)
+        config = load_config(out / "config.toml")
+        fit = fit_recordings(read_recording_set(out, config=config), config)
+        ratio = fit.nrmse_fit / truth["noise_floor_nrmse"]
+        print(f"  recalibrated seed model: NRMSE fit {fit.nrmse_fit:.4f}, hold-out {fit.nrmse_holdout:.4f}; "
+              f"noise floor {truth['noise_floor_nrmse']:.4f} ({ratio:.2f}x)")
+        truth["baseline_check"] = {"nrmse_fit": fit.nrmse_fit, "nrmse_holdout": fit.nrmse_holdout, "ratio_to_noise_floor": ratio}
+        truth_path.write_text(json.dumps(truth, indent=2) + "\n", encoding="utf-8")
+    return 0
+
+
 def _command_demo(args):
     from .demo import run_demo
 
@@ -248,6 +274,13 @@ def build_parser():
     fit.add_argument("--config", help="nominal config (default: the nominal rig preset)")
     fit.add_argument("--out", required=True, help="output folder: fit.json, fitted.toml, figures/")
     fit.set_defaults(handler=_command_fit)
+    synth = sub.add_parser("synth", help="write a synthetic recording set with one effect (or none) concealed")
+    synth.add_argument("--effect", required=True, help="a catalogue name or 'none'")
+    synth.add_argument("--seed", type=int, default=0, help="seed of the generator (same seed, same bytes)")
+    synth.add_argument("--out", required=True, help="folder for the recordings and the nominal config.toml")
+    synth.add_argument("--truth", help="where the truth goes (default DIR.truth.json, beside DIR)")
+    synth.add_argument("--no-check", action="store_true", help="skip the recalibration that reports plausibility")
+    synth.set_defaults(handler=_command_synth)
     demo = sub.add_parser("demo", help="the whole story on built-in data")
     demo.add_argument("--out", default="hybridsim-demo", help="output folder (default ./hybridsim-demo)")
     demo.set_defaults(handler=_command_demo)

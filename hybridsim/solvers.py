@@ -293,8 +293,9 @@ def prepare(model, motion, field_input, *, duration_s=None, t_start_s=0.0, dt_s=
         sample_times = t_start + np.arange(n, dtype=np.float64) / float(sample_hz)
     else:
         sample_times = np.ascontiguousarray(sample_times_s, dtype=np.float64)
-        if sample_times.ndim != 1 or sample_times.size == 0 or (sample_times.size > 1 and np.any(np.diff(sample_times) <= 0)):
-            raise InputError("sample times must be a strictly increasing 1-D array", key="sample_times_s")
+        if sample_times.ndim != 1 or sample_times.size == 0 or (sample_times.size > 1 and np.any(np.diff(sample_times) <= 1e-9 * dt)):
+            raise InputError(f"sample times must be a strictly increasing 1-D array, spaced more than {1e-9 * dt:.3g} s",
+                             key="sample_times_s")
         if float(sample_times[0]) < t_start - 1e-12 or float(sample_times[-1]) > t_end + 1e-12:
             raise InputError("sample times must lie within the simulated interval", key="sample_times_s")
 
@@ -542,7 +543,11 @@ def _simulate_skewed(model, motion, field, delay, *, sample_times_s, sample_hz, 
     """The force channel delayed by ``delay``: the model sampled at ``t - delay`` (channel_skew)."""
     requested = prepare(model, motion, field, duration_s=duration_s, t_start_s=t_start_s, sample_hz=sample_hz,
                         sample_times_s=sample_times_s, dt_s=dt_s, method="lock")
-    times, index = skewed_times(requested.sample_times, delay, requested.t_start, requested.t_end)
+    # run at the requested times and at their shifted copies; only the force channel is delayed
+    shifted = np.clip(requested.sample_times - delay, requested.t_start, requested.t_end)
+    tolerance = 1e-9 * dt_s  # the kernel merges stops closer than this: snap such pairs together first
+    times = np.union1d(requested.sample_times, shifted)
+    times = times[np.concatenate([[True], np.diff(times) > tolerance])]
     job = prepare(model, motion, field, duration_s=duration_s, t_start_s=t_start_s, sample_times_s=times, dt_s=dt_s,
                   loop_window_s=loop_window_s, x1_initial_m=x1_initial_m, method="lock")
     status, events, n_steps, t_reached, out, summary, elapsed, extra = _run_kernel(
@@ -552,8 +557,8 @@ def _simulate_skewed(model, motion, field, delay, *, sample_times_s, sample_hz, 
     message = codes.MESSAGES[status]
     if status != codes.SUCCESS and check:
         raise NumericalError(f"{message} (at t = {t_reached:.9g} s, dt = {job.dt:g} s)", status=status, time_s=t_reached)
-    samples = out[index].copy()
-    samples[:, lock_kernel.OUT_T] = requested.sample_times
+    samples = out[np.searchsorted(times, requested.sample_times - tolerance)].copy()
+    samples[:, lock_kernel.OUT_FORCE] = out[np.searchsorted(times, shifted - tolerance), lock_kernel.OUT_FORCE]
     job.sample_times = requested.sample_times
     return _wrap(job, "lock", samples, events, status, message,
                  float(summary[lock_kernel.SUM_WORK_END] - summary[lock_kernel.SUM_WORK_START]),

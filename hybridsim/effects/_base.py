@@ -22,6 +22,11 @@ class Parameter:
     start : float
         Where a fit starts it (a small but visible size for the size parameter).
     description : str
+    fit : bool
+        Whether a fit frees it (False: a fixed constant of the effect's model).
+    scan : tuple of float
+        Start values a fit tries first (the best becomes its start) where the
+        error is not smooth enough for a local method from ``start`` alone.
     """
 
     name: str
@@ -30,6 +35,8 @@ class Parameter:
     upper: float
     start: float
     description: str
+    fit: bool = True
+    scan: tuple = ()
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,10 @@ EFFECT = Effect(
     ),
     signature="a residual proportional to dF/dt: largest where the force changes fastest (unlocks, field steps)",
     parameters=(
-        Parameter("delay_s", "s", -0.02, 0.02, 1e-4, "delay of the force channel behind the displacement channel"),
+        # a force jump (field step) moves by whole samples as the delay crosses each sample interval:
+        # the error is piecewise in the delay, so a fit scans it first (0.25 ms steps over +-10 ms)
+        Parameter("delay_s", "s", -0.02, 0.02, 1e-4, "delay of the force channel behind the displacement channel",
+                  scan=tuple(i * 2.5e-4 for i in range(-40, 41))),
     ),
     apply=_apply,
 )

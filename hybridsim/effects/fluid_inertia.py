@@ -21,7 +21,8 @@ EFFECT = Effect(
     ),
     signature="ringing of the force after field steps and unlocks (a few hundred Hz), at every field",
     parameters=(
-        Parameter("fluid_mass_kg", "kg", 0.0, 20.0, 0.05, "fluid mass between spring and valve, referred to the piston"),
+        # the lower bound stays positive: as m_f -> 0 the inertial step becomes singular (the seed model is m_f = 0)
+        Parameter("fluid_mass_kg", "kg", 1e-3, 20.0, 0.05, "fluid mass between spring and valve, referred to the piston"),
     ),
     apply=_apply,
 )

@@ -1,0 +1,202 @@
+"""The catalogue of candidate physics: zero size is the seed model, each signature shows where
+the catalogue says, each effect is recovered by a fit with the base parameters free, and the
+fluid-inertia stick-slip converges at the stated orders."""
+
+import math
+
+import numpy as np
+import pytest
+
+from hybridsim import FieldSchedule, SineMotion, effects, nominal_config, simulate
+from hybridsim.calibration import fit_recordings, prepare_recording
+from hybridsim.sensitivity import all_sensitivities, effect_sensitivity
+from hybridsim.synthetic import synthetic_recording
+
+CONFIG = nominal_config()
+NOMINAL = CONFIG.damper()
+TRUTH = NOMINAL.replace(damping_N_s_m=0.5 * NOMINAL.damping_N_s_m, stiffness_N_m=0.3 * NOMINAL.stiffness_N_m,
+                        yield_force_coeff_N=1.2 * NOMINAL.yield_force_coeff_N)
+X = 8e-3
+SIZES = {
+    "fluid_inertia": {"fluid_mass_kg": 2.0},
+    "seal_friction": {"friction_force_N": 60.0},
+    "entrained_air": {"gas_fraction": 2e-4},
+    "thermal_drift": {"viscosity_temperature_coeff_per_K": 0.08},
+    "field_lag": {"time_constant_s": 0.004},
+    "flow_yield_loss": {"yield_loss_fraction": 0.25, "transition_speed_m_s": 0.05},
+    "channel_skew": {"delay_s": 0.0015},
+}
+
+
+def test_vocabulary_is_fixed_and_documented():
+    assert effects.names() == ["fluid_inertia", "seal_friction", "entrained_air", "thermal_drift", "field_lag",
+                               "flow_yield_loss", "channel_skew"]
+    for name in effects.names():
+        effect = effects.get(name)
+        assert len(effect.physics) > 100 and effect.signature and effect.parameters
+        for parameter in effect.parameters:
+            assert parameter.lower <= parameter.start <= parameter.upper and parameter.unit
+
+
+@pytest.mark.parametrize("name", effects.names())
+def test_zero_size_is_the_seed_model_to_the_last_bit(name):
+    zero = {effects.get(name).size.name: 0.0}
+    schedule = FieldSchedule.square_wave(4.0, 0.0, 4.0, 1.0)
+    seed = simulate(CONFIG, SineMotion(X, 4.0), schedule, duration_s=1.0, dt_s=1e-5)
+    extended = simulate(CONFIG, SineMotion(X, 4.0), schedule, duration_s=1.0, dt_s=1e-5, effects={name: zero})
+    assert np.array_equal(extended.force, seed.force)
+    assert np.array_equal(extended.x1, seed.x1)
+    assert extended.loop_area_J == seed.loop_area_J
+    assert [tuple(e) for e in extended.events] == [tuple(e) for e in seed.events]
+
+
+def _pair(name, field, frequency=2.0, duration=1.0, size=None, **options):
+    motion = SineMotion(X, frequency)
+    seed = simulate(TRUTH, motion, field, duration_s=duration, dt_s=1e-5, **options)
+    values = SIZES[name] if size is None else {effects.get(name).size.name: size}
+    with_effect = simulate(TRUTH, motion, field, duration_s=duration, dt_s=1e-5, effects={name: values}, **options)
+    return seed, with_effect
+
+
+def test_signature_fluid_inertia_overshoot_after_field_steps():
+    schedule = FieldSchedule.square_wave(4.0, 0.0, 4.0, 1.0)
+    seed, inertia = _pair("fluid_inertia", schedule, frequency=4.0, sample_hz=20000)
+    after = (seed.t > 0.5) & (seed.t < 0.52)  # the switch-on at 0.5 s
+    difference = inertia.force[after] - seed.force[after]
+    assert difference.max() > 20.0  # an overshoot above the seed model's force
+    assert np.count_nonzero(np.diff(np.sign(difference[np.abs(difference) > 1.0]))) >= 1  # and it swings back
+    # the fluid mass also adds a small inertial force everywhere (m_f times the fluid's acceleration);
+    # the overshoot after the step stands well above that
+    assert difference.max() > 2.5 * np.median(np.abs(inertia.force - seed.force))
+
+
+@pytest.mark.parametrize("field", [0.0, 4.0])
+def test_signature_seal_friction_jump_at_piston_reversal_field_independent(field):
+    seed, friction = _pair("seal_friction", field)
+    difference = friction.force - seed.force
+    v = seed.v
+    fast = np.abs(v) > 0.02
+    np.testing.assert_allclose(difference[fast], 60.0 * np.sign(v[fast]), rtol=0.01)
+    reversal = np.flatnonzero(np.diff(np.sign(v)) != 0)[0]
+    assert difference[reversal - 5] - difference[reversal + 5] == pytest.approx(2 * 60.0 * np.sign(v[reversal - 5]), rel=0.05)
+
+
+def test_signature_entrained_air_stiffening_pre_yield():
+    seed, air = _pair("entrained_air", 4.0, size=1e-3)  # a clear size for the picture (the concealed one is 2e-4)
+    for result, stiffening in ((seed, False), (air, True)):
+        locked = (result.mode == 0) & (result.t > 0.55)
+        start = np.flatnonzero(locked)[0]
+        end = start + np.argmax(~locked[start:])
+        force, x = result.force[start:end], result.x[start:end]
+        slopes = np.abs(np.diff(force) / np.diff(x))
+        low, high = slopes[np.abs(force[1:]) < 0.3 * np.abs(force).max()], slopes[np.abs(force[1:]) > 0.7 * np.abs(force).max()]
+        if stiffening:
+            assert np.median(high) > 1.3 * np.median(low)  # apparent stiffness rising with force level
+        else:
+            assert np.median(high) == pytest.approx(np.median(low), rel=0.05)
+
+
+def test_signature_thermal_drift_slope_falls_cycle_to_cycle():
+    seed, warm = _pair("thermal_drift", 2.0, duration=4.0)
+    peaks = [np.max(r.force[(r.t >= c * 0.5 + 0.25) & (r.t < c * 0.5 + 0.5)]) for r in (seed, warm) for c in range(1, 8)]
+    seed_peaks, warm_peaks = np.array(peaks[:7]), np.array(peaks[7:])
+    assert np.ptp(seed_peaks) < 1e-6 * seed_peaks.mean()  # the seed model's cycles repeat
+    assert np.all(np.diff(warm_peaks) < 0)  # the warming fluid's peak force falls every cycle
+
+
+def test_signature_field_lag_confined_after_steps():
+    seed, lagged = _pair("field_lag", FieldSchedule.square_wave(4.0, 0.0, 4.0, 1.0), frequency=4.0)
+    difference = lagged.force - seed.force
+    near = np.zeros(seed.t.size, dtype=bool)
+    for step in (0.25, 0.5, 0.75):
+        near |= (seed.t >= step) & (seed.t < step + 0.03)  # tens of milliseconds after each step
+    assert np.sum(difference[near] ** 2) > 0.99 * np.sum(difference**2)
+    constant_seed, constant_lagged = _pair("field_lag", 4.0)
+    assert np.max(np.abs(constant_lagged.force - constant_seed.force)) < 1e-9 * np.max(np.abs(constant_seed.force))
+
+
+def test_signature_flow_yield_loss_high_velocity_high_field():
+    losses = {}
+    for field in (0.0, 2.0, 4.0):
+        seed, lossy = _pair("flow_yield_loss", field)
+        fast = np.abs(seed.v) > 0.08
+        losses[field] = np.mean(np.abs(seed.force[fast]) - np.abs(lossy.force[fast]))
+    assert abs(losses[0.0]) < 1e-9
+    assert 0 < losses[2.0] < losses[4.0]
+
+
+def test_signature_channel_skew_proportional_to_force_rate():
+    seed, skewed = _pair("channel_skew", 2.0, sample_hz=10000)
+    rate = np.gradient(seed.force, seed.t)
+    difference = skewed.force - seed.force
+    smooth = np.abs(np.gradient(rate, seed.t)) < np.percentile(np.abs(np.gradient(rate, seed.t)), 90)
+    assert np.corrcoef(difference[smooth], -rate[smooth])[0, 1] > 0.95
+
+
+def test_sensitivities_at_zero_size():
+    recording = synthetic_recording(TRUTH, frequency_Hz=2.0, amplitude_m=X, field=2.0, duration_s=1.5, force_noise=0.0)
+    prepared = prepare_recording(recording)
+    every = all_sensitivities(prepared, TRUTH)
+    assert set(every) == set(effects.names())
+    # seal friction: analytic dF/dF_c = v / sqrt(v^2 + v_r^2)
+    v = prepared.motion.v_m_s
+    analytic = v / np.sqrt(v**2 + 2e-3**2)
+    np.testing.assert_allclose(every["seal_friction"], analytic, atol=1e-6)
+    np.testing.assert_allclose(effect_sensitivity(prepared, TRUTH, "seal_friction"), analytic, atol=1e-6)
+    # field lag has no sensitivity without field steps; the others do
+    assert np.max(np.abs(every["field_lag"])) < 1e-6
+    for name in ("fluid_inertia", "entrained_air", "thermal_drift", "flow_yield_loss", "channel_skew"):
+        assert np.max(np.abs(every[name])) > 0, name
+
+
+@pytest.fixture(scope="module", params=effects.names())
+def effect_set(request):
+    name = request.param
+    rng = np.random.default_rng(11)
+    concealed = {name: SIZES[name]}
+    recordings = [synthetic_recording(TRUTH, frequency_Hz=f, amplitude_m=X, field=e, duration_s=3.0 / f, rng=rng,
+                                      effects=concealed, name=f"{f:g}Hz_{e:g}kVmm.csv")
+                  for f in (1.0, 2.0, 3.0) for e in (0.0, 2.0, 4.0)]
+    recordings.append(synthetic_recording(TRUTH, frequency_Hz=4.0, amplitude_m=X, field=FieldSchedule.square_wave(4.0, 0.0, 4.0, 2.0),
+                                          duration_s=2.0, rng=rng, effects=concealed, name="steps.csv"))
+    return name, recordings
+
+
+def test_effect_recovered_with_the_base_parameters_free(effect_set):
+    name, recordings = effect_set
+    baseline = fit_recordings(recordings, CONFIG)
+    fitted = fit_recordings(recordings, CONFIG, start=baseline.damper, effects={name: {}})
+    size = effects.get(name).size.name
+    assert fitted.params[f"effects.{name}.{size}"] == pytest.approx(SIZES[name][size], rel=0.15)
+    for base in ("damping_N_s_m", "stiffness_N_m", "yield_force_coeff_N"):
+        assert getattr(fitted.damper, base) == pytest.approx(getattr(TRUTH, base), rel=0.03)
+    assert fitted.bic < baseline.bic - 10
+    assert fitted.nrmse_holdout <= baseline.nrmse_holdout * 1.001
+
+
+def _observed_order(values, steps):
+    """Self-convergence order from runs at dt, dt/2, dt/4, ...: slope of log2 |q(dt) - q(dt/2)|."""
+    differences = [np.max(np.abs(values[a] - values[b])) for a, b in zip(steps[:-1], steps[1:])]
+    return -np.polyfit(np.log2(steps[:-1]), np.log2(differences), 1)[0] * -1
+
+
+@pytest.mark.parametrize("locate", [True, False])
+def test_fluid_inertia_convergence_with_and_without_event_location(locate):
+    # true stick-slip: the located stick is where the trapezoidal step can no longer end slipping
+    motion = SineMotion(X, 4.0)
+    schedule = FieldSchedule.square_wave(4.0, 0.0, 4.0, 0.6)
+    steps = (4e-5, 2e-5, 1e-5, 5e-6)
+    runs = {dt: simulate(TRUTH, motion, schedule, duration_s=0.6, dt_s=dt, sample_hz=1000,
+                         effects={"fluid_inertia": {"fluid_mass_kg": 2.0}}, locate_events=locate) for dt in steps}
+    counts = {len(r.events) for r in runs.values()}
+    assert len(counts) == 1 and counts.pop() >= 10  # the same stick-slip sequence at every step
+    events = {dt: np.array([e.t_s for e in r.events]) for dt, r in runs.items()}
+    forces = {dt: r.force for dt, r in runs.items()}
+    order_events = _observed_order(events, steps)
+    order_force = _observed_order(forces, steps)
+    if locate:
+        assert 1.6 < order_events < 2.8
+        assert 1.8 < order_force < 2.3
+    else:
+        assert 0.8 < order_events < 1.2  # switching at step ends: first-order event times ...
+        assert order_force < 1.7  # ... and with fluid inertia the force pays for it too

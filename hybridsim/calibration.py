@@ -487,7 +487,9 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
     upper = np.array([v + math.log(1e3) if log else (4.0 if e is None else hi)
                       for v, (e, _, log, _, hi) in zip(theta0, slots)])
     theta0 = np.clip(theta0, lower + 1e-12 * (upper - lower), upper - 1e-12 * (upper - lower))
-    steps_fd = np.array([relative_fd * max(1.0, abs(v)) if (log or e is None) else relative_fd * max(abs(v), abs(eff_scale(e, n)))
+    # effect parameters get a coarser relative step: the events they move (sticks, unlocks) shift
+    # by tiny amounts whose rounding would dominate a 1e-6 difference
+    steps_fd = np.array([relative_fd * max(1.0, abs(v)) if (log or e is None) else 1e-3 * max(abs(v), abs(eff_scale(e, n)))
                          for v, (e, n, log, _, _) in zip(theta0, slots)])
     weights = {p.name: 1.0 / (np.sqrt(np.mean(p.recording.force_N[p.mask] ** 2)) * math.sqrt(np.count_nonzero(p.mask)))
                for p in fit_set}

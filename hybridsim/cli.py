@@ -246,6 +246,30 @@ def _command_synth(args):
     return 0
 
 
+def _command_diagnose(args):
+    from .config import load_config
+    from .diagnosis import diagnose, write_report
+    from .recordings import read_recording_set
+
+    config = load_config(args.config)
+    recordings = read_recording_set(args.directory, config=config)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    result = diagnose(recordings, config, progress=True)
+    json_path, report_path = write_report(result, out)
+    print(result.verdict)
+    print(f"NRMSE fit {result.baseline.nrmse_fit:.4f} -> {result.final.nrmse_fit:.4f}, "
+          f"hold-out {result.baseline.nrmse_holdout:.4f} -> {result.final.nrmse_holdout:.4f} ({result.elapsed_s:.0f} s)")
+    print(f"wrote {json_path}, {report_path} and figures in {out / 'figures'}")
+    return 0
+
+
+def _command_prove(args):
+    from .proof import run_proof
+
+    return run_proof(seeds=args.seeds, out=args.out)
+
+
 def _command_demo(args):
     from .demo import run_demo
 
@@ -281,6 +305,15 @@ def build_parser():
     synth.add_argument("--truth", help="where the truth goes (default DIR.truth.json, beside DIR)")
     synth.add_argument("--no-check", action="store_true", help="skip the recalibration that reports plausibility")
     synth.set_defaults(handler=_command_synth)
+    diag = sub.add_parser("diagnose", help="locate the mismatch, name the missing physics, model it, show the fit improve")
+    diag.add_argument("directory", help="folder of recordings (.csv or .mat)")
+    diag.add_argument("--config", help="nominal config (default: the nominal rig preset)")
+    diag.add_argument("--out", required=True, help="output folder: diagnosis.json, report.md, figures/")
+    diag.set_defaults(handler=_command_diagnose)
+    prove = sub.add_parser("prove", help="diagnose synthetic sets with each effect (and none) concealed: the confusion table")
+    prove.add_argument("--seeds", type=int, default=1, help="sets per effect (default 1)")
+    prove.add_argument("--out", default="hybridsim-prove", help="output folder (default ./hybridsim-prove)")
+    prove.set_defaults(handler=_command_prove)
     demo = sub.add_parser("demo", help="the whole story on built-in data")
     demo.add_argument("--out", default="hybridsim-demo", help="output folder (default ./hybridsim-demo)")
     demo.set_defaults(handler=_command_demo)

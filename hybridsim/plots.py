@@ -115,3 +115,25 @@ def plot_recording_overlay(recording, model_force, path=None, *, mask=None, titl
     fig.suptitle(title or recording.name)
     fig.tight_layout()
     return _finish(fig, path)
+
+
+def plot_residual_map(diagnosis, path=None):
+    """Baseline residual rms over cycle phase per recording, and its energy share per regime."""
+    plt = _pyplot()
+    phase_map = diagnosis.location["phase_map"]
+    names = list(phase_map)
+    fig, axes = plt.subplots(1, 2, figsize=(14, 0.45 * len(names) + 2.5), gridspec_kw={"width_ratios": [3, 2]})
+    image = axes[0].imshow(np.array([phase_map[n] for n in names]), aspect="auto", cmap="magma",
+                           extent=[0, 1, len(names) - 0.5, -0.5])
+    axes[0].set_yticks(range(len(names)))
+    axes[0].set_yticklabels(names, fontsize=8)
+    axes[0].set(xlabel="cycle phase", title="baseline residual rms (N) over the motion cycle")
+    fig.colorbar(image, ax=axes[0])
+    mismatch = diagnosis.location["mismatch"]
+    regimes = [m["regime"] for m in mismatch]
+    axes[1].barh(regimes, [m["share"] for m in mismatch], color="#c0392b", label="share of residual energy")
+    axes[1].barh(regimes, [m["time_share"] for m in mismatch], color="0.6", alpha=0.7, label="share of time")
+    axes[1].set(title="where the residual concentrates")
+    axes[1].legend(fontsize=8)
+    fig.tight_layout()
+    return _finish(fig, path)

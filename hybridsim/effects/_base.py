@@ -25,8 +25,10 @@ class Parameter:
     fit : bool
         Whether a fit frees it (False: a fixed constant of the effect's model).
     scan : tuple of float
-        Start values a fit tries first (the best becomes its start) where the
-        error is not smooth enough for a local method from ``start`` alone.
+        Start values a fit tries first (the best becomes its start): a log-spaced
+        sweep of the physically plausible range, so a local method need not find
+        its way from ``start`` through an error that is flat (an effect too small
+        to see) or piecewise (events moving by whole steps).
     """
 
     name: str

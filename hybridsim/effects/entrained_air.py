@@ -26,7 +26,8 @@ EFFECT = Effect(
     ),
     signature="curved pre-yield force/displacement branches; apparent stiffness rising with force level (seed Fig. 16)",
     parameters=(
-        Parameter("gas_fraction", "1", 0.0, 0.05, 1e-4, "gas volume fraction at the bladder pressure"),
+        Parameter("gas_fraction", "1", 0.0, 0.05, 1e-4, "gas volume fraction at the bladder pressure",
+                  scan=(2e-5, 5e-5, 1e-4, 2e-4, 5e-4, 1e-3, 2e-3)),
     ),
     apply=_apply,
 )

@@ -19,7 +19,8 @@ EFFECT = Effect(
     ),
     signature="a monotone residual confined to the tens of milliseconds after each field step",
     parameters=(
-        Parameter("time_constant_s", "s", 0.0, 0.2, 1e-3, "first-order time constant of the yield stress"),
+        Parameter("time_constant_s", "s", 0.0, 0.2, 1e-3, "first-order time constant of the yield stress",
+                  scan=(5e-4, 1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2)),
     ),
     apply=_apply,
 )

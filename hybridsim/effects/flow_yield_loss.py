@@ -18,7 +18,8 @@ EFFECT = Effect(
     ),
     signature="post-yield force below the model at high velocity, more so at high field; nothing at zero field",
     parameters=(
-        Parameter("yield_loss_fraction", "1", 0.0, 0.9, 0.02, "fraction d of the yield lost at high Reynolds number"),
+        Parameter("yield_loss_fraction", "1", 0.0, 0.9, 0.02, "fraction d of the yield lost at high Reynolds number",
+                  scan=(0.02, 0.05, 0.1, 0.2, 0.3, 0.5)),
         Parameter("transition_speed_m_s", "m/s", 1e-3, 10.0, 0.05, "piston speed u_c at the transition Reynolds number"),
     ),
     apply=_apply,

@@ -22,7 +22,8 @@ EFFECT = Effect(
     signature="ringing of the force after field steps and unlocks (a few hundred Hz), at every field",
     parameters=(
         # the lower bound stays positive: as m_f -> 0 the inertial step becomes singular (the seed model is m_f = 0)
-        Parameter("fluid_mass_kg", "kg", 1e-3, 20.0, 0.05, "fluid mass between spring and valve, referred to the piston"),
+        Parameter("fluid_mass_kg", "kg", 1e-3, 20.0, 0.05, "fluid mass between spring and valve, referred to the piston",
+                  scan=(0.05, 0.2, 0.5, 1.0, 2.0, 4.0, 8.0)),
     ),
     apply=_apply,
 )

@@ -20,7 +20,8 @@ EFFECT = Effect(
     ),
     signature="a force jump at every piston reversal, of the same size at 0 kV/mm as at full field",
     parameters=(
-        Parameter("friction_force_N", "N", 0.0, 5000.0, 20.0, "Coulomb friction force"),
+        Parameter("friction_force_N", "N", 0.0, 5000.0, 20.0, "Coulomb friction force",
+                  scan=(5.0, 20.0, 50.0, 100.0, 200.0, 500.0)),
         Parameter("regularising_speed_m_s", "m/s", 1e-4, 1e-1, 2e-3, "speed over which the friction force builds up", fit=False),
     ),
     apply=_apply,

@@ -22,7 +22,8 @@ EFFECT = Effect(
     ),
     signature="the post-yield slope (and zero-field force) drifting down from cycle to cycle within a test",
     parameters=(
-        Parameter("viscosity_temperature_coeff_per_K", "1/K", 0.0, 2.0, 0.005, "relative fall of viscosity per kelvin"),
+        Parameter("viscosity_temperature_coeff_per_K", "1/K", 0.0, 2.0, 0.005, "relative fall of viscosity per kelvin",
+                  scan=(0.005, 0.02, 0.05, 0.1, 0.2, 0.5)),
         Parameter("heat_capacity_J_per_K", "J/K", 10.0, 1e6, 200.0, "heat capacity of the fluid in and near the valve that warms", fit=False),
         Parameter("cooling_conductance_W_per_K", "W/K", 0.0, 1e4, 2.0, "heat conductance to the cooling bath", fit=False),
     ),

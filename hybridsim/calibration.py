@@ -22,7 +22,7 @@ window* (its length is reported).  A start-up transient is not missing physics.
 
 **Hold-out.** By default, within each constant control level with two or more
 recordings, the one at the highest frequency is held out of the fit and only
-predicted.
+predicted; the field-switching tests form one more such group.
 """
 
 from __future__ import annotations
@@ -340,13 +340,16 @@ class FitResult:
 
 
 def default_holdout(recordings):
-    """Names held out: per constant control level with >= 2 recordings, the highest frequency one."""
+    """Names held out: per constant control level with >= 2 recordings, the highest frequency one.
+
+    Recordings whose control switches form one more group (the field-switching
+    tests), so an effect seen only at field steps can be judged on a held-out test too.
+    """
     groups = {}
     for r in recordings:
         level = r.control_level
-        if level is None:
-            continue
-        groups.setdefault(round(level, 9), []).append(r)
+        key = "switching" if level is None else round(level, 9)
+        groups.setdefault(key, []).append(r)
     held = []
     for group in groups.values():
         if len(group) >= 2:

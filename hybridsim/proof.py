@@ -39,9 +39,13 @@ def run_proof(*, seeds=1, out="hybridsim-prove", progress=True):
             result = diagnose(read_recording_set(folder, config=config), config)
             truth = json.loads((out / f"{folder.name}.truth.json").read_text())  # opened only to score
             named = result.missing_physics
+            energies = truth["noise_energy_by_recording"]
+            held = result.baseline.holdout
+            floor = (sum(energies[n]["noise_energy_N2"] for n in held) / sum(energies[n]["force_energy_N2"] for n in held)) ** 0.5
             run = {"seed": seed, "concealed": concealed, "named": named, "verdict": result.verdict,
                    "nrmse_holdout_before": result.baseline.nrmse_holdout, "nrmse_holdout_after": result.final.nrmse_holdout,
-                   "noise_floor": truth["noise_floor_nrmse"], "elapsed_s": result.elapsed_s}
+                   "noise_floor": floor, "holdout_after_to_floor": result.final.nrmse_holdout / floor,
+                   "elapsed_s": result.elapsed_s}
             if concealed != "none" and concealed in named:
                 size = registry.get(concealed).size.name
                 fitted = result.final.params.get(f"effects.{concealed}.{size}")

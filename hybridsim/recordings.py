@@ -109,11 +109,15 @@ class Recording:
     def motion(self, *, window=None):
         """The measured motion, smoothed and differentiated (:class:`SampledMotion`).
 
-        The default window is about 1/50 of the motion period (odd, at least 7 samples).
+        The default window is about 1/20 of the motion period (odd, at least 7
+        samples): narrow enough to leave a sinusoid's shape alone (a cubic's bias
+        over 1/20 of a period is ~1e-5 of the amplitude), wide enough that
+        displacement noise near the fluid column's resonances (~100 Hz) does not
+        drive the model.
         """
         if window is None:
             per_period = 1.0 / (self.frequency_Hz * self.sample_interval_s)
-            window = max(7, int(per_period / 50) | 1)
+            window = max(7, int(per_period / 20) | 1)
         return SampledMotion.from_samples(self.t_s, self.x_m, window=window)
 
     def schedule(self):

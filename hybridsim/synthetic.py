@@ -113,10 +113,13 @@ def make_set(effect, seed, *, nominal=None):
              "force_adc": f"16 bit over +-{FORCE_FULL_SCALE_N:g} N", "displacement_adc": f"16 bit over +-{DISPLACEMENT_FULL_SCALE_M:g} m",
              "sample_hz": 1000.0}
     tests = [(f"{f:g}Hz_{e:g}kVmm.csv", f, FieldSchedule.constant(e), CYCLES / f) for f in FREQUENCIES_HZ for e in FIELDS_KV_MM]
+    # two field-switching tests, so one can be held out (default_holdout groups them)
+    tests.append(("field_steps_2Hz.csv", 2.0, FieldSchedule.square_wave(4.0, 0.0, 2.0, 3.0), 3.0))
     tests.append(("field_steps_4Hz.csv", 4.0, FieldSchedule.square_wave(4.0, 0.0, 4.0, 2.5), 2.5))
     context = EffectContext.of(nominal)
     recordings = []
     noise_floor = []
+    energies = {}
     for name, frequency, schedule, duration in tests:
         phase = float(rng.uniform(0.0, 2.0 * np.pi))
         motion = SineMotion(AMPLITUDE_M, frequency, phase_rad=phase)
@@ -137,6 +140,8 @@ def make_set(effect, seed, *, nominal=None):
         x = result.x + noise["displacement_fraction"] * AMPLITUDE_M * rng.standard_normal(force.size)
         measured_x = _quantise(x, DISPLACEMENT_FULL_SCALE_M)
         noise_floor.append(float(np.sqrt(np.mean((measured_force - force) ** 2)) / rms))
+        energies[name] = {"noise_energy_N2": float(np.sum((measured_force - force) ** 2)),
+                          "force_energy_N2": float(np.sum(measured_force**2))}
         recordings.append((name, frequency, np.array(result.t), measured_x, measured_force, np.array(result.field)))
     truth = {
         "effect": effect,
@@ -148,6 +153,7 @@ def make_set(effect, seed, *, nominal=None):
                  "mass_kg": truth_damper.mass_kg},
         "noise": noise,
         "noise_floor_nrmse": float(np.sqrt(np.mean(np.square(noise_floor)))),
+        "noise_energy_by_recording": energies,
         "recordings": [r[0] for r in recordings],
     }
     return recordings, truth

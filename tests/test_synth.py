@@ -25,7 +25,7 @@ def test_synth_writes_a_readable_set_and_the_truth_beside_it(tmp_path, effect):
     assert not any("truth" in p.name for p in out.iterdir())  # nothing in the set tells the answer
     config = load_config(out / "config.toml")
     recordings = read_recording_set(out, config=config)
-    assert len(recordings) == 10
+    assert len(recordings) == 11
     assert {r.name for r in recordings} == set(truth["recordings"])
     # the seed's situation: viscosity about half, stiffness 3-4x low, yield higher than nominal
     factors = truth["base_factors_vs_nominal"]

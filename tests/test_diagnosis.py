@@ -1,0 +1,64 @@
+"""The diagnosis: its contract (diagnosis.json keys, report, figures) and blind runs on concealed data."""
+
+import json
+
+import pytest
+
+from hybridsim import effects
+from hybridsim.cli import main
+from hybridsim.config import load_config
+from hybridsim.diagnosis import diagnose
+from hybridsim.recordings import read_recording_set
+from hybridsim.synthetic import write_set
+
+
+@pytest.fixture(scope="module")
+def friction_set(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("sets") / "friction"
+    write_set("seal_friction", 2, folder)
+    return folder
+
+
+def test_diagnose_command_writes_the_contract(friction_set, tmp_path):
+    out = tmp_path / "diag"
+    assert main(["diagnose", str(friction_set), "--config", str(friction_set / "config.toml"), "--out", str(out)]) == 0
+    data = json.loads((out / "diagnosis.json").read_text())
+    for key in ("baseline", "mismatch", "candidates", "missing_physics", "final"):
+        assert key in data
+    for key in ("params", "nrmse_fit", "nrmse_holdout"):
+        assert key in data["baseline"] and key in data["final"]
+    for entry in data["mismatch"]:
+        assert set(entry) >= {"regime", "recordings", "windows_s", "share"}
+    for candidate in data["candidates"]:
+        assert set(candidate) >= {"name", "params", "nrmse_fit", "nrmse_holdout", "delta_bic", "accepted"}
+        assert candidate["name"] in effects.names()
+    assert all(name in effects.names() for name in data["missing_physics"])
+    report = (out / "report.md").read_text()
+    assert "Verdict" in report and "hold-out" in report
+    for figure in ("before_worst.png", "after_worst.png", "residual_map.png"):
+        assert (out / "figures" / figure).stat().st_size > 10_000
+
+
+def test_concealed_seal_friction_is_named_and_the_holdout_improves(friction_set):
+    config = load_config(friction_set / "config.toml")
+    result = diagnose(read_recording_set(friction_set, config=config), config)
+    truth = json.loads((friction_set.parent / "friction.truth.json").read_text())
+    assert result.missing_physics[:1] == ["seal_friction"]
+    assert result.final.nrmse_holdout < result.baseline.nrmse_holdout
+    fitted = result.final.params["effects.seal_friction.friction_force_N"]
+    assert fitted == pytest.approx(truth["effect_params"]["friction_force_N"], rel=0.25)
+    # a Coulomb force is a square wave in sign(v): its residual spreads over the whole cycle, so no
+    # regime need stand out -- but the baseline residual is structured and the diagnosed model removes it
+    from hybridsim.diagnosis import _structure_ratio
+
+    assert result.location["structure"]["structured"]
+    assert _structure_ratio(result.final, result.prepared) < 0.8 * result.location["structure"]["rms_to_white_floor"]
+
+
+def test_nothing_concealed_nothing_named(tmp_path):
+    folder = tmp_path / "none"
+    write_set("none", 4, folder)
+    config = load_config(folder / "config.toml")
+    result = diagnose(read_recording_set(folder, config=config), config)
+    assert result.missing_physics == []
+    assert "no candidate explains" in result.verdict or result.verdict == "no missing physics found"

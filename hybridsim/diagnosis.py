@@ -403,7 +403,8 @@ def write_report(diagnosis: Diagnosis, out):
         for name in diagnosis.missing_physics:
             effect = registry.get(name)
             candidate = next(c for c in diagnosis.candidates if c["name"] == name and c["accepted"])
-            values = ", ".join(f"{k} = {v:.4g} +/- {candidate['stderr'].get(k, float('nan')):.2g}" for k, v in candidate["params"].items())
+            values = ", ".join(f"{k} = {v:.4g} +/- {candidate['stderr'][k]:.2g}" if k in candidate["stderr"] else f"{k} = {v:.4g} (fixed)"
+                               for k, v in candidate["params"].items())
             lines += [f"**{name}** -- {effect.physics}", "", f"Fitted: {values}.", f"Expected signature: {effect.signature}.", ""]
     else:
         lines.append("Nothing passed both tests (a decisive information-criterion gain and a better hold-out error).")

@@ -72,6 +72,8 @@ from ._lock_kernel import (
     SUM_WORK_END,
     SUM_WORK_START,
     _log_event,
+    next_step_end,
+    record_sample,
     run_lock_logic,
 )
 from ._motion_kernels import motion_state
@@ -377,31 +379,11 @@ def run_extended(
             if code & STOP_SAMPLE:
                 x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
                 spring = spring_force_general(x - x1, fy, k, ext)
-                if n_samples < out.shape[0]:
-                    out[n_samples, OUT_T] = t
-                    out[n_samples, OUT_X] = x
-                    out[n_samples, OUT_V] = v
-                    out[n_samples, OUT_A] = a
-                    out[n_samples, OUT_X1] = x1
-                    out[n_samples, OUT_V1] = v1
-                    out[n_samples, OUT_FORCE] = spring + mass * a + _seal(v, ext)
-                    out[n_samples, OUT_YIELD_FORCE] = fy
-                    out[n_samples, OUT_MODE] = mode
-                    out[n_samples, OUT_WORK] = work
-                    out[n_samples, OUT_DISSIPATION] = dissipation
-                n_samples += 1
+                n_samples = record_sample(out, n_samples, t, x, v, a, x1, v1, spring + mass * a + _seal(v, ext), fy, mode, work, dissipation)
             next_stop += 1
         if next_stop >= n_stops:
             break
-        grid_next = t_start + (grid_index + 1) * dt
-        target = stop_t[next_stop]
-        if target <= grid_next + snap:
-            t_end = target
-            if target >= grid_next - snap:
-                grid_index += 1
-        else:
-            t_end = grid_next
-            grid_index += 1
+        t_end, grid_index = next_step_end(t_start, dt, grid_index, stop_t[next_stop], snap)
         n_steps += 1
         h_step = t_end - t
         # slow states at the step end: lagged yield force (exact exponential), damping from temperature
@@ -642,15 +624,7 @@ def _add_seal_work(t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, sto
             next_stop += 1
         if next_stop >= n_stops:
             break
-        grid_next = t_start + (grid_index + 1) * dt
-        target = stop_t[next_stop]
-        if target <= grid_next + snap:
-            t_end = target
-            if target >= grid_next - snap:
-                grid_index += 1
-        else:
-            t_end = grid_next
-            grid_index += 1
+        t_end, grid_index = next_step_end(t_start, dt, grid_index, stop_t[next_stop], snap)
         _, v_b, _ = motion_state(t_end, motion_code, params, tt, xx, vv, aa)
         f_b = _seal(v_b, ext)
         work += 0.5 * (f_a * v_a + f_b * v_b) * (t_end - t)

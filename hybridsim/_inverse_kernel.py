@@ -52,6 +52,8 @@ from ._lock_kernel import (
     SUM_WORK_END,
     SUM_WORK_START,
     _log_event,
+    next_step_end,
+    record_sample,
 )
 from ._motion_kernels import MOTION_SINE, RESYNC_STEPS, motion_state, sine_state
 from ._valve_kernels import damper_velocity_exact, damper_velocity_newton, spring_force
@@ -262,32 +264,12 @@ def run_inverse(
                 x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
                 spring = spring_force(x - x1, fy, k)
                 v1, _ = inverse_damper(spring, fy, control, damping, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table)
-                if n_samples < out.shape[0]:
-                    out[n_samples, OUT_T] = t
-                    out[n_samples, OUT_X] = x
-                    out[n_samples, OUT_V] = v
-                    out[n_samples, OUT_A] = a
-                    out[n_samples, OUT_X1] = x1
-                    out[n_samples, OUT_V1] = v1
-                    out[n_samples, OUT_FORCE] = spring + mass * a
-                    out[n_samples, OUT_YIELD_FORCE] = fy
-                    out[n_samples, OUT_MODE] = mode
-                    out[n_samples, OUT_WORK] = work
-                    out[n_samples, OUT_DISSIPATION] = dissipation
-                n_samples += 1
+                n_samples = record_sample(out, n_samples, t, x, v, a, x1, v1, spring + mass * a, fy, mode, work, dissipation)
             next_stop += 1
         if next_stop >= n_stops:
             break
 
-        grid_next = t_start + (grid_index + 1) * dt
-        target = stop_t[next_stop]
-        if target <= grid_next + snap:
-            t_end = target
-            if target >= grid_next - snap:
-                grid_index += 1
-        else:
-            t_end = grid_next
-            grid_index += 1
+        t_end, grid_index = next_step_end(t_start, dt, grid_index, stop_t[next_stop], snap)
         n_steps += 1
         h = t_end - t
 

@@ -282,6 +282,39 @@ def _log_event(n_events, t, x1, mode_from, mode_to, cause, events):
     return n_events + 1
 
 
+@inline_kernel
+def next_step_end(t_start, dt, grid_index, target, snap):
+    """End of the next step -- the next grid point, or the next stop if it comes first -- and the grid index.
+
+    Grid points are ``t_start + i dt`` (multiplied, not accumulated, so they do not drift); a
+    stop within ``snap`` of a grid point is that grid point.
+    """
+    grid_next = t_start + (grid_index + 1) * dt
+    if target <= grid_next + snap:
+        if target >= grid_next - snap:
+            return target, grid_index + 1
+        return target, grid_index
+    return grid_next, grid_index + 1
+
+
+@inline_kernel
+def record_sample(out, n_samples, t, x, v, a, x1, v1, force, yield_force, mode, work, dissipation):
+    """Write one output row (the OUT_* channels) if ``out`` has room; return the new sample count."""
+    if n_samples < out.shape[0]:
+        out[n_samples, OUT_T] = t
+        out[n_samples, OUT_X] = x
+        out[n_samples, OUT_V] = v
+        out[n_samples, OUT_A] = a
+        out[n_samples, OUT_X1] = x1
+        out[n_samples, OUT_V1] = v1
+        out[n_samples, OUT_FORCE] = force
+        out[n_samples, OUT_YIELD_FORCE] = yield_force
+        out[n_samples, OUT_MODE] = mode
+        out[n_samples, OUT_WORK] = work
+        out[n_samples, OUT_DISSIPATION] = dissipation
+    return n_samples + 1
+
+
 @kernel
 def run_lock_logic(
     t_start,
@@ -435,33 +468,13 @@ def run_lock_logic(
             if code & STOP_SAMPLE:
                 x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
                 force_spring = spring_force(x - x1, fy, k)
-                if n_samples < out.shape[0]:
-                    out[n_samples, OUT_T] = t
-                    out[n_samples, OUT_X] = x
-                    out[n_samples, OUT_V] = v
-                    out[n_samples, OUT_A] = a
-                    out[n_samples, OUT_X1] = x1
-                    out[n_samples, OUT_V1] = v1
-                    out[n_samples, OUT_FORCE] = force_spring + mass * a
-                    out[n_samples, OUT_YIELD_FORCE] = fy
-                    out[n_samples, OUT_MODE] = mode
-                    out[n_samples, OUT_WORK] = work
-                    out[n_samples, OUT_DISSIPATION] = dissipation
-                n_samples += 1
+                n_samples = record_sample(out, n_samples, t, x, v, a, x1, v1, force_spring + mass * a, fy, mode, work, dissipation)
             next_stop += 1
         if next_stop >= n_stops:
             break
 
         # ---- the next step: to the next grid point, or to the next stop if that comes first
-        grid_next = t_start + (grid_index + 1) * dt
-        target = stop_t[next_stop]
-        if target <= grid_next + snap:
-            t_end = target
-            if target >= grid_next - snap:
-                grid_index += 1
-        else:
-            t_end = grid_next
-            grid_index += 1
+        t_end, grid_index = next_step_end(t_start, dt, grid_index, stop_t[next_stop], snap)
         n_steps += 1
         full_step = abs(t_end - t - dt) <= snap
 

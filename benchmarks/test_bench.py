@@ -175,6 +175,37 @@ def test_ns_per_step_with_each_extension(benchmark, name):
     print(f"\n{name}: {ns:.0f} ns per step")
 
 
+def test_end_to_end_fit_of_the_shipped_mr_set(benchmark):
+    """`hybridsim fit` work on the nine shipped MR recordings (lumped defaults): wall time."""
+    from pathlib import Path
+
+    from hybridsim.calibration import fit_recordings
+    from hybridsim.config import load_config
+    from hybridsim.recordings import read_recording_set
+
+    data = Path(__file__).parent.parent / "hybridsim" / "data"
+    config = load_config(data / "mr_lumped_default.toml")
+    recordings = read_recording_set(data / "mr_damper_utfsm", config=config)
+    result = benchmark.pedantic(lambda: fit_recordings(recordings, config), rounds=1, iterations=1)
+    FIGURES["fit of the 9 shipped MR recordings (s)"] = benchmark.stats.stats.min
+    print(f"\nfit: {benchmark.stats.stats.min:.1f} s, NRMSE fit {result.nrmse_fit:.4f}, hold-out {result.nrmse_holdout:.4f}")
+
+
+def test_diagnosis_of_a_synthetic_set(benchmark, tmp_path):
+    """A full diagnosis of an 11-recording synthetic set (seal friction concealed): wall time."""
+    from hybridsim.config import load_config
+    from hybridsim.diagnosis import diagnose
+    from hybridsim.recordings import read_recording_set
+    from hybridsim.synthetic import write_set
+
+    write_set("seal_friction", 0, tmp_path / "set")
+    config = load_config(tmp_path / "set" / "config.toml")
+    recordings = read_recording_set(tmp_path / "set", config=config)
+    result = benchmark.pedantic(lambda: diagnose(recordings, config), rounds=1, iterations=1)
+    FIGURES["diagnosis of an 11-recording set (s)"] = benchmark.stats.stats.min
+    print(f"\ndiagnosis: {benchmark.stats.stats.min:.1f} s, {result.verdict}")
+
+
 def test_zz_print_figures():  # last in the file: pytest runs in file order
     print("\n\nfigures of this run:")
     for name, value in FIGURES.items():

@@ -238,10 +238,15 @@ def _command_synth(args):
         # how plausible does the recalibrated seed model look?  (the report the issue asks for)
         config = load_config(out / "config.toml")
         fit = fit_recordings(read_recording_set(out, config=config), config)
-        ratio = fit.nrmse_fit / truth["noise_floor_nrmse"]
+        # the noise floor pooled like the fit's NRMSE: sqrt(sum noise^2 / sum F^2) over the fit recordings
+        energies = truth["noise_energy_by_recording"]
+        fitted = [name for name in energies if name not in fit.holdout]
+        floor = (sum(energies[n]["noise_energy_N2"] for n in fitted) / sum(energies[n]["force_energy_N2"] for n in fitted)) ** 0.5
+        ratio = fit.nrmse_fit / floor
         print(f"  recalibrated seed model: NRMSE fit {fit.nrmse_fit:.4f}, hold-out {fit.nrmse_holdout:.4f}; "
-              f"noise floor {truth['noise_floor_nrmse']:.4f} ({ratio:.2f}x)")
-        truth["baseline_check"] = {"nrmse_fit": fit.nrmse_fit, "nrmse_holdout": fit.nrmse_holdout, "ratio_to_noise_floor": ratio}
+              f"noise floor {floor:.4f} ({ratio:.2f}x)")
+        truth["baseline_check"] = {"nrmse_fit": fit.nrmse_fit, "nrmse_holdout": fit.nrmse_holdout,
+                                   "noise_floor_fit_recordings": floor, "ratio_to_noise_floor": ratio}
         truth_path.write_text(json.dumps(truth, indent=2) + "\n", encoding="utf-8")
     return 0
 

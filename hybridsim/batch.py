@@ -69,13 +69,6 @@ class BatchResult:
         return [codes.MESSAGES[int(s)] for s in self.status]
 
 
-def _as_dampers(model, sets):
-    if isinstance(model, DamperParameters):
-        if sets and not all(isinstance(s, DamperParameters) for s in sets):
-            raise TypeError("with a DamperParameters model, sets must be DamperParameters")
-    return sets
-
-
 def simulate_batch(dampers, motion, field=0.0, *, duration_s=None, t_start_s=0.0, dt_s=1e-5, sample_hz=1000.0,
                    sample_times_s=None, loop_window_s=None, x1_initial_m=0.0, traces=False, target_force_N=None,
                    threads=None, max_switches_per_step=8, extensions=None):

@@ -44,7 +44,7 @@ from .params import DamperParameters
 #: Largest simulation step used for recordings, s (an integer fraction of the sample interval).
 MAX_STEP_S = 2.5e-4
 #: Relative finite-difference step of the Jacobian columns.
-relative_fd = 1e-6
+RELATIVE_FD_STEP = 1e-6
 
 
 def eff_scale(effect_name, parameter_name):
@@ -492,7 +492,7 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
     theta0 = np.clip(theta0, lower + 1e-12 * (upper - lower), upper - 1e-12 * (upper - lower))
     # effect parameters get a coarser relative step: the events they move (sticks, unlocks) shift
     # by tiny amounts whose rounding would dominate a 1e-6 difference
-    steps_fd = np.array([relative_fd * max(1.0, abs(v)) if (log or e is None) else 1e-3 * max(abs(v), abs(eff_scale(e, n)))
+    steps_fd = np.array([RELATIVE_FD_STEP * max(1.0, abs(v)) if (log or e is None) else 1e-3 * max(abs(v), abs(eff_scale(e, n)))
                          for v, (e, n, log, _, _) in zip(theta0, slots)])
     weights = {p.name: 1.0 / (np.sqrt(np.mean(p.recording.force_N[p.mask] ** 2)) * math.sqrt(np.count_nonzero(p.mask)))
                for p in fit_set}

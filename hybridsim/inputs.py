@@ -24,8 +24,7 @@ import numpy as np
 
 from .errors import InputError
 
-MOTION_SINE = 0
-MOTION_SAMPLED = 1
+from ._motion_kernels import MOTION_SAMPLED, MOTION_SINE  # noqa: E402  (the kernels' motion codes)
 
 #: Shortest interval between field switches the model accepts, s.  The seed
 #: model's yield stress follows the field instantly; ER/MR fluids respond in

@@ -120,7 +120,6 @@ def locate(baseline: FitResult, prepared, *, progress=False):
     entries = {}
     by_recording = {}
     drift = {}
-    structure_num = structure_den = 0.0
     phase_bins = 24
     phase_map = {}
     for p in prepared:
@@ -128,12 +127,7 @@ def locate(baseline: FitResult, prepared, *, progress=False):
         residual = np.where(p.mask, p.recording.force_N - model, 0.0)
         energy = float(np.sum(residual**2))
         by_recording[p.name] = {"nrmse": baseline.nrmse[p.name], "energy": energy}
-        # white-noise floor from successive differences (a smooth structured residual barely changes
-        # from one sample to the next; white noise adds its variance twice to each difference)
         r = residual[p.mask]
-        floor = float(np.std(np.diff(r)) / math.sqrt(2.0))
-        structure_num += float(np.sum(r**2))
-        structure_den += floor**2 * r.size
         masks = regimes_of(p, baseline.damper)
         for regime, mask in masks.items():
             mask = mask & p.mask
@@ -174,7 +168,7 @@ def locate(baseline: FitResult, prepared, *, progress=False):
             mismatch.append({"regime": regime, "recordings": recordings, "windows_s": [w for w in entry["windows"]][:20],
                              "share": share, "time_share": time_share, "concentration": concentration})
     mismatch.sort(key=lambda m: -m["concentration"])
-    ratio = math.sqrt(structure_num / structure_den) if structure_den > 0 else float("nan")
+    ratio = _structure_ratio(baseline, prepared)
     _say(progress, f"residual rms is {ratio:.2f}x the white-noise floor; concentrated in "
                    + (", ".join(f"{m['regime']} ({m['share']:.0%} of the energy in {m['time_share']:.0%} of the time)" for m in mismatch) or "no regime"))
     return {"mismatch": mismatch, "by_recording": by_recording, "drift": drift,
@@ -351,6 +345,11 @@ def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=
 
 
 def _structure_ratio(fit, prepared):
+    """rms of the fit residual over a white-noise floor estimated from successive differences.
+
+    A smooth structured residual barely changes from one sample to the next; white noise adds
+    its variance twice to each difference, so ``std(diff(r)) / sqrt(2)`` estimates its level.
+    """
     num = den = 0.0
     for p in prepared:
         r = (p.recording.force_N - fit.forces[p.name])[p.mask]

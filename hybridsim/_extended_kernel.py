@@ -42,6 +42,8 @@ import numpy as np
 
 from ._jit import inline_kernel, kernel
 from ._lock_kernel import (
+    STOP_SNAP,
+    flow_velocity_for_force,
     CAUSE_FIELD_STEP,
     CAUSE_FLOW_REVERSAL,
     CAUSE_UNLOCK,
@@ -337,11 +339,14 @@ def run_extended(
     t = t_start
     x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
     spring = spring_force_general(x - x1, fy, k, ext)
+    v1 = 0.0
     if abs(spring) > fy or (fy <= 0.0 and spring != 0.0):
         mode = 1 if spring > 0.0 else -1
+        if fluid_mass <= 0.0:
+            # without fluid inertia the velocity is algebraic: it starts consistent with the force
+            v1 = mode * flow_velocity_for_force(abs(spring), fy, c, hedstrom_loss, transition_speed)
     else:
         mode = LOCKED
-    v1 = 0.0
     work = 0.0
     dissipation = 0.0
     n_events = 0
@@ -351,7 +356,7 @@ def run_extended(
     n_stops = stop_t.shape[0]
     next_stop = 0
     grid_index = 0
-    snap = 1e-9 * dt
+    snap = STOP_SNAP * dt
     while True:
         while next_stop < n_stops and stop_t[next_stop] <= t + snap:
             code = stop_code[next_stop]
@@ -370,6 +375,10 @@ def run_extended(
                         n_events = _log_event(n_events, t, x1, mode, LOCKED, CAUSE_FIELD_STEP, events)
                         mode = LOCKED
                         v1 = 0.0
+                    if mode != LOCKED and fluid_mass <= 0.0:
+                        # the yield force jumped, so the algebraic velocity jumps with it (as in the seed
+                        # kernel); only a fluid mass keeps the velocity continuous through a field step
+                        v1 = mode * flow_velocity_for_force(mode * spring, fy, c, hedstrom_loss, transition_speed)
             if code & STOP_WINDOW_START:
                 summary[SUM_WORK_START] = work
                 summary[SUM_DISSIPATION_START] = dissipation
@@ -395,6 +404,10 @@ def run_extended(
         x_b, v_b, a_b = motion_state(t_end, motion_code, params, tt, xx, vv, aa)
         spring_a = spring_force_general(x_a - x1, fy, k, ext)
         force_a = spring_a + mass * a_a + _seal(v_a, ext)
+        if (lag > 0.0 or thermal > 0.0) and mode != LOCKED and fluid_mass <= 0.0:
+            # the yield force or the damping moved: the algebraic velocity follows the force under the
+            # new values (a stale one is an O(dt) error per step -- a jump as the lag goes to zero)
+            v1 = mode * flow_velocity_for_force(mode * spring_a, fy, c, hedstrom_loss, transition_speed)
         dissipation_before = dissipation
         t_piece = t
         switches = 0
@@ -607,7 +620,7 @@ def _add_seal_work(t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, sto
     n_stops = stop_t.shape[0]
     n_samples = 0
     grid_index = 0
-    snap = 1e-9 * dt
+    snap = STOP_SNAP * dt
     _, v_a, _ = motion_state(t, motion_code, params, tt, xx, vv, aa)
     f_a = _seal(v_a, ext)
     while True:

@@ -25,6 +25,8 @@ import math
 from ._jit import inline_kernel, kernel
 
 from ._lock_kernel import (
+    REGULAR_TOLERANCE,
+    STOP_SNAP,
     CAUSE_FIELD_STEP,
     CAUSE_FLOW_REVERSAL,
     CAUSE_UNLOCK,
@@ -232,7 +234,8 @@ def run_inverse(
     n_stops = stop_t.shape[0]
     next_stop = 0
     grid_index = 0
-    snap = 1e-9 * dt
+    snap = STOP_SNAP * dt
+    regular_tolerance = REGULAR_TOLERANCE * dt
     x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
     mode = _mode_of(spring_force(x - x1, fy, k), fy)
     x_s, v_s, a_s = x, v, a  # piston state at the current step start, carried over
@@ -275,7 +278,7 @@ def run_inverse(
 
         # piston motion at t + h/2 and t + h: by rotation on full steps of a sinusoid
         if is_sine:
-            if abs(h - dt) <= snap and rotations < RESYNC_STEPS:
+            if abs(h - dt) <= regular_tolerance and rotations < RESYNC_STEPS:
                 sin_mid = sin_phase * cos_half + cos_phase * sin_half
                 cos_mid = cos_phase * cos_half - sin_phase * sin_half
                 sin_end = sin_mid * cos_half + cos_mid * sin_half

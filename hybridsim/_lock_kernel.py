@@ -90,6 +90,14 @@ EVENT_CAUSE = 4
 N_EVENT = 5
 
 MAX_NEWTON = 60
+#: A stop within this fraction of a step of a grid point ends that step (which grows or shrinks by
+#: as much) instead of leaving a sliver: a recording's clock, its interval estimated from the time
+#: column, drifts from the grid by ~1e-12 s over seconds, and a sliver step h << dt makes the flow
+#: update v = (driving - G) / K1 with K1 = k h / 2 lose all precision -- jitter of 1e-4 N that
+#: swamps finite-difference Jacobians.  Steps stay exact (they end on the stop); nothing is snapped.
+STOP_SNAP = 1e-6
+#: A step whose length is within this fraction of dt is a regular (full) step.
+REGULAR_TOLERANCE = 1e-9
 MAX_BISECTIONS = 200
 
 
@@ -425,7 +433,8 @@ def run_lock_logic(
     n_stops = stop_t.shape[0]
     next_stop = 0
     grid_index = 0
-    snap = 1e-9 * dt
+    snap = STOP_SNAP * dt
+    regular_tolerance = REGULAR_TOLERANCE * dt
 
     while True:
         # ---- everything that happens at this instant: field switch first (right-continuous), then records
@@ -476,7 +485,7 @@ def run_lock_logic(
         # ---- the next step: to the next grid point, or to the next stop if that comes first
         t_end, grid_index = next_step_end(t_start, dt, grid_index, stop_t[next_stop], snap)
         n_steps += 1
-        full_step = abs(t_end - t - dt) <= snap
+        full_step = abs(t_end - t - dt) <= regular_tolerance
 
         # ---- one step, possibly cut into pieces by events
         switches = 0
@@ -544,6 +553,8 @@ def run_lock_logic(
             else:
                 h = t_end - t_piece
                 regular = full_step and t_piece == t
+                # a whole step, possibly stretched onto a stop: it continues the predictor's sequence
+                sequential = t_piece == t and abs(h - dt) <= snap
                 if regular:
                     k1, inverse_k1, beta = k1_full, inverse_k1_full, beta_full
                 else:
@@ -552,14 +563,14 @@ def run_lock_logic(
                     beta = damping * inverse_k1
                 driving = mode * (k * (x_b - x1 - 0.5 * h * v1)) + 0.5 * fy
                 if driving > fy:
-                    if regular and history >= 3:
+                    if sequential and history >= 3:
                         excess_guess = 3.0 * (y_1 - y_2) + y_3
-                    elif regular and history == 2:
+                    elif sequential and history == 2:
                         excess_guess = 2.0 * y_1 - y_2
                     magnitude, speed, excess_guess, iterations = solve_flow_step(
                         driving, k1, inverse_k1, beta, fy, inverse_fy, damping, hedstrom_loss, transition_speed, excess_guess
                     )
-                    if regular:
+                    if sequential:
                         y_3, y_2, y_1 = y_2, y_1, excess_guess
                         history += 1
                     else:

@@ -45,6 +45,8 @@ from .params import DamperParameters
 MAX_STEP_S = 2.5e-4
 #: Relative finite-difference step of the Jacobian columns.
 RELATIVE_FD_STEP = 1e-6
+#: Scan values (those best once the base re-tunes to first order) also tried with the base re-tuned.
+SCAN_RETUNED = 3
 
 
 def eff_scale(effect_name, parameter_name):
@@ -216,7 +218,7 @@ def stiffness_from_flow_reversal(prepared, *, mass_kg=0.0, swing_fraction=0.5):
     return {"stiffness_N_m": float(np.median(slopes) / 2.0), "slopes_N_m": [float(s) for s in slopes], "recordings": used}
 
 
-def yield_by_error(prepared, damper, *, exponent_free=True):
+def yield_by_error(prepared, damper, *, exponent_free=True, force_offsets=True):
     """Step 3: per control level, the yield force minimising the force error; then the yield law.
 
     Returns
@@ -242,8 +244,11 @@ def yield_by_error(prepared, damper, *, exponent_free=True):
             trial = damper.replace(yield_force_coeff_N=coeff)
             total = 0.0
             for p in group:
-                model = p.simulate_forces([trial])[0]
-                total += nrmse(p.recording.force_N[p.mask], model[p.mask]) ** 2
+                model = p.simulate_forces([trial])[0][p.mask]
+                measured = p.recording.force_N[p.mask]
+                if force_offsets:
+                    model = model + np.mean(measured - model)
+                total += nrmse(measured, model) ** 2
             return total
 
         guess = math.log(max(nominal, 1.0))
@@ -296,7 +301,9 @@ class FitResult:
     startup_s : dict
         Start-up window per recording, s.
     forces : dict
-        Model force per recording at its sample times (for figures).
+        Model force per recording at its sample times, its force offset included.
+    force_offsets_N : dict
+        Fitted load-cell zero offset per recording, N (empty when not fitted).
     elapsed_s : float
     """
 
@@ -319,6 +326,7 @@ class FitResult:
     effects: dict = field(default_factory=dict)
     n_samples: int = 0
     ssr: float = float("nan")
+    force_offsets_N: dict = field(default_factory=dict)
 
     def to_json(self):
         """The ``fit.json`` mapping (DESIGN.md section 9)."""
@@ -335,6 +343,7 @@ class FitResult:
             "free": [LUMPED_KEYS[name] for name in self.free],
             "updating_steps": self.steps,
             "startup_window_s": self.startup_s,
+            "force_offsets_N": self.force_offsets_N,
             "elapsed_s": self.elapsed_s,
         }
 
@@ -387,7 +396,7 @@ def config_with_damper(config, damper):
 
 
 def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, updating=True, threads=None,
-                   progress=False, max_nfev=60, effects=None):
+                   progress=False, max_nfev=60, effects=None, force_offsets=True):
     """Calibrate the seed model to a recording set.
 
     Parameters
@@ -410,6 +419,12 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
         Candidate physics to include, ``{name: {parameter: start value}}``; their
         fittable parameters are freed along with the base parameters (all fitted
         together, so the base cannot hide the effect by re-tuning).
+    force_offsets : bool
+        Fit one load-cell zero offset per recording (default True): a constant
+        force error of the transducer, not damper physics.  Each offset is the
+        mean residual of its recording, eliminated from the least-squares
+        problem by projection (variable projection), so it costs no iterations;
+        it counts as a parameter in AIC/BIC and is added to ``forces``.
 
     Returns
     -------
@@ -442,7 +457,7 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
             damper = damper.replace(stiffness_N_m=step["stiffness_N_m"])
             say(f"step 2, stiffness: k = {step['stiffness_N_m']:.4g} N/m (median of {len(step['slopes_N_m'])} reversals)")
         levels = {abs(p.recording.control_level) for p in fit_set if p.recording.control_level not in (None, 0.0)}
-        step = yield_by_error(fit_set, damper, exponent_free=len(levels) >= 2)
+        step = yield_by_error(fit_set, damper, exponent_free=len(levels) >= 2, force_offsets=force_offsets)
         steps["yield"] = step
         damper = damper.replace(yield_force_coeff_N=step["yield_force_coeff_N"], yield_exponent=step["yield_exponent"])
         say(f"step 3, yield: coeff {step['yield_force_coeff_N']:.4g} N, exponent {step['yield_exponent']:.3g}")
@@ -514,10 +529,11 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
             forces = p.simulate_forces(models, threads=threads, context=context)
             measured = p.recording.force_N[p.mask]
             w = weights[p.name]
-            residual_parts.append((forces[0][p.mask] - measured) * w)
+            part = (forces[0][p.mask] - measured) * w
+            residual_parts.append(part - part.mean() if force_offsets else part)
             if with_jacobian:
-                columns = [(forces[j + 1][p.mask] - forces[0][p.mask]) * w / steps_fd[j] for j in range(len(slots))]
-                jacobian_parts.append(np.column_stack(columns))
+                columns = np.column_stack([(forces[j + 1][p.mask] - forces[0][p.mask]) * w / steps_fd[j] for j in range(len(slots))])
+                jacobian_parts.append(columns - columns.mean(axis=0) if force_offsets else columns)
         counter["nfev"] += 1
         residual = np.concatenate(residual_parts)
         jacobian = np.vstack(jacobian_parts) if with_jacobian else None
@@ -527,21 +543,41 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
             print(f"\rfit: evaluation {counter['nfev']}, cost {0.5 * residual @ residual:.6g}   ", end="", file=sys.stderr, flush=True)
         return residual, jacobian
 
-    # parameters whose error is not smooth (see Parameter.scan): start from the best of their scan values
+    # parameters whose error is not smooth (see Parameter.scan): start from the best of their scan values.
+    # With the base held where the baseline left it, an effect the base partly absorbed looks smaller
+    # than it is (a thermal drift's falling viscosity is offset by a stronger yield), so the scan values
+    # that look best once the base re-tunes to first order (the residual with the base directions
+    # projected out) are also tried with that re-tuning applied (one Gauss-Newton step of the base):
+    # the start is the candidate of lowest *actual* cost, never a linear prediction.
+    base_columns = [j for j, slot in enumerate(slots) if slot[0] is None]
+    base_jacobian = None
     for j, (effect_name, name, _, _, _) in enumerate(slots):
         if effect_name is None:
             continue
         parameter = next(p_ for p_ in effects_registry.get(effect_name).parameters if p_.name == name)
-        if parameter.scan:
-            best = None
-            for value in parameter.scan:
-                trial = theta0.copy()
-                trial[j] = min(max(value, lower[j]), upper[j])
-                cost = float(np.sum(evaluate(trial, False)[0] ** 2))
-                if best is None or cost < best[0]:
-                    best = (cost, trial[j])
-            theta0[j] = best[1]
-            say(f"scan of {effect_name}.{name}: start at {best[1]:.4g}")
+        if not parameter.scan:
+            continue
+        if base_jacobian is None and base_columns:
+            base_jacobian = evaluate(theta0, True)[1][:, base_columns]
+            projector, _ = np.linalg.qr(base_jacobian)
+        candidates = []
+        for value in parameter.scan:
+            trial = theta0.copy()
+            trial[j] = min(max(value, lower[j]), upper[j])
+            scan_residual = evaluate(trial, False)[0]
+            predicted = scan_residual - projector @ (projector.T @ scan_residual) if base_columns else scan_residual
+            candidates.append((float(scan_residual @ scan_residual), float(predicted @ predicted), trial))
+        best_cost, _, best_theta = min(candidates, key=lambda c: c[0])
+        for _, _, trial in sorted(candidates, key=lambda c: c[1])[:SCAN_RETUNED if base_columns else 0]:
+            retuned = trial.copy()
+            step = np.linalg.lstsq(base_jacobian, -evaluate(trial, False)[0], rcond=None)[0]
+            retuned[base_columns] = np.clip(trial[base_columns] + step, lower[base_columns], upper[base_columns])
+            residual_retuned = evaluate(retuned, False)[0]
+            cost = float(residual_retuned @ residual_retuned)
+            if cost < best_cost:
+                best_cost, best_theta = cost, retuned
+        theta0 = best_theta
+        say(f"scan of {effect_name}.{name}: start at {theta0[j]:.4g}")
 
     solution = least_squares(lambda th: evaluate(th, False)[0], theta0, jac=lambda th: evaluate(th, True)[1],
                              bounds=(lower, upper), method="trf", x_scale="jac", max_nfev=max_nfev,
@@ -551,7 +587,7 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
     fitted, fitted_effects = from_theta(solution.x)
     residual, jacobian = evaluate(solution.x, True)
     n = residual.size
-    p_count = len(slots)
+    p_count = len(slots) + (len(fit_set) if force_offsets else 0)
     ssr = float(residual @ residual)
     dof = max(n - p_count, 1)
     try:
@@ -568,12 +604,17 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
             effect_err[f"effects.{effect_name}.{name}"] = float(theta_err[j])
 
     forces = {}
+    offsets = {}
     per = {}
     pooled = {"fit": [0.0, 0.0], "holdout": [0.0, 0.0]}
     for p in prepared:
         model = p.simulate_forces([(fitted, fitted_effects)], threads=threads, context=context)[0]
-        forces[p.name] = model
         measured = p.recording.force_N[p.mask]
+        # a hold-out recording's offset is its own transducer zero, like the fit recordings'
+        if force_offsets:
+            offsets[p.name] = float(np.mean(measured - model[p.mask]))
+            model = model + offsets[p.name]
+        forces[p.name] = model
         per[p.name] = nrmse(measured, model[p.mask])
         bucket = pooled["holdout" if p.name in holdout else "fit"]
         bucket[0] += float(np.sum((measured - model[p.mask]) ** 2))
@@ -616,4 +657,5 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
         effects=fitted_effects,
         n_samples=n,
         ssr=ssr,
+        force_offsets_N=offsets,
     )

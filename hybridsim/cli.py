@@ -241,7 +241,7 @@ def _command_synth(args):
         # the noise floor pooled like the fit's NRMSE: sqrt(sum noise^2 / sum F^2) over the fit recordings
         energies = truth["noise_energy_by_recording"]
         fitted = [name for name in energies if name not in fit.holdout]
-        floor = (sum(energies[n]["noise_energy_N2"] for n in fitted) / sum(energies[n]["force_energy_N2"] for n in fitted)) ** 0.5
+        floor = (sum(energies[n]["noise_energy_offset_removed_N2"] for n in fitted) / sum(energies[n]["force_energy_N2"] for n in fitted)) ** 0.5
         ratio = fit.nrmse_fit / floor
         print(f"  recalibrated seed model: NRMSE fit {fit.nrmse_fit:.4f}, hold-out {fit.nrmse_holdout:.4f}; "
               f"noise floor {floor:.4f} ({ratio:.2f}x)")

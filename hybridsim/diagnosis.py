@@ -203,10 +203,12 @@ def rank(baseline: FitResult, prepared, *, context=None, active=None, exclude=()
             models.append((damper, {**active, name: values}))
         forces = p.simulate_forces(models, context=context)
         base = forces[0]
-        residual_parts.append((p.recording.force_N - base)[p.mask] * weight)
-        base_parts.append(np.column_stack([(forces[1 + j] - base)[p.mask] * weight for j in range(len(free))]))
+        # the per-recording force offsets are fitted too: project the constants out with the base directions
+        offset = (lambda part: part - part.mean(axis=0)) if baseline.force_offsets_N else (lambda part: part)
+        residual_parts.append(offset((p.recording.force_N - base)[p.mask] * weight))
+        base_parts.append(offset(np.column_stack([(forces[1 + j] - base)[p.mask] * weight for j in range(len(free))])))
         for i, name in enumerate(names):
-            sensitivity_parts[name].append((forces[1 + len(free) + i] - base)[p.mask] * weight)
+            sensitivity_parts[name].append(offset((forces[1 + len(free) + i] - base)[p.mask] * weight))
     residual = np.concatenate(residual_parts)
     basis = np.vstack(base_parts)
     q, _ = np.linalg.qr(basis)
@@ -327,6 +329,8 @@ def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=
         current_bic, n_eff_round, _ = effective_bic(current, prepared)  # the next round compares against this model
         accepted[name] = {key.split(".", 2)[2]: value for key, value in current.params.items() if key.startswith(f"effects.{name}.")}
         _say(progress, f"accepted {name}")
+    if len(accepted) >= 2:
+        current, accepted = _eliminate(recordings, config, baseline, prepared, current, accepted, candidates, progress)
     missing = list(accepted)
     final_ratio = _structure_ratio(current, prepared)
     if missing:
@@ -342,6 +346,38 @@ def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=
     _say(progress, verdict)
     return Diagnosis(baseline=baseline, final=current, location=location, rankings=rankings, candidates=candidates,
                      missing_physics=missing, verdict=verdict, prepared=prepared, elapsed_s=time.perf_counter() - started)
+
+
+def _eliminate(recordings, config, baseline, prepared, current, accepted, candidates, progress):
+    """Backward step: drop an accepted effect the others make redundant.
+
+    A first effect can be accepted as a proxy for the true one (a thermal drift's
+    falling damping also looks like a loss of yield at speed); once the true one
+    has joined, the proxy no longer earns its place.  Each effect, first accepted
+    first, must still pass the acceptance test against the model without it:
+    a decisive effective-sample BIC gain and a better hold-out error.
+    """
+    for name in list(accepted):
+        if len(accepted) < 2:
+            break
+        others = {k: v for k, v in accepted.items() if k != name}
+        _say(progress, f"backward step: refitting without {name} ({', '.join(others)} kept)")
+        reduced = fit_recordings(recordings, config, start=current.damper, effects=others, holdout=baseline.holdout)
+        reduced_bic, n_eff, _ = effective_bic(reduced, prepared)
+        full_bic, _, _ = effective_bic(current, prepared, n_eff=n_eff)
+        delta = full_bic - reduced_bic
+        gain = 1.0 - current.nrmse_holdout / reduced.nrmse_holdout if reduced.nrmse_holdout > 0 else 0.0
+        keep = bool(delta < -DECISIVE_DELTA_BIC and gain >= HOLDOUT_GAIN)
+        _say(progress, f"  with {name} against without: dBIC {delta:.1f}, hold-out {gain:+.1%} -> {'kept' if keep else 'dropped'}")
+        if not keep:
+            for candidate in candidates:
+                if candidate["name"] == name and candidate["accepted"]:
+                    candidate["accepted"] = False
+                    candidate["dropped"] = f"redundant once {', '.join(others)} joined (dBIC {delta:.1f}, hold-out {gain:+.1%})"
+            current = reduced
+            accepted = {k: {key.split(".", 2)[2]: value for key, value in reduced.params.items() if key.startswith(f"effects.{k}.")}
+                        for k in others}
+    return current, accepted
 
 
 def _structure_ratio(fit, prepared):
@@ -396,14 +432,16 @@ def write_report(diagnosis: Diagnosis, out):
               "| effect | round | score | NRMSE fit | NRMSE hold-out | effective-sample dBIC | accepted |", "|---|---|---|---|---|---|---|"]
     for c in diagnosis.candidates:
         lines.append(f"| {c['name']} | {c['round']} | {c['score']:.3f} | {c['nrmse_fit']:.4f} | {c['nrmse_holdout']:.4f} | "
-                     f"{c['delta_bic']:.1f} | {'yes' if c['accepted'] else 'no'} |")
+                     f"{c['delta_bic']:.1f} | {'yes' if c['accepted'] else ('no: ' + c['dropped'] if 'dropped' in c else 'no')} |")
     lines += ["", "## What was left out", ""]
     if diagnosis.missing_physics:
         for name in diagnosis.missing_physics:
             effect = registry.get(name)
-            candidate = next(c for c in diagnosis.candidates if c["name"] == name and c["accepted"])
-            values = ", ".join(f"{k} = {v:.4g} +/- {candidate['stderr'][k]:.2g}" if k in candidate["stderr"] else f"{k} = {v:.4g} (fixed)"
-                               for k, v in candidate["params"].items())
+            prefix = f"effects.{name}."
+            fitted = {key[len(prefix):]: value for key, value in final.params.items() if key.startswith(prefix)}
+            errors = {key[len(prefix):]: value for key, value in final.stderr.items() if key.startswith(prefix)}
+            values = ", ".join(f"{k} = {v:.4g} +/- {errors[k]:.2g}" if k in errors else f"{k} = {v:.4g} (fixed)"
+                               for k, v in fitted.items())
             lines += [f"**{name}** -- {effect.physics}", "", f"Fitted: {values}.", f"Expected signature: {effect.signature}.", ""]
     else:
         lines.append("Nothing passed both tests (a decisive information-criterion gain and a better hold-out error).")

@@ -58,6 +58,10 @@ class SineMotion:
             raise InputError(f"amplitude must be finite and >= 0, got {self.amplitude_m}", key="amplitude")
         if not (math.isfinite(self.frequency_Hz) and self.frequency_Hz > 0.0):
             raise InputError(f"frequency must be finite and > 0, got {self.frequency_Hz}", key="frequency")
+        # built once: a simulation call should not pay for them (the kernels never write to them)
+        params = np.array([self.amplitude_m, 2.0 * math.pi * self.frequency_Hz, self.phase_rad, self.offset_m], dtype=np.float64)
+        empty = np.zeros(2)
+        object.__setattr__(self, "_kernel_arguments", (MOTION_SINE, params, empty, empty, empty, empty))
 
     code = MOTION_SINE
 
@@ -67,11 +71,7 @@ class SineMotion:
 
     def kernel_arguments(self):
         """(code, params, table_t, table_x, table_v, table_a) for the kernels."""
-        empty = np.zeros(2)
-        params = np.array(
-            [self.amplitude_m, 2.0 * math.pi * self.frequency_Hz, self.phase_rad, self.offset_m], dtype=np.float64
-        )
-        return MOTION_SINE, params, empty, empty, empty, empty
+        return self._kernel_arguments
 
     def evaluate(self, t):
         """Displacement (m), velocity (m/s), acceleration (m/s^2) at times ``t``."""

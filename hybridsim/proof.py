@@ -41,7 +41,7 @@ def run_proof(*, seeds=1, out="hybridsim-prove", progress=True):
             named = result.missing_physics
             energies = truth["noise_energy_by_recording"]
             held = result.baseline.holdout
-            floor = (sum(energies[n]["noise_energy_N2"] for n in held) / sum(energies[n]["force_energy_N2"] for n in held)) ** 0.5
+            floor = (sum(energies[n]["noise_energy_offset_removed_N2"] for n in held) / sum(energies[n]["force_energy_N2"] for n in held)) ** 0.5
             run = {"seed": seed, "concealed": concealed, "named": named, "verdict": result.verdict,
                    "nrmse_holdout_before": result.baseline.nrmse_holdout, "nrmse_holdout_after": result.final.nrmse_holdout,
                    "noise_floor": floor, "holdout_after_to_floor": result.final.nrmse_holdout / floor,

@@ -80,6 +80,8 @@ class SimulationResult:
         Piston force ``kappa(x - x1) + m x''``, N.
     field, yield_force : ndarray
         Control input (kV/mm, or A/V for lumped MR dampers) and ``F_y`` (N).
+    schedule : FieldSchedule
+        The control input as given (``field`` is its value at the sample times).
     mode : ndarray of int
         -1 flow backward, 0 locked, 1 flow forward.
     work, dissipation : ndarray
@@ -107,7 +109,7 @@ class SimulationResult:
 
     method: str
     samples: np.ndarray
-    field: np.ndarray
+    schedule: FieldSchedule
     event_log: object
     status: int
     message: str
@@ -140,6 +142,13 @@ class SimulationResult:
             return log
         names = codes.CAUSE_NAMES
         return [Event(row[0], int(row[2]), int(row[3]), names[int(row[4])], row[1]) for row in log.tolist()]
+
+    @property
+    def field(self):
+        """Control input at the sample times (kV/mm, or the lumped config's unit), from ``schedule``."""
+        if self.schedule.values.size == 1:
+            return np.full(self.samples.shape[0], self.schedule.values[0])
+        return np.asarray(self.schedule.value_at(self.samples[:, lock_kernel.OUT_T]), dtype=float)
 
     @property
     def mode(self):
@@ -353,85 +362,69 @@ def _default_table(job):
     return build_inverse_table(damper, control_max=control_max, force_max_N=force_max)
 
 
-_WARM = set()  # methods whose kernel this process has already loaded
+def _kernel_and_arguments(job, method, *, max_switches_per_step, inverse, table, locate_events, ext):
+    """The compiled kernel for ``method`` and its arguments before ``(stop_t, stop_code, out, events, summary)``.
 
-
-def _run_kernel(job, method, *, max_switches_per_step, inverse, table, locate_events=True, ext=None):
+    Returns (kernel, leading arguments, trailing scalar arguments or None).
+    """
     damper = job.damper
     motion_code, params, tt, xx, vv, aa = job.motion.kernel_arguments()
+    if method == "lock":
+        head = (job.t_start, job.dt, motion_code, params, tt, xx, vv, aa)
+        tail = (job.stop_yield_force, job.yield_force_initial, damper.damping_N_s_m, damper.stiffness_N_m, damper.mass_kg,
+                damper.hedstrom_loss, damper.hedstrom_transition_speed_m_s, job.x1_initial, int(max_switches_per_step),
+                1 if locate_events else 0)
+        if ext is not None:
+            return run_extended, head, tail + (ext,)
+        return lock_kernel.run_lock_logic, head, tail
     inverse_code = inverse_kernel.INVERSE_EXACT
-    if method == "inverse":
-        if inverse == "table":
-            inverse_code = inverse_kernel.INVERSE_TABLE
-            if table is None:
-                table = _default_table(job)
-            if job.schedule.max_abs_value > table.control_max + 1e-12:
-                raise InputError(f"the lookup table covers controls up to {table.control_max}", key="table")
-        elif inverse == "exact":
-            if damper.hedstrom_loss > 0.0:
-                inverse_code = inverse_kernel.INVERSE_NEWTON
-        else:
-            raise InputError(f"unknown inverse route {inverse!r} (known: exact, table)", key="inverse")
+    if inverse == "table":
+        inverse_code = inverse_kernel.INVERSE_TABLE
+        if table is None:
+            table = _default_table(job)
+        if job.schedule.max_abs_value > table.control_max + 1e-12:
+            raise InputError(f"the lookup table covers controls up to {table.control_max}", key="table")
+    elif inverse == "exact":
+        if damper.hedstrom_loss > 0.0:
+            inverse_code = inverse_kernel.INVERSE_NEWTON
+    else:
+        raise InputError(f"unknown inverse route {inverse!r} (known: exact, table)", key="inverse")
     table_array = table.velocities_m_s if table is not None else _DUMMY_TABLE
     control_step = table.control_step if table is not None else 1.0
     force_step = table.force_step_N if table is not None else 1.0
-
-    def call(stop_t, stop_code, out, events, summary):
-        if method == "lock" and ext is not None:
-            return run_extended(
-                job.t_start, job.dt, motion_code, params, tt, xx, vv, aa,
-                stop_t, stop_code, job.stop_yield_force, job.yield_force_initial,
-                damper.damping_N_s_m, damper.stiffness_N_m, damper.mass_kg,
-                damper.hedstrom_loss, damper.hedstrom_transition_speed_m_s,
-                job.x1_initial, int(max_switches_per_step), 1 if locate_events else 0, ext,
-                out, events, summary,
-            )  # fmt: skip
-        if method == "lock":
-            return lock_kernel.run_lock_logic(
-                job.t_start, job.dt, motion_code, params, tt, xx, vv, aa,
-                stop_t, stop_code, job.stop_yield_force, job.yield_force_initial,
-                damper.damping_N_s_m, damper.stiffness_N_m, damper.mass_kg,
-                damper.hedstrom_loss, damper.hedstrom_transition_speed_m_s,
-                job.x1_initial, int(max_switches_per_step), 1 if locate_events else 0,
-                out, events, summary,
-            )  # fmt: skip
-        return inverse_kernel.run_inverse(
-            job.t_start, job.dt, motion_code, params, tt, xx, vv, aa,
-            stop_t, stop_code, job.stop_yield_force, job.stop_control,
-            job.yield_force_initial, job.control_initial,
+    head = (job.t_start, job.dt, motion_code, params, tt, xx, vv, aa)
+    tail = (job.stop_yield_force, job.stop_control, job.yield_force_initial, job.control_initial,
             damper.damping_N_s_m, damper.stiffness_N_m, damper.mass_kg,
             damper.hedstrom_loss, damper.hedstrom_transition_speed_m_s,
-            inverse_code, control_step, force_step, table_array,
-            job.x1_initial, out, events, summary,
-        )  # fmt: skip
+            inverse_code, control_step, force_step, table_array, job.x1_initial)
+    return inverse_kernel.run_inverse, head, tail
 
+
+_WARM = set()  # kernels this process has already loaded
+
+
+def _run_kernel(job, method, *, max_switches_per_step, inverse, table, locate_events=True, ext=None):
+    compiled, head, tail = _kernel_and_arguments(job, method, max_switches_per_step=max_switches_per_step, inverse=inverse,
+                                                 table=table, locate_events=locate_events, ext=ext)
     out = np.empty((job.sample_times.size, lock_kernel.N_OUT))
     summary = np.zeros(lock_kernel.N_SUMMARY)
-    warm_key = method if ext is None else "extended"
-    if warm_key not in _WARM:
+    if compiled not in _WARM:
         # one call on a single stop loads (or compiles) the kernel, so elapsed_s below is the kernel's own time
-        call(job.stop_t[:1] * 0.0 + job.t_start, job.stop_code[:1] * 0, out, np.zeros((1, lock_kernel.N_EVENT)), summary)
+        compiled(*head, job.stop_t[:1] * 0.0 + job.t_start, job.stop_code[:1] * 0, *tail, out,
+                 np.zeros((1, lock_kernel.N_EVENT)), summary)
         summary[:] = 0.0
-        _WARM.add(warm_key)
+        _WARM.add(compiled)
     capacity = _event_capacity(job)
     while True:
         events = np.empty((capacity, lock_kernel.N_EVENT))
         started = time.perf_counter()
-        status, n_events, n_steps, t_reached = call(job.stop_t, job.stop_code, out, events, summary)
+        status, n_events, n_steps, t_reached = compiled(*head, job.stop_t, job.stop_code, *tail, out, events, summary)
         elapsed = time.perf_counter() - started
         if n_events <= capacity:
             break
         capacity = n_events + 16
         summary[:] = 0.0
-    event_list = events[:n_events]
-    extra = {}
-    if method == "lock":
-        solves = summary[lock_kernel.SUM_FLOW_SOLVES]
-        extra["newton_per_step"] = float(summary[lock_kernel.SUM_NEWTON_ITERATIONS] / n_steps) if n_steps else 0.0
-        extra["newton_per_flow_solve"] = float(summary[lock_kernel.SUM_NEWTON_ITERATIONS] / solves) if solves else 0.0
-    else:
-        extra["table_extrapolations"] = int(summary[inverse_kernel.SUM_TABLE_EXTRAPOLATIONS])
-    return status, event_list, n_steps, t_reached, out, summary, elapsed, extra
+    return status, events[:n_events], n_steps, t_reached, out, summary, elapsed
 
 
 _DUMMY_TABLE = np.zeros((2, 2))
@@ -511,22 +504,31 @@ def simulate(model, motion, field=0.0, *, method="lock", duration_s=None, t_star
         from .reference import run_reference
 
         return run_reference(job, rtol=reference_rtol)
-    status, events, n_steps, t_reached, out, summary, elapsed, extra = _run_kernel(
+    status, events, n_steps, t_reached, out, summary, elapsed = _run_kernel(
         job, method, max_switches_per_step=max_switches_per_step, inverse=inverse, table=table,
         locate_events=locate_events, ext=ext,
     )
     message = codes.MESSAGES[status]
-    warnings = list(job.warnings)
-    if extra.get("table_extrapolations"):
-        warnings.append(f"the lookup table was extrapolated beyond its last force {extra['table_extrapolations']} times")
+    warnings = job.warnings
+    if method == "lock":
+        iterations = float(summary[lock_kernel.SUM_NEWTON_ITERATIONS])
+        newton = iterations / n_steps if n_steps else 0.0
+    else:
+        newton = float("nan")
+        extrapolations = int(summary[inverse_kernel.SUM_TABLE_EXTRAPOLATIONS])
+        if extrapolations:
+            warnings = warnings + (f"the lookup table was extrapolated beyond its last force {extrapolations} times",)
     if status != codes.SUCCESS:
         message = f"{message} (at t = {t_reached:.9g} s, dt = {job.dt:g} s)"
         if check:
             raise NumericalError(message, status=status, time_s=t_reached)
-    loop_area = float(summary[lock_kernel.SUM_WORK_END] - summary[lock_kernel.SUM_WORK_START])
-    dissipated = float(summary[lock_kernel.SUM_DISSIPATION_END] - summary[lock_kernel.SUM_DISSIPATION_START])
-    return _wrap(job, method, out, events, status, message, loop_area, dissipated, n_steps, elapsed,
-                 float(summary[lock_kernel.SUM_PEAK_FORCE]), extra.get("newton_per_step", float("nan")), warnings)
+    work_start, work_end, dissipation_start, dissipation_end, peak = summary[_SUMMARY_READ].tolist()
+    return _wrap(job, method, out, events, status, message, work_end - work_start, dissipation_end - dissipation_start,
+                 n_steps, elapsed, peak, newton, warnings)
+
+
+_SUMMARY_READ = np.array([lock_kernel.SUM_WORK_START, lock_kernel.SUM_WORK_END, lock_kernel.SUM_DISSIPATION_START,
+                          lock_kernel.SUM_DISSIPATION_END, lock_kernel.SUM_PEAK_FORCE])
 
 
 def skewed_times(sample_times, delay, t_start, t_end):
@@ -550,7 +552,7 @@ def _simulate_skewed(model, motion, field, delay, *, sample_times_s, sample_hz, 
     times = times[np.concatenate([[True], np.diff(times) > tolerance])]
     job = prepare(model, motion, field, duration_s=duration_s, t_start_s=t_start_s, sample_times_s=times, dt_s=dt_s,
                   loop_window_s=loop_window_s, x1_initial_m=x1_initial_m, method="lock")
-    status, events, n_steps, t_reached, out, summary, elapsed, extra = _run_kernel(
+    status, events, n_steps, t_reached, out, summary, elapsed = _run_kernel(
         job, "lock", max_switches_per_step=max_switches_per_step, inverse="exact", table=None,
         locate_events=locate_events, ext=ext,
     )
@@ -567,12 +569,7 @@ def _simulate_skewed(model, motion, field, delay, *, sample_times_s, sample_hz, 
 
 
 def _wrap(job, method, out, events, status, message, loop_area, dissipated, n_steps, elapsed, peak, newton, warnings):
-    schedule = job.schedule
-    if schedule.values.size == 1:
-        field_values = np.full(out.shape[0], schedule.values[0])
-    else:
-        field_values = np.asarray(schedule.value_at(out[:, lock_kernel.OUT_T]), dtype=float)
-    return SimulationResult(method, out, field_values, events, int(status), message, loop_area, dissipated,
+    return SimulationResult(method, out, job.schedule, events, int(status), message, loop_area, dissipated,
                             job.window, job.dt, int(n_steps), float(elapsed), newton, peak, tuple(warnings))
 
 

@@ -140,7 +140,10 @@ def make_set(effect, seed, *, nominal=None):
         x = result.x + noise["displacement_fraction"] * AMPLITUDE_M * rng.standard_normal(force.size)
         measured_x = _quantise(x, DISPLACEMENT_FULL_SCALE_M)
         noise_floor.append(float(np.sqrt(np.mean((measured_force - force) ** 2)) / rms))
-        energies[name] = {"noise_energy_N2": float(np.sum((measured_force - force) ** 2)),
+        error = measured_force - force
+        energies[name] = {"noise_energy_N2": float(np.sum(error**2)),
+                          # what remains once a load-cell zero offset is fitted (the calibration fits one)
+                          "noise_energy_offset_removed_N2": float(np.sum((error - error.mean()) ** 2)),
                           "force_energy_N2": float(np.sum(measured_force**2))}
         recordings.append((name, frequency, np.array(result.t), measured_x, measured_force, np.array(result.field)))
     truth = {

@@ -50,6 +50,33 @@ def test_zero_size_is_the_seed_model_to_the_last_bit(name):
     assert [tuple(e) for e in extended.events] == [tuple(e) for e in seed.events]
 
 
+# (fluid_inertia is left out: a vanishing fluid mass is a vanishing time constant, which the
+# A-stable but not L-stable trapezoidal rule rings on instead of damping)
+@pytest.mark.parametrize("name", ["entrained_air", "thermal_drift", "flow_yield_loss", "field_lag"])
+def test_a_vanishing_effect_on_the_general_path_approaches_the_seed_model(name):
+    """The general kernel (not the hand-over at zero) with a size 1e-9 of its start value, on the
+    field-switching job at the recordings' step: it must reproduce the seed kernel -- the two are the
+    same trapezoidal discretisation, so the gap is rounding plus the size, not an O(dt) error.
+    (Caught: after an unlock at a field step the general path once restarted the flow at zero
+    velocity instead of chi^-1(F), a 100 N error decaying over the fluid's relaxation time.)"""
+    effect = effects.get(name)
+    tiny = {effect.size.name: 1e-9 * effect.size.start}
+    if name == "flow_yield_loss":  # realised through the seed kernel's dynamic Hedstrom (no general path)
+        tiny["yield_loss_fraction"] = 1e-9
+    schedule = FieldSchedule.square_wave(4.0, 0.0, 2.0, 2.0)
+    options = dict(duration_s=2.0, dt_s=2.5e-4, sample_hz=1000.0)
+    seed = simulate(TRUTH, SineMotion(X, 2.0), schedule, **options)
+    general = simulate(TRUTH, SineMotion(X, 2.0), schedule, effects={name: tiny}, **options)
+    peak = np.max(np.abs(seed.force))
+    compared = np.ones(seed.t.size, dtype=bool)
+    if name == "field_lag":
+        # at a switching instant itself a lag keeps F_y -- hence the seed's F_y-dependent bilinear
+        # spring force -- at its old value, however short the lag: those samples differ by design
+        compared = ~np.isin(np.round(seed.t, 9), np.round(schedule.times_s, 9))
+    assert np.max(np.abs(general.force - seed.force)[compared]) < 1e-6 * peak
+    assert general.loop_area_J == pytest.approx(seed.loop_area_J, rel=1e-6)
+
+
 def _pair(name, field, frequency=2.0, duration=1.0, size=None, **options):
     motion = SineMotion(X, frequency)
     seed = simulate(TRUTH, motion, field, duration_s=duration, dt_s=1e-5, **options)

@@ -86,30 +86,38 @@ def test_whole_job_against_scipy(benchmark, job_name):
     truth = simulate(CONFIG, motion, schedule, method="reference", duration_s=1.0, reference_rtol=1e-12).loop_area_J
     accuracy = 1e-4
     # ours: the coarsest fixed step that meets the accuracy (technique 1); the same job as the
-    # peer's -- the loop area of the last cycle -- so only the end state is sampled
-    ours_dt = None
+    # peer's -- the loop area of the last cycle -- so only the end state is sampled.  Steps from the
+    # largest allowed (50 per period) down in 4 % decrements; the error is not monotone in dt (event
+    # phases shift), so the chosen step is the largest from which on *every* finer step meets the
+    # accuracy -- not a lucky one where errors happen to cancel.
     job = dict(duration_s=1.0, sample_times_s=[1.0])
-    for dt in (1.0 / (50 * frequency), 4e-3, 3e-3, 2.5e-3, 2e-3, 1.5e-3, 1e-3, 5e-4, 2.5e-4, 1e-4, 5e-5, 2.5e-5, 1e-5):
-        if dt > 1.0 / (50 * frequency):
-            continue
-        area = simulate(CONFIG, motion, schedule, dt_s=dt, **job).loop_area_J
-        if abs(area / truth - 1) <= accuracy:
-            ours_dt = dt
-            break
+    steps = 1.0 / (50 * frequency) * 0.96 ** np.arange(200)
+    steps = steps[steps >= 1e-5]
+    meets = np.array([abs(simulate(CONFIG, motion, schedule, dt_s=dt, **job).loop_area_J / truth - 1) <= accuracy for dt in steps])
+    failing = np.flatnonzero(~meets)
+    if failing.size and failing[-1] == steps.size - 1:
+        pytest.fail(f"no step down to {steps[-1]:g} s meets {accuracy:g}")
+    ours_dt = float(steps[failing[-1] + 1] if failing.size else steps[0])
     run = lambda: simulate(CONFIG, motion, schedule, dt_s=ours_dt, **job)  # noqa: E731
     result = benchmark.pedantic(run, rounds=20, iterations=1, warmup_rounds=2)
     ours = benchmark.stats.stats.min
     ours_error = abs(result.loop_area_J / truth - 1)
     # the peer: best of RK45, LSODA, Radau, each at the loosest rtol that meets the accuracy
+    # (the same rule as ours: the loosest tolerance from which on every tighter one meets the accuracy)
     peers = {}
+    tolerances = (1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 1e-8, 1e-9)
     for method in ("RK45", "LSODA", "Radau"):
-        for rtol in (1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 1e-8, 1e-9):
-            area, nfev = peer_loop_area(DAMPER, 8e-3, frequency, schedule.times_s, schedule.values, 1.0, method=method, rtol=rtol)
-            if abs(area / truth - 1) <= accuracy:
-                elapsed, _ = _best_time(lambda: peer_loop_area(DAMPER, 8e-3, frequency, schedule.times_s, schedule.values,
-                                                               1.0, method=method, rtol=rtol), repeat=3)
-                peers[method] = (elapsed, rtol, nfev, abs(area / truth - 1))
-                break
+        runs = [peer_loop_area(DAMPER, 8e-3, frequency, schedule.times_s, schedule.values, 1.0, method=method, rtol=rtol)
+                for rtol in tolerances]
+        ok = [abs(area / truth - 1) <= accuracy for area, _ in runs]
+        if not ok[-1]:
+            continue
+        first = max((i for i, good in enumerate(ok) if not good), default=-1) + 1
+        rtol = tolerances[first]
+        area, nfev = runs[first]
+        elapsed, _ = _best_time(lambda: peer_loop_area(DAMPER, 8e-3, frequency, schedule.times_s, schedule.values,
+                                                       1.0, method=method, rtol=rtol), repeat=3)
+        peers[method] = (elapsed, rtol, nfev, abs(area / truth - 1))
     best_method = min(peers, key=lambda name: peers[name][0])
     peer_time = peers[best_method][0]
     ratio = peer_time / ours

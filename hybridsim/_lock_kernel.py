@@ -158,7 +158,11 @@ def solve_flow_step(driving, stiffness_half_step, inverse_k1, beta, yield_force,
         # chi(v) + K1 v = driving, chi increasing: bracketed Newton in v
         low = 0.0
         high = driving / k1
-        v = high * 0.5
+        # start from the force the predictor expects (G = F_y (1 + guess), v = (driving - G) / K1):
+        # a cold start in mid-bracket took ~10x the iterations, each a nested cubic solve
+        v = yield_force * (driving * inverse_yield - 1.0 - guess) * inverse_k1
+        if not (low < v < high):
+            v = high * 0.5
         for it in range(MAX_BISECTIONS):
             chi = damper_force(v, yield_force, damping, hedstrom_loss, transition_speed)
             residual = chi + k1 * v - driving
@@ -170,7 +174,9 @@ def solve_flow_step(driving, stiffness_half_step, inverse_k1, beta, yield_force,
             v_next = v - residual / slope
             if not (low < v_next < high):
                 v_next = 0.5 * (low + high)
-            if abs(v_next - v) <= 4e-16 * v_next or high - low <= 4e-16 * high:
+            # converged when the step is below rounding of v or of the residual (~eps * driving / slope):
+            # asking for 4e-16 v alone left Newton dithering on rounding noise and bisecting to the end
+            if abs(v_next - v) <= 4e-16 * v_next + 4e-16 * driving / slope or high - low <= 4e-16 * high:
                 magnitude = damper_force(v_next, yield_force, damping, hedstrom_loss, transition_speed)
                 return magnitude, v_next, magnitude / yield_force - 1.0, it + 1
             v = v_next

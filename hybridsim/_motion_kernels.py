@@ -142,4 +142,4 @@ def merge_stops(sample_times, switch_times, switch_values, window_start, window_
     stop_yield_force = np.empty(m)
     for k in range(m):
         stop_yield_force[k] = yield_coeff * abs(stop_control[k]) ** yield_exponent if stop_control[k] != 0.0 else 0.0
-    return stop_t[:m].copy(), stop_code[:m].copy(), stop_control[:m].copy(), stop_yield_force
+    return stop_t[:m], stop_code[:m], stop_control[:m], stop_yield_force

@@ -17,6 +17,7 @@ at a switching time already holds at that time.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -30,6 +31,7 @@ from ._motion_kernels import MOTION_SAMPLED, MOTION_SINE  # noqa: E402  (the ker
 #: model's yield stress follows the field instantly; ER/MR fluids respond in
 #: about a millisecond, so faster switching is outside what the model describes.
 MIN_SWITCH_INTERVAL_S = 2e-3
+_NO_SWITCHES = np.zeros(0)
 
 
 @dataclass(frozen=True)
@@ -241,8 +243,6 @@ class FieldSchedule:
     def value_at(self, t):
         """Control value at times ``t`` (right-continuous)."""
         if isinstance(t, float):
-            import bisect
-
             return self._values_list[max(bisect.bisect_right(self._times_list, t) - 1, 0)]
         index = np.searchsorted(self.times_s, np.asarray(t, dtype=float), side="right") - 1
         return self.values[np.clip(index, 0, None)]
@@ -250,7 +250,7 @@ class FieldSchedule:
     def switches_within(self, t_start, t_end):
         """(times, values) of the switches strictly after ``t_start`` and before ``t_end``."""
         if self.times_s.size == 1:
-            return self.times_s[:0], self.values[:0]
+            return _NO_SWITCHES, _NO_SWITCHES
         inside = (self.times_s > t_start) & (self.times_s < t_end)
         return self.times_s[inside], self.values[inside]
 

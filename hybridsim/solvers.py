@@ -325,24 +325,9 @@ def prepare(model, motion, field_input, *, duration_s=None, t_start_s=0.0, dt_s=
         lock_kernel.STOP_SAMPLE, lock_kernel.STOP_FIELD, lock_kernel.STOP_WINDOW_START, lock_kernel.STOP_WINDOW_END,
     )
     control_initial = float(schedule.value_at(t_start))
-    return _Job(
-        damper=damper,
-        motion=motion,
-        schedule=schedule,
-        t_start=t_start,
-        t_end=t_end,
-        dt=dt,
-        sample_times=sample_times,
-        window=window,
-        stop_t=stop_t,
-        stop_code=stop_code,
-        stop_yield_force=stop_yield_force,
-        stop_control=stop_control,
-        yield_force_initial=damper.yield_force_coeff_N * abs(control_initial) ** damper.yield_exponent,
-        control_initial=control_initial,
-        x1_initial=float(x1_initial_m),
-        warnings=tuple(warnings),
-    )
+    return _Job(damper, motion, schedule, t_start, t_end, dt, sample_times, window, stop_t, stop_code, stop_yield_force,
+                stop_control, damper.yield_force_coeff_N * abs(control_initial) ** damper.yield_exponent, control_initial,
+                float(x1_initial_m), tuple(warnings))
 
 
 def _event_capacity(job):

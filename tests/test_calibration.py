@@ -68,6 +68,27 @@ def test_joint_fit_recovers_the_seed_situation(synthetic_set):
     assert fit.aic < 0 and fit.bic > fit.aic and fit.nfev > 0
 
 
+def test_load_cell_offsets_are_fitted_per_recording(synthetic_set):
+    """Each recording gets its own constant transducer error; the fit returns each offset (to the
+    noise's standard error, 1 % of rms force over ~2000 samples) and the damper as without them."""
+    from dataclasses import replace
+
+    offsets = {r.name: 25.0 * (i - 4) for i, r in enumerate(synthetic_set)}  # -100 ... +100 N
+    shifted = [replace(r, force_N=r.force_N + offsets[r.name]) for r in synthetic_set]
+    plain = fit_recordings(synthetic_set, NOMINAL)
+    fit = fit_recordings(shifted, NOMINAL)
+    for r in synthetic_set:
+        rms = float(np.sqrt(np.mean(r.force_N**2)))
+        standard_error = 0.01 * rms / np.sqrt(r.t_s.size * 2 / 3)  # the first of three cycles is start-up
+        assert fit.force_offsets_N[r.name] - plain.force_offsets_N[r.name] == pytest.approx(offsets[r.name], abs=5 * standard_error + 1e-6 * rms)
+    for name in ("damping_N_s_m", "stiffness_N_m", "yield_force_coeff_N"):
+        assert getattr(fit.damper, name) == pytest.approx(getattr(plain.damper, name), rel=1e-4), name
+    assert fit.nrmse_fit == pytest.approx(plain.nrmse_fit, rel=0.05)
+    assert fit.to_json()["force_offsets_N"] == fit.force_offsets_N
+    # without the offsets the same data fit visibly worse: the offset is not damper physics
+    assert fit_recordings(shifted, NOMINAL, force_offsets=False).nrmse_fit > 2 * fit.nrmse_fit
+
+
 def test_default_holdout_is_highest_frequency_per_level(synthetic_set):
     assert default_holdout(synthetic_set[:4]) == ["2Hz_0kVmm.csv"]  # 0 kV/mm has 1 and 2 Hz; 2 and 4 kV/mm one each
 

@@ -136,6 +136,20 @@ def test_lock_inverse_reference_agree_with_field_steps():
     assert causes == {"unlock", "flow_reversal", "field_step"}
 
 
+def test_dynamic_hedstrom_lock_and_inverse_match_the_reference():
+    """The flow_yield_loss physics (dynamic Hedstrom, seed section 6) through technique 1's bracketed
+    Newton in v and technique 2's Newton inverse, against the SciPy reference at rtol 1e-11."""
+    lossy = CONFIG.damper().replace(hedstrom_loss=0.25, hedstrom_transition_speed_m_s=0.05)
+    both = compare(lossy, SineMotion(X, 4.0), fig19_schedule(), duration_s=1.5, dt_s=1e-5)
+    peak = np.max(np.abs(both.reference.force))
+    for result in (both.lock, both.inverse):
+        assert np.max(np.abs(result.force - both.reference.force)) < 2e-3 * peak
+        assert result.loop_area_J == pytest.approx(both.reference.loop_area_J, rel=1e-5)
+    # the loss is visible: the chains break down at speed, the peak force falls
+    ideal = simulate(CONFIG, SineMotion(X, 4.0), fig19_schedule(), duration_s=1.5, dt_s=1e-5)
+    assert ideal.peak_force_N > 1.1 * both.lock.peak_force_N
+
+
 # --- convergence orders --------------------------------------------------------------------------
 
 STEPS = np.array([4e-4, 2e-4, 1e-4, 5e-5])

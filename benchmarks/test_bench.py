@@ -85,50 +85,59 @@ def test_whole_job_against_scipy(benchmark, job_name):
     motion = SineMotion(8e-3, frequency)
     truth = simulate(CONFIG, motion, schedule, method="reference", duration_s=1.0, reference_rtol=1e-12).loop_area_J
     accuracy = 1e-4
-    # ours: the coarsest fixed step that meets the accuracy (technique 1); the same job as the
-    # peer's -- the loop area of the last cycle -- so only the end state is sampled.  Steps from the
-    # largest allowed (50 per period) down in 4 % decrements; the error is not monotone in dt (event
-    # phases shift), so the chosen step is the largest from which on *every* finer step meets the
-    # accuracy -- not a lucky one where errors happen to cancel.
+    # Two selection rules, each applied to both sides alike:
+    #   "first"  -- the issue's: our coarsest step / the peer's loosest rtol that meets the accuracy;
+    #   "robust" -- the coarsest step / loosest rtol from which on *every* finer one meets it (the
+    #               error is not monotone -- event phases shift -- so "first" can pick a lucky setting).
+    # Ours: technique 1, steps from the largest allowed (50 per period) down in 4 % decrements; the
+    # same job as the peer's -- the loop area of the last cycle -- so only the end state is sampled.
     job = dict(duration_s=1.0, sample_times_s=[1.0])
     steps = 1.0 / (50 * frequency) * 0.96 ** np.arange(200)
     steps = steps[steps >= 1e-5]
     meets = np.array([abs(simulate(CONFIG, motion, schedule, dt_s=dt, **job).loop_area_J / truth - 1) <= accuracy for dt in steps])
-    failing = np.flatnonzero(~meets)
-    if failing.size and failing[-1] == steps.size - 1:
+    if not meets[-1]:
         pytest.fail(f"no step down to {steps[-1]:g} s meets {accuracy:g}")
-    ours_dt = float(steps[failing[-1] + 1] if failing.size else steps[0])
-    run = lambda: simulate(CONFIG, motion, schedule, dt_s=ours_dt, **job)  # noqa: E731
-    result = benchmark.pedantic(run, rounds=20, iterations=1, warmup_rounds=2)
-    ours = benchmark.stats.stats.min
-    ours_error = abs(result.loop_area_J / truth - 1)
-    # the peer: best of RK45, LSODA, Radau, each at the loosest rtol that meets the accuracy
-    # (the same rule as ours: the loosest tolerance from which on every tighter one meets the accuracy)
-    peers = {}
+    failing = np.flatnonzero(~meets)
+    choice = {"first": float(steps[np.flatnonzero(meets)[0]]),
+              "robust": float(steps[failing[-1] + 1] if failing.size else steps[0])}
+    ours = {}
+    for rule, dt in choice.items():
+        run = lambda dt=dt: simulate(CONFIG, motion, schedule, dt_s=dt, **job)  # noqa: E731
+        if rule == "first":
+            result = benchmark.pedantic(run, rounds=20, iterations=1, warmup_rounds=2)
+            ours[rule] = (benchmark.stats.stats.min, dt, abs(result.loop_area_J / truth - 1))
+        else:
+            elapsed, result = _best_time(run, repeat=20)
+            ours[rule] = (elapsed, dt, abs(result.loop_area_J / truth - 1))
+    # the peer: best of RK45, LSODA, Radau under each rule
     tolerances = (1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 1e-8, 1e-9)
+    peers = {"first": {}, "robust": {}}
     for method in ("RK45", "LSODA", "Radau"):
         runs = [peer_loop_area(DAMPER, 8e-3, frequency, schedule.times_s, schedule.values, 1.0, method=method, rtol=rtol)
                 for rtol in tolerances]
         ok = [abs(area / truth - 1) <= accuracy for area, _ in runs]
         if not ok[-1]:
             continue
-        first = max((i for i, good in enumerate(ok) if not good), default=-1) + 1
-        rtol = tolerances[first]
-        area, nfev = runs[first]
-        elapsed, _ = _best_time(lambda: peer_loop_area(DAMPER, 8e-3, frequency, schedule.times_s, schedule.values,
-                                                       1.0, method=method, rtol=rtol), repeat=3)
-        peers[method] = (elapsed, rtol, nfev, abs(area / truth - 1))
-    best_method = min(peers, key=lambda name: peers[name][0])
-    peer_time = peers[best_method][0]
-    ratio = peer_time / ours
-    benchmark.extra_info.update(ours_dt=ours_dt, ours_error=ours_error, peer=best_method, peer_rtol=peers[best_method][1],
-                                peer_s=peer_time, ratio=ratio)
-    FIGURES[f"{job_name}: scipy / hybridsim"] = ratio
+        picks = {"first": ok.index(True), "robust": max((i for i, good in enumerate(ok) if not good), default=-1) + 1}
+        for rule, index in picks.items():
+            rtol = tolerances[index]
+            elapsed, _ = _best_time(lambda: peer_loop_area(DAMPER, 8e-3, frequency, schedule.times_s, schedule.values,
+                                                           1.0, method=method, rtol=rtol), repeat=3)
+            peers[rule][method] = (elapsed, rtol, runs[index][1], abs(runs[index][0] / truth - 1))
     print(f"\n{job_name}: truth {truth:.9g} J (reference rtol 1e-12)")
-    print(f"  hybridsim technique 1: coarsest dt meeting {accuracy:g}: {ours_dt:g} s, whole job {ours * 1e3:.3f} ms, error {ours_error:.1e}")
-    for name, (elapsed, rtol, nfev, error) in peers.items():
-        print(f"  scipy {name:5s}: rtol {rtol:g}, {elapsed * 1e3:.1f} ms, {nfev} RHS calls, error {error:.1e}")
-    print(f"  ratio (best scipy {best_method} / hybridsim): {ratio:.0f}x")
+    for rule in ("first", "robust"):
+        best_method = min(peers[rule], key=lambda name: peers[rule][name][0])
+        peer_time = peers[rule][best_method][0]
+        elapsed, dt, error = ours[rule]
+        ratio = peer_time / elapsed
+        benchmark.extra_info.update({f"{rule}_ours_dt": dt, f"{rule}_ours_s": elapsed, f"{rule}_peer": best_method,
+                                     f"{rule}_peer_rtol": peers[rule][best_method][1], f"{rule}_peer_s": peer_time,
+                                     f"{rule}_ratio": ratio})
+        FIGURES[f"{job_name}: scipy / hybridsim ({rule} setting)"] = ratio
+        print(f"  rule '{rule}': hybridsim technique 1 at dt {dt:.4g} s: whole job {elapsed * 1e3:.3f} ms, error {error:.1e}")
+        for name, (peer_elapsed, rtol, nfev, peer_error) in peers[rule].items():
+            print(f"    scipy {name:5s}: rtol {rtol:g}, {peer_elapsed * 1e3:.1f} ms, {nfev} RHS calls, error {peer_error:.1e}")
+        print(f"    ratio (best scipy {best_method} / hybridsim): {ratio:.0f}x")
 
 
 @pytest.mark.parametrize("threads", [1, 2])

@@ -109,15 +109,20 @@ class Recording:
     def motion(self, *, window=None):
         """The measured motion, smoothed and differentiated (:class:`SampledMotion`).
 
-        The default window is about 1/20 of the motion period (odd, at least 7
+        The default window is about 1/10 of the motion period (odd, at least 7
         samples): narrow enough to leave a sinusoid's shape alone (a cubic's bias
-        over 1/20 of a period is ~1e-5 of the amplitude), wide enough that
+        over 1/10 of a period is ~2e-4 of the amplitude), wide enough that
         displacement noise near the fluid column's resonances (~100 Hz) does not
-        drive the model.
+        drive the model.  Noise the window lets through is an errors-in-variables
+        problem: a model with a resonance rings on it where the measured force does
+        not, and the fit shrinks the resonance to suppress that -- with 0.2 % of the
+        amplitude as white displacement noise, 1/20 of a period (the previous default)
+        fitted a concealed 2 kg fluid mass 16 % low, 1/10 fits it 3 % low (and the
+        force error is lower too).
         """
         if window is None:
             per_period = 1.0 / (self.frequency_Hz * self.sample_interval_s)
-            window = max(7, int(per_period / 20) | 1)
+            window = max(7, int(per_period / 10) | 1)
         return SampledMotion.from_samples(self.t_s, self.x_m, window=window)
 
     def schedule(self):

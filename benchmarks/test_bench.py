@@ -33,14 +33,14 @@ def _kernel_call(method, dt=1e-5):
     job = prepare(CONFIG, MOTION, 2.0, duration_s=1.0, dt_s=dt, method=method)
     code, params, tt, xx, vv, aa = MOTION.kernel_arguments()
     out = np.zeros((job.sample_times.size, lock_kernel.N_OUT))
-    events = [np.zeros(64), np.zeros(64), np.zeros(64, np.int64), np.zeros(64, np.int64), np.zeros(64, np.int64)]
+    events = np.zeros((64, lock_kernel.N_EVENT))
     summary = np.zeros(lock_kernel.N_SUMMARY)
     d = DAMPER
     if method == "lock":
         def call():
             return lock_kernel.run_lock_logic(job.t_start, job.dt, code, params, tt, xx, vv, aa, job.stop_t, job.stop_code,
                                               job.stop_yield_force, job.yield_force_initial, d.damping_N_s_m, d.stiffness_N_m,
-                                              d.mass_kg, 0.0, math.inf, 0.0, 8, 1, out, *events, summary)
+                                              d.mass_kg, 0.0, math.inf, 0.0, 8, 1, out, events, summary)
     else:
         table = np.zeros((2, 2))
 
@@ -48,7 +48,7 @@ def _kernel_call(method, dt=1e-5):
             return inverse_kernel.run_inverse(job.t_start, job.dt, code, params, tt, xx, vv, aa, job.stop_t, job.stop_code,
                                               job.stop_yield_force, job.stop_control, job.yield_force_initial,
                                               job.control_initial, d.damping_N_s_m, d.stiffness_N_m, d.mass_kg, 0.0, math.inf,
-                                              0, 1.0, 1.0, table, 0.0, out, *events, summary)
+                                              0, 1.0, 1.0, table, 0.0, out, events, summary)
     call()  # compile / load outside the timed part
     return call
 

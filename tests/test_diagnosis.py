@@ -19,9 +19,27 @@ def friction_set(tmp_path_factory):
     return folder
 
 
-def test_diagnose_command_writes_the_contract(friction_set, tmp_path):
+@pytest.fixture(scope="module")
+def friction_diagnosis(friction_set):
+    config = load_config(friction_set / "config.toml")
+    return diagnose(read_recording_set(friction_set, config=config), config)
+
+
+def test_diagnose_command_writes_the_contract(friction_set, friction_diagnosis, tmp_path, monkeypatch):
+    # the command's own work (reading the set and config, the report, the exit status) on the
+    # diagnosis computed once for this module -- the diagnosis itself is tested below
+    import hybridsim.diagnosis
+
+    seen = {}
+
+    def diagnose_once(recordings, config, **options):
+        seen["recordings"] = sorted(r.name for r in recordings)
+        return friction_diagnosis
+
+    monkeypatch.setattr(hybridsim.diagnosis, "diagnose", diagnose_once)
     out = tmp_path / "diag"
     assert main(["diagnose", str(friction_set), "--config", str(friction_set / "config.toml"), "--out", str(out)]) == 0
+    assert seen["recordings"] == sorted(p.name for p in friction_set.glob("*.csv"))
     data = json.loads((out / "diagnosis.json").read_text())
     for key in ("baseline", "mismatch", "candidates", "missing_physics", "final"):
         assert key in data
@@ -39,9 +57,8 @@ def test_diagnose_command_writes_the_contract(friction_set, tmp_path):
         assert (out / "figures" / figure).stat().st_size > 10_000
 
 
-def test_concealed_seal_friction_is_named_and_the_holdout_improves(friction_set):
-    config = load_config(friction_set / "config.toml")
-    result = diagnose(read_recording_set(friction_set, config=config), config)
+def test_concealed_seal_friction_is_named_and_the_holdout_improves(friction_set, friction_diagnosis):
+    result = friction_diagnosis
     truth = json.loads((friction_set.parent / "friction.truth.json").read_text())
     assert result.missing_physics[:1] == ["seal_friction"]
     assert result.final.nrmse_holdout < result.baseline.nrmse_holdout

@@ -566,11 +566,11 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
             trial[j] = min(max(value, lower[j]), upper[j])
             scan_residual = evaluate(trial, False)[0]
             predicted = scan_residual - projector @ (projector.T @ scan_residual) if base_columns else scan_residual
-            candidates.append((float(scan_residual @ scan_residual), float(predicted @ predicted), trial))
-        best_cost, _, best_theta = min(candidates, key=lambda c: c[0])
-        for _, _, trial in sorted(candidates, key=lambda c: c[1])[:SCAN_RETUNED if base_columns else 0]:
+            candidates.append((float(scan_residual @ scan_residual), float(predicted @ predicted), trial, scan_residual))
+        best_cost, _, best_theta, _ = min(candidates, key=lambda c: c[0])
+        for _, _, trial, scan_residual in sorted(candidates, key=lambda c: c[1])[:SCAN_RETUNED if base_columns else 0]:
             retuned = trial.copy()
-            step = np.linalg.lstsq(base_jacobian, -evaluate(trial, False)[0], rcond=None)[0]
+            step = np.linalg.lstsq(base_jacobian, -scan_residual, rcond=None)[0]
             retuned[base_columns] = np.clip(trial[base_columns] + step, lower[base_columns], upper[base_columns])
             residual_retuned = evaluate(retuned, False)[0]
             cost = float(residual_retuned @ residual_retuned)

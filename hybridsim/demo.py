@@ -1,4 +1,4 @@
-"""``hybridsim demo``: the whole story on built-in data, in about a minute.
+"""``hybridsim demo``: the whole story on built-in data, in about 100 s on two cores.
 
 1. The seed's damper functions (Fig. 10).
 2. Both techniques and the SciPy reference on the seed's conditions (8 mm,

@@ -312,8 +312,8 @@ def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=
             delta = bic - current_bic
             gain = 1.0 - fit.nrmse_holdout / current.nrmse_holdout if current.nrmse_holdout > 0 else 0.0
             ok = bool(delta < -DECISIVE_DELTA_BIC and gain >= HOLDOUT_GAIN)
-            params = {key.split(".", 2)[2]: value for key, value in fit.params.items() if key.startswith(f"effects.{name}.")}
-            stderr = {key.split(".", 2)[2]: value for key, value in fit.stderr.items() if key.startswith(f"effects.{name}.")}
+            params = _effect_values(fit.params, name)
+            stderr = _effect_values(fit.stderr, name)
             candidates.append({"name": name, "round": round_number + 1, "score": score, "params": params, "stderr": stderr,
                                "nrmse_fit": fit.nrmse_fit, "nrmse_holdout": fit.nrmse_holdout, "delta_bic": delta,
                                "effective_samples": n_eff, "residual_correlation": rho, "holdout_gain": gain,
@@ -327,7 +327,7 @@ def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=
         name, _, current, index = best
         candidates[index]["accepted"] = True
         current_bic, n_eff_round, _ = effective_bic(current, prepared)  # the next round compares against this model
-        accepted[name] = {key.split(".", 2)[2]: value for key, value in current.params.items() if key.startswith(f"effects.{name}.")}
+        accepted[name] = _effect_values(current.params, name)
         _say(progress, f"accepted {name}")
     if len(accepted) >= 2:
         current, accepted = _eliminate(recordings, config, baseline, prepared, current, accepted, candidates, progress)
@@ -346,6 +346,12 @@ def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=
     _say(progress, verdict)
     return Diagnosis(baseline=baseline, final=current, location=location, rankings=rankings, candidates=candidates,
                      missing_physics=missing, verdict=verdict, prepared=prepared, elapsed_s=time.perf_counter() - started)
+
+
+def _effect_values(mapping, name):
+    """``{parameter: value}`` of effect ``name`` from a fit's ``params`` or ``stderr`` (keys ``effects.NAME.PARAMETER``)."""
+    prefix = f"effects.{name}."
+    return {key[len(prefix):]: value for key, value in mapping.items() if key.startswith(prefix)}
 
 
 def _eliminate(recordings, config, baseline, prepared, current, accepted, candidates, progress):
@@ -375,8 +381,7 @@ def _eliminate(recordings, config, baseline, prepared, current, accepted, candid
                     candidate["accepted"] = False
                     candidate["dropped"] = f"redundant once {', '.join(others)} joined (dBIC {delta:.1f}, hold-out {gain:+.1%})"
             current = reduced
-            accepted = {k: {key.split(".", 2)[2]: value for key, value in reduced.params.items() if key.startswith(f"effects.{k}.")}
-                        for k in others}
+            accepted = {k: _effect_values(reduced.params, k) for k in others}
     return current, accepted
 
 
@@ -437,9 +442,8 @@ def write_report(diagnosis: Diagnosis, out):
     if diagnosis.missing_physics:
         for name in diagnosis.missing_physics:
             effect = registry.get(name)
-            prefix = f"effects.{name}."
-            fitted = {key[len(prefix):]: value for key, value in final.params.items() if key.startswith(prefix)}
-            errors = {key[len(prefix):]: value for key, value in final.stderr.items() if key.startswith(prefix)}
+            fitted = _effect_values(final.params, name)
+            errors = _effect_values(final.stderr, name)
             values = ", ".join(f"{k} = {v:.4g} +/- {errors[k]:.2g}" if k in errors else f"{k} = {v:.4g} (fixed)"
                                for k, v in fitted.items())
             lines += [f"**{name}** -- {effect.physics}", "", f"Fitted: {values}.", f"Expected signature: {effect.signature}.", ""]

@@ -353,9 +353,8 @@ def _kernel_and_arguments(job, method, *, max_switches_per_step, inverse, table,
     Returns (kernel, leading arguments, trailing scalar arguments or None).
     """
     damper = job.damper
-    motion_code, params, tt, xx, vv, aa = job.motion.kernel_arguments()
+    head = (job.t_start, job.dt, *job.motion.kernel_arguments())
     if method == "lock":
-        head = (job.t_start, job.dt, motion_code, params, tt, xx, vv, aa)
         tail = (job.stop_yield_force, job.yield_force_initial, damper.damping_N_s_m, damper.stiffness_N_m, damper.mass_kg,
                 damper.hedstrom_loss, damper.hedstrom_transition_speed_m_s, job.x1_initial, int(max_switches_per_step),
                 1 if locate_events else 0)
@@ -377,7 +376,6 @@ def _kernel_and_arguments(job, method, *, max_switches_per_step, inverse, table,
     table_array = table.velocities_m_s if table is not None else _DUMMY_TABLE
     control_step = table.control_step if table is not None else 1.0
     force_step = table.force_step_N if table is not None else 1.0
-    head = (job.t_start, job.dt, motion_code, params, tt, xx, vv, aa)
     tail = (job.stop_yield_force, job.stop_control, job.yield_force_initial, job.control_initial,
             damper.damping_N_s_m, damper.stiffness_N_m, damper.mass_kg,
             damper.hedstrom_loss, damper.hedstrom_transition_speed_m_s,

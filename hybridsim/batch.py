@@ -31,7 +31,7 @@ from ._lock_kernel import (
 from .config import RigConfig
 from .errors import InputError
 from .params import DamperParameters
-from .solvers import prepare
+from .solvers import _check_unique_inverse, prepare
 
 
 @dataclass(frozen=True)
@@ -165,6 +165,7 @@ def _check_damper_like(job, damper):
         value = getattr(damper, name)
         if not (math.isfinite(value) and value > 0):
             raise InputError(f"{name} must be > 0 in every set, got {value}", key=name)
+    _check_unique_inverse(damper, job.schedule.max_abs_value)
 
 
 # --- sweeps ---------------------------------------------------------------------------------------

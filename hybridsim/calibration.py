@@ -38,13 +38,16 @@ from .batch import simulate_batch
 from .config import RigConfig
 from .errors import InputError
 from . import effects as effects_registry
-from .effects import EffectContext
+from .effects import EffectContext, extension_array
 from .params import DamperParameters
+from .physics import damper_function_is_increasing
 
 #: Largest simulation step used for recordings, s (an integer fraction of the sample interval).
 MAX_STEP_S = 2.5e-4
 #: Relative finite-difference step of the Jacobian columns.
 RELATIVE_FD_STEP = 1e-6
+#: Residual scale of a point outside the model (a valve force that falls with speed), relative to the start.
+WALL_FACTOR = 10.0
 #: Scan values (those best once the base re-tunes to first order) also tried with the base re-tuned.
 SCAN_RETUNED = 3
 
@@ -106,7 +109,6 @@ class PreparedRecording:
         ``effects = {name: {parameter: value}}`` (:mod:`hybridsim.effects`).
         Models with the same channel delay share one parallel batch call.
         """
-        from .effects import extension_array
         from .solvers import skewed_times
 
         expanded = []
@@ -513,16 +515,37 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
                for p in fit_set}
     cache = {}
     counter = {"nfev": 0}
+    control_peak = max(p.schedule.max_abs_value for p in prepared)
+    wall = {"residual": None}
+
+    def unique_inverse(theta):
+        """Whether the model at ``theta`` has a strictly increasing valve function (see _check_unique_inverse)."""
+        damper_theta, effects_theta = from_theta(theta)
+        applied = extension_array(effects_theta, damper_theta, context)[1]
+        return applied.hedstrom_loss <= 0.0 or damper_function_is_increasing(applied, control_peak)
 
     def evaluate(theta, with_jacobian):
         key = theta.tobytes()
         if key in cache and (not with_jacobian or cache[key][1] is not None):
             return cache[key]
+        if not unique_inverse(theta):
+            # a dynamic-Hedstrom loss whose force falls with speed has no unique inverse: the
+            # simulation would be an accident of the solver's guess.  Such a point is outside the
+            # model; it costs 100x the start (a wall the trust region backs away from), and is never
+            # simulated.  The start itself is always inside (checked below).
+            return WALL_FACTOR * wall["residual"], None
         models = [from_theta(theta)]
+        signs = []
         if with_jacobian:
             for j in range(len(slots)):
+                # one-sided differences step away from the wall when the forward point is beyond it
+                sign = 1.0
                 shifted = theta.copy()
                 shifted[j] += steps_fd[j]
+                if not unique_inverse(shifted):
+                    sign = -1.0
+                    shifted[j] = theta[j] - steps_fd[j]
+                signs.append(sign)
                 models.append(from_theta(shifted))
         residual_parts, jacobian_parts = [], []
         for p in fit_set:
@@ -532,7 +555,8 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
             part = (forces[0][p.mask] - measured) * w
             residual_parts.append(part - part.mean() if force_offsets else part)
             if with_jacobian:
-                columns = np.column_stack([(forces[j + 1][p.mask] - forces[0][p.mask]) * w / steps_fd[j] for j in range(len(slots))])
+                columns = np.column_stack([(forces[j + 1][p.mask] - forces[0][p.mask]) * w / (signs[j] * steps_fd[j])
+                                           for j in range(len(slots))])
                 jacobian_parts.append(columns - columns.mean(axis=0) if force_offsets else columns)
         counter["nfev"] += 1
         residual = np.concatenate(residual_parts)
@@ -543,6 +567,10 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
             print(f"\rfit: evaluation {counter['nfev']}, cost {0.5 * residual @ residual:.6g}   ", end="", file=sys.stderr, flush=True)
         return residual, jacobian
 
+    if not unique_inverse(theta0):
+        raise InputError("the start makes the damper force fall with velocity (dynamic-Hedstrom loss too large): "
+                         "the inverse damper function is not unique", key="start")
+    wall["residual"] = evaluate(theta0, False)[0]
     # parameters whose error is not smooth (see Parameter.scan): start from the best of their scan values.
     # With the base held where the baseline left it, an effect the base partly absorbed looks smaller
     # than it is (a thermal drift's falling viscosity is offset by a stronger yield), so the scan values

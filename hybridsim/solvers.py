@@ -227,6 +227,25 @@ class _Job:
     warnings: tuple
 
 
+def _check_unique_inverse(damper, control_peak):
+    """Refuse a dynamic-Hedstrom valve whose force falls with speed somewhere up to ``control_peak``.
+
+    The seed model is massless between the spring and the valve: ``v1 = chi^-1(F)`` needs chi
+    strictly increasing.  A falling stretch gives two or three speeds for one force, and a solver
+    would pick one by accident of its starting guess.
+    """
+    from .physics import damper_function_is_increasing
+
+    if damper.hedstrom_loss > 0.0 and not damper_function_is_increasing(damper, control_peak):
+        raise InputError(
+            f"the dynamic-Hedstrom loss {damper.hedstrom_loss:g} at transition speed "
+            f"{damper.hedstrom_transition_speed_m_s:g} m/s makes the damper force fall with velocity at control "
+            f"{control_peak:g} (c = {damper.damping_N_s_m:.4g} N s/m): the inverse damper function is not unique; "
+            "lower the loss or raise the transition speed",
+            key="hedstrom_loss",
+        )
+
+
 def prepare(model, motion, field_input, *, duration_s=None, t_start_s=0.0, dt_s=1e-5, sample_hz=1000.0,
             sample_times_s=None, loop_window_s=None, x1_initial_m=0.0, method="lock"):
     """Validate the inputs and build the stop list shared by all methods (internal)."""
@@ -287,6 +306,7 @@ def prepare(model, motion, field_input, *, duration_s=None, t_start_s=0.0, dt_s=
             "the yield law is not valid there (ER fluids break down electrically near 10 kV/mm)",
             key="field",
         )
+    _check_unique_inverse(damper, schedule.max_abs_value)
     switch_times, switch_values = schedule.switches_within(t_start, t_end)
     if switch_times.size and schedule.min_interval_s < 4.0 * dt:
         gaps = np.diff(np.concatenate([[t_start], switch_times]))

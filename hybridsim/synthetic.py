@@ -61,7 +61,9 @@ CONCEALED = {
     "entrained_air": {"gas_fraction": 2e-4},
     "thermal_drift": {"viscosity_temperature_coeff_per_K": 0.08},
     "field_lag": {"time_constant_s": 4e-3},
-    "flow_yield_loss": {"yield_loss_fraction": 0.25, "transition_speed_m_s": 0.05},
+    # u_c high enough that chi stays increasing (a unique inverse) for every drawn base at 4 kV/mm:
+    # at 0.05 m/s a loss above ~0.2 makes the force fall with speed, which simulate() refuses
+    "flow_yield_loss": {"yield_loss_fraction": 0.25, "transition_speed_m_s": 0.15},
     "channel_skew": {"delay_s": 1.5e-3},
 }
 

@@ -8,7 +8,10 @@ import numpy as np
 import pytest
 
 from hybridsim import FieldSchedule, SineMotion, effects, nominal_config, simulate
+from hybridsim.batch import simulate_batch
 from hybridsim.calibration import fit_recordings, prepare_recording
+from hybridsim.errors import InputError
+from hybridsim.physics import damper_function_is_increasing
 from hybridsim.sensitivity import all_sensitivities, effect_sensitivity
 from hybridsim.synthetic import synthetic_recording
 
@@ -23,7 +26,7 @@ SIZES = {
     "entrained_air": {"gas_fraction": 2e-4},
     "thermal_drift": {"viscosity_temperature_coeff_per_K": 0.08},
     "field_lag": {"time_constant_s": 0.004},
-    "flow_yield_loss": {"yield_loss_fraction": 0.25, "transition_speed_m_s": 0.05},
+    "flow_yield_loss": {"yield_loss_fraction": 0.25, "transition_speed_m_s": 0.15},
     "channel_skew": {"delay_s": 0.0015},
 }
 
@@ -152,6 +155,22 @@ def test_signature_flow_yield_loss_high_velocity_high_field():
     assert 0 < losses[2.0] < losses[4.0]
 
 
+def test_a_falling_valve_function_is_refused():
+    """A loss of 0.3 at u_c = 0.05 m/s on TRUTH (c = 1720 N s/m) makes chi fall with speed from
+    3 kV/mm up: the massless seed model's inverse v1 = chi^-1(F) is then not unique, and a solver
+    would return whichever root its guess led to (it did: 50 N jumps from a 1e-6 parameter change).
+    Refused by simulate and by the batch, at the schedule's peak control only."""
+    falling = TRUTH.replace(hedstrom_loss=0.3, hedstrom_transition_speed_m_s=0.05)
+    assert damper_function_is_increasing(falling, 2.0) and not damper_function_is_increasing(falling, 4.0)
+    simulate(falling, SineMotion(X, 2.0), 2.0, duration_s=0.5, dt_s=1e-5)
+    with pytest.raises(InputError) as caught:
+        simulate(falling, SineMotion(X, 2.0), FieldSchedule.square_wave(4.0, 0.0, 2.0, 1.0), duration_s=0.5, dt_s=1e-5)
+    assert caught.value.key == "hedstrom_loss" and "not unique" in str(caught.value)
+    with pytest.raises(InputError) as caught:
+        simulate_batch([TRUTH, falling], SineMotion(X, 2.0), 4.0, duration_s=0.5, dt_s=1e-5)
+    assert caught.value.key == "hedstrom_loss"
+
+
 def test_signature_channel_skew_proportional_to_force_rate():
     seed, skewed = _pair("channel_skew", 2.0, sample_hz=10000)
     rate = np.gradient(seed.force, seed.t)
@@ -199,6 +218,14 @@ def test_effect_recovered_with_the_base_parameters_free(effect_set):
         assert getattr(fitted.damper, base) == pytest.approx(getattr(TRUTH, base), rel=0.03)
     assert fitted.bic < baseline.bic - 10
     assert fitted.nrmse_holdout <= baseline.nrmse_holdout * 1.001
+    if name == "flow_yield_loss":
+        # the scan tries losses of 0.3 and 0.5 at the start's u_c = 0.05 m/s, beyond the wall where
+        # chi falls with speed (see test_a_falling_valve_function_is_refused): the fit must come back
+        # inside with the transition speed found too
+        lossy = fitted.damper.replace(hedstrom_loss=fitted.params["effects.flow_yield_loss.yield_loss_fraction"],
+                                      hedstrom_transition_speed_m_s=fitted.params["effects.flow_yield_loss.transition_speed_m_s"])
+        assert damper_function_is_increasing(lossy, 4.0)
+        assert lossy.hedstrom_transition_speed_m_s == pytest.approx(SIZES[name]["transition_speed_m_s"], rel=0.15)
 
 
 def _observed_order(values, steps):

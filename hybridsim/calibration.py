@@ -539,12 +539,12 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
         if with_jacobian:
             for j in range(len(slots)):
                 # one-sided differences step away from the wall when the forward point is beyond it
-                sign = 1.0
+                # (a zero column, no information, if both are: the wall is never simulated)
                 shifted = theta.copy()
-                shifted[j] += steps_fd[j]
-                if not unique_inverse(shifted):
-                    sign = -1.0
-                    shifted[j] = theta[j] - steps_fd[j]
+                for sign in (1.0, -1.0, 0.0):
+                    shifted[j] = theta[j] + sign * steps_fd[j]
+                    if sign == 0.0 or unique_inverse(shifted):
+                        break
                 signs.append(sign)
                 models.append(from_theta(shifted))
         residual_parts, jacobian_parts = [], []
@@ -555,7 +555,7 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
             part = (forces[0][p.mask] - measured) * w
             residual_parts.append(part - part.mean() if force_offsets else part)
             if with_jacobian:
-                columns = np.column_stack([(forces[j + 1][p.mask] - forces[0][p.mask]) * w / (signs[j] * steps_fd[j])
+                columns = np.column_stack([(forces[j + 1][p.mask] - forces[0][p.mask]) * w / (signs[j] * steps_fd[j] or 1.0)
                                            for j in range(len(slots))])
                 jacobian_parts.append(columns - columns.mean(axis=0) if force_offsets else columns)
         counter["nfev"] += 1

@@ -10,6 +10,7 @@ import pytest
 from hybridsim import FieldSchedule, SineMotion, effects, nominal_config, simulate
 from hybridsim.batch import simulate_batch
 from hybridsim.calibration import fit_recordings, prepare_recording
+from hybridsim.effects import EffectContext
 from hybridsim.errors import InputError
 from hybridsim.physics import damper_function_is_increasing
 from hybridsim.sensitivity import all_sensitivities, effect_sensitivity
@@ -169,6 +170,32 @@ def test_a_falling_valve_function_is_refused():
     with pytest.raises(InputError) as caught:
         simulate_batch([TRUTH, falling], SineMotion(X, 2.0), 4.0, duration_s=0.5, dt_s=1e-5)
     assert caught.value.key == "hedstrom_loss"
+
+
+def test_forces_are_smooth_in_the_parameters_of_a_lossy_valve():
+    """A fit's Jacobian is finite differences, so the force must be smooth in the parameters.
+    Difference quotients at h and 10 h (h = 1e-6 on log c, log F_y, log k; 1e-3 of the effect's
+    scale on d and u_c) agree to their truncation error inside the valid domain (a loss of 0.25 at
+    0.15 m/s, 4 kV/mm).  Beyond the wall (0.3 at 0.05 m/s, refused now) they disagreed by 95 %."""
+    recording = synthetic_recording(TRUTH, frequency_Hz=1.0, amplitude_m=X, field=4.0, duration_s=2.0, force_noise=0.0)
+    prepared = prepare_recording(recording)
+    context = EffectContext.of(CONFIG)
+
+    def forces(theta):
+        damper = TRUTH.replace(damping_N_s_m=math.exp(theta[0]), yield_force_coeff_N=math.exp(theta[1]),
+                               stiffness_N_m=math.exp(theta[2]))
+        lossy = {"flow_yield_loss": {"yield_loss_fraction": theta[3], "transition_speed_m_s": theta[4]}}
+        return prepared.simulate_forces([(damper, lossy)], context=context)[0][prepared.mask]
+
+    theta = np.array([math.log(TRUTH.damping_N_s_m), math.log(TRUTH.yield_force_coeff_N), math.log(TRUTH.stiffness_N_m), 0.25, 0.15])
+    base = forces(theta)
+    for j, (step, tolerance) in enumerate(zip((1e-6, 1e-6, 1e-6, 2.5e-4, 1.5e-4), (1e-4, 1e-4, 1e-4, 5e-3, 3e-2))):
+        quotients = []
+        for h in (step, 10 * step):
+            shifted = theta.copy()
+            shifted[j] += h
+            quotients.append((forces(shifted) - base) / h)
+        assert np.linalg.norm(quotients[0] - quotients[1]) < tolerance * np.linalg.norm(quotients[1]), j
 
 
 def test_signature_channel_skew_proportional_to_force_rate():

@@ -224,7 +224,18 @@ def sweep(config, motion, field, sets, *, executor=None, chunk_size=None, progre
     options
         Passed to :func:`simulate_batch` (``duration_s``, ``dt_s``, ``traces`` ...).
     """
-    dampers = [apply_overrides(config, overrides).damper() for overrides in sets]
+    from .solvers import _schedule_of
+
+    control_peak = _schedule_of(field).max_abs_value
+    dampers = []
+    for index, overrides in enumerate(sets):
+        damper = apply_overrides(config, overrides).damper()
+        try:  # here, not in a worker, so the error can name the set
+            _check_unique_inverse(damper, control_peak)
+        except InputError as error:
+            key = next((k for k in overrides if k.split(".")[-1] in ("dyn_hedstrom_loss", "dyn_hedstrom_re")), error.key)
+            raise InputError(f"set {index} {dict(overrides)}: {error.reason}", key=key) from None
+        dampers.append(damper)
     if executor is None:
         return simulate_batch(dampers, motion, field, **options)
     if hasattr(executor, "get_executor"):  # a dask.distributed Client

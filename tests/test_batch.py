@@ -79,3 +79,16 @@ def test_sweep_command_writes_a_table(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('[ranges]\n"fluid.viscosity_Pa_s" = "lots"\n')
     assert main(["sweep", str(bad), "--out", str(out)]) == 2
+
+
+def test_sweep_names_the_set_whose_valve_falls_with_speed(tmp_path, capsys):
+    # at a transition Reynolds number of 0.5 (u_c = 6.2 mm/s on the nominal rig) a loss of 0.6
+    # makes chi fall with speed at 4 kV/mm; the loss-free set is fine.  Nothing is run.
+    ranges = tmp_path / "ranges.toml"
+    ranges.write_text('[job]\nfield_kv_mm = 4.0\nduration_s = 0.5\n[ranges]\n'
+                      '"fluid.dyn_hedstrom_loss" = [0.0, 0.6]\n"fluid.dyn_hedstrom_re" = [0.5]\n')
+    out = tmp_path / "table.csv"
+    assert main(["sweep", str(ranges), "--out", str(out)]) == 2
+    message = capsys.readouterr().err
+    assert "fluid.dyn_hedstrom_loss" in message and "set 1 " in message and "not unique" in message
+    assert "Traceback" not in message and not out.exists()

@@ -516,7 +516,6 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
     cache = {}
     counter = {"nfev": 0}
     control_peak = max(p.schedule.max_abs_value for p in prepared)
-    wall = {"residual": None}
 
     def unique_inverse(theta):
         """Whether the model at ``theta`` has a strictly increasing valve function (see _check_unique_inverse)."""
@@ -533,7 +532,7 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
             # simulation would be an accident of the solver's guess.  Such a point is outside the
             # model; it costs 100x the start (a wall the trust region backs away from), and is never
             # simulated.  The start itself is always inside (checked below).
-            return WALL_FACTOR * wall["residual"], None
+            return WALL_FACTOR * start_residual, None
         models = [from_theta(theta)]
         signs = []
         if with_jacobian:
@@ -570,7 +569,7 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
     if not unique_inverse(theta0):
         raise InputError("the start makes the damper force fall with velocity (dynamic-Hedstrom loss too large): "
                          "the inverse damper function is not unique", key="start")
-    wall["residual"] = evaluate(theta0, False)[0]
+    start_residual = evaluate(theta0, False)[0]
     # parameters whose error is not smooth (see Parameter.scan): start from the best of their scan values.
     # With the base held where the baseline left it, an effect the base partly absorbed looks smaller
     # than it is (a thermal drift's falling viscosity is offset by a stronger yield), so the scan values

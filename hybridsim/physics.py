@@ -19,6 +19,8 @@ seed's printed eq. 3 lost these powers of ``pi2``.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from . import _valve_kernels as kernels
@@ -187,10 +189,16 @@ def damper_function_is_increasing(damper: DamperParameters, control, *, points=2
     """Whether chi(u) rises strictly with speed at ``control`` (needed for a unique inverse).
 
     Checked on a log grid of speeds from 1e-9 to 1e3 m/s; always true for the
-    ideal Bingham plastic.
+    ideal Bingham plastic.  Answers are cached (a fit asks the same question of
+    the same parameter set for every recording and again in the batch).
     """
     if damper.hedstrom_loss == 0.0:
         return True
+    return _is_increasing(damper, float(control), int(points))
+
+
+@functools.lru_cache(maxsize=4096)
+def _is_increasing(damper, control, points):
     speeds = np.logspace(-9, 3, points)
     forces = damper_force(speeds, control, damper)
     return bool(np.all(np.diff(forces) > 0.0))

@@ -249,8 +249,8 @@ def test_effect_recovered_with_the_base_parameters_free(effect_set):
         # the scan tries losses of 0.3 and 0.5 at the start's u_c = 0.05 m/s, beyond the wall where
         # chi falls with speed (see test_a_falling_valve_function_is_refused): the fit must come back
         # inside with the transition speed found too
-        lossy = fitted.damper.replace(hedstrom_loss=fitted.params["effects.flow_yield_loss.yield_loss_fraction"],
-                                      hedstrom_transition_speed_m_s=fitted.params["effects.flow_yield_loss.transition_speed_m_s"])
+        values = {key.split(".")[-1]: value for key, value in fitted.params.items() if key.startswith("effects.flow_yield_loss.")}
+        lossy = effects.extension_array({name: values}, fitted.damper)[1]
         assert damper_function_is_increasing(lossy, 4.0)
         assert lossy.hedstrom_transition_speed_m_s == pytest.approx(SIZES[name]["transition_speed_m_s"], rel=0.15)
 

@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 
 from hybridsim import FieldSchedule, SineMotion, nominal_config, simulate
-from hybridsim import _inverse_kernel as inverse_kernel
-from hybridsim import _lock_kernel as lock_kernel
-from hybridsim.batch import simulate_batch
-from hybridsim.solvers import prepare
+from hybridsim.kernels import inverse as inverse_kernel
+from hybridsim.kernels import lock as lock_kernel
+from hybridsim.simulation.batch import simulate_batch
+from hybridsim.simulation.methods import prepare
 from peer_scipy import peer_loop_area
 
 CONFIG = nominal_config()
@@ -180,7 +180,7 @@ def test_startup_cold_and_warm(benchmark):
                                   "field_lag", "flow_yield_loss", "channel_skew"])
 def test_ns_per_step_with_each_extension(benchmark, name):
     """Technique 1 per-step cost with one candidate effect switched on (2 Hz, 2 kV/mm, dt 1e-5, 1 s)."""
-    from hybridsim.synthetic import CONCEALED
+    from hybridsim.synthetic.generator import CONCEALED
 
     effects = None if name == "none" else {name: CONCEALED[name]}
     run = lambda: simulate(CONFIG, MOTION, 2.0, duration_s=1.0, dt_s=1e-5, sample_hz=1000.0, effects=effects)  # noqa: E731
@@ -196,9 +196,9 @@ def test_end_to_end_fit_of_the_shipped_mr_set(benchmark):
     """`hybridsim fit` work on the nine shipped MR recordings (lumped defaults): wall time."""
     from pathlib import Path
 
-    from hybridsim.calibration import fit_recordings
-    from hybridsim.config import load_config
-    from hybridsim.recordings import read_recording_set
+    from hybridsim.fitting.calibration import fit_recordings
+    from hybridsim.model.config import load_config
+    from hybridsim.fitting.recordings import read_recording_set
 
     data = Path(__file__).parent.parent / "hybridsim" / "data"
     config = load_config(data / "mr_lumped_default.toml")
@@ -210,10 +210,10 @@ def test_end_to_end_fit_of_the_shipped_mr_set(benchmark):
 
 def test_diagnosis_of_a_synthetic_set(benchmark, tmp_path):
     """A full diagnosis of an 11-recording synthetic set (seal friction concealed): wall time."""
-    from hybridsim.config import load_config
-    from hybridsim.diagnosis import diagnose
-    from hybridsim.recordings import read_recording_set
-    from hybridsim.synthetic import write_set
+    from hybridsim.model.config import load_config
+    from hybridsim.diagnosis.pipeline import diagnose
+    from hybridsim.fitting.recordings import read_recording_set
+    from hybridsim.synthetic.generator import write_set
 
     write_set("seal_friction", 0, tmp_path / "set")
     config = load_config(tmp_path / "set" / "config.toml")

@@ -3,7 +3,7 @@
 import sys
 from pathlib import Path
 
-from hybridsim.config import nominal_config
+from hybridsim.model.config import nominal_config
 from hybridsim.plots import plot_damper_functions
 
 

@@ -3,14 +3,14 @@
 Main entry points: :func:`simulate` and :func:`compare` (both techniques and the
 SciPy reference), :func:`load_config` / :func:`nominal_config` (rig configs),
 :class:`SineMotion`, :class:`SampledMotion`, :class:`FieldSchedule` (inputs) and
-:mod:`hybridsim.physics` (the valve functions).
+:mod:`hybridsim.model.valve` (the valve functions).
 """
 
-from .config import RigConfig, load_config, nominal_config
-from .errors import InputError, NumericalError
-from .inputs import FieldSchedule, SampledMotion, SineMotion
-from .params import NOMINAL_RIG, DamperParameters, RigGeometry
-from .solvers import Comparison, SimulationResult, compare, simulate
+from hybridsim.model.config import RigConfig, load_config, nominal_config
+from hybridsim.errors import InputError, NumericalError
+from hybridsim.model.inputs import FieldSchedule, SampledMotion, SineMotion
+from hybridsim.model.params import NOMINAL_RIG, DamperParameters, RigGeometry
+from hybridsim.simulation.methods import Comparison, SimulationResult, compare, simulate
 
 __version__ = "0.1.0"
 

@@ -50,7 +50,7 @@ class NumericalError(RuntimeError):
     Attributes
     ----------
     status : int
-        The kernel's status code (see :mod:`hybridsim.status`).
+        The kernel's status code (see :mod:`hybridsim.simulation.status`).
     time_s : float
         Simulation time at which the trouble was detected.
     """

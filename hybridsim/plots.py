@@ -72,7 +72,7 @@ def plot_comparison(comparison, path=None):
 
 def plot_damper_functions(damper, path=None, *, fields=(0.0, 1.0, 2.0, 3.0), speed_max=0.4):
     """Seed Fig. 10: (a) force/velocity chi and (b) velocity/force chi^-1 at several fields."""
-    from . import physics
+    from hybridsim.model import valve as physics
 
     plt = _pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))

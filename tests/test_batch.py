@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from hybridsim import SineMotion, nominal_config, simulate
-from hybridsim.batch import apply_overrides, parameter_grid, simulate_batch, sweep
-from hybridsim.cli import main
+from hybridsim.simulation.batch import apply_overrides, parameter_grid, simulate_batch, sweep
+from hybridsim.app.cli import main
 from hybridsim.errors import InputError
 
 CONFIG = nominal_config()

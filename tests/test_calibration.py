@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hybridsim.calibration import (
+from hybridsim.fitting.calibration import (
     default_holdout,
     fit_recordings,
     prepare_recording,
@@ -14,9 +14,9 @@ from hybridsim.calibration import (
     viscosity_from_zero_field,
     yield_by_error,
 )
-from hybridsim.cli import main
-from hybridsim.config import load_config, nominal_config
-from hybridsim.synthetic import synthetic_recording
+from hybridsim.app.cli import main
+from hybridsim.model.config import load_config, nominal_config
+from hybridsim.synthetic.generator import synthetic_recording
 
 NOMINAL = nominal_config()
 DAMPER = NOMINAL.damper()

@@ -4,9 +4,9 @@ import math
 
 import pytest
 
-from hybridsim.config import load_config, nominal_config
+from hybridsim.model.config import load_config, nominal_config
 from hybridsim.errors import InputError
-from hybridsim.params import NOMINAL_RIG
+from hybridsim.model.params import NOMINAL_RIG
 
 FULL = """\
 [valve]

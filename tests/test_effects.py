@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 from hybridsim import FieldSchedule, SineMotion, effects, nominal_config, simulate
-from hybridsim.batch import simulate_batch
-from hybridsim.calibration import fit_recordings, prepare_recording
+from hybridsim.simulation.batch import simulate_batch
+from hybridsim.fitting.calibration import fit_recordings, prepare_recording
 from hybridsim.effects import EffectContext
 from hybridsim.errors import InputError
-from hybridsim.physics import damper_function_is_increasing
-from hybridsim.sensitivity import all_sensitivities, effect_sensitivity
-from hybridsim.synthetic import synthetic_recording
+from hybridsim.model.valve import damper_function_is_increasing
+from hybridsim.diagnosis.sensitivity import all_sensitivities, effect_sensitivity
+from hybridsim.synthetic.generator import synthetic_recording
 
 CONFIG = nominal_config()
 NOMINAL = CONFIG.damper()

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from hybridsim.cli import main
+from hybridsim.app.cli import main
 
 EXAMPLES = sorted((Path(__file__).parent.parent / "examples").glob("*.py"))
 

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hybridsim.config import load_config, nominal_config
+from hybridsim.model.config import load_config, nominal_config
 from hybridsim.errors import InputError
-from hybridsim.recordings import read_recording, read_recording_set
+from hybridsim.fitting.recordings import read_recording, read_recording_set
 
 SHIPPED = Path(__file__).parent.parent / "hybridsim" / "data" / "mr_damper_utfsm"
 MR_CONFIG = load_config(Path(__file__).parent.parent / "hybridsim" / "data" / "mr_lumped_default.toml")

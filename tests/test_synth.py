@@ -6,9 +6,9 @@ import json
 import pytest
 
 from hybridsim import effects
-from hybridsim.cli import main
-from hybridsim.config import load_config
-from hybridsim.recordings import read_recording_set
+from hybridsim.app.cli import main
+from hybridsim.model.config import load_config
+from hybridsim.fitting.recordings import read_recording_set
 
 
 def digest(folder):

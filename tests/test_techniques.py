@@ -9,12 +9,12 @@ import math
 import numpy as np
 import pytest
 
-from hybridsim import status as codes
-from hybridsim.config import nominal_config
+from hybridsim.simulation import status as codes
+from hybridsim.model.config import nominal_config
 from hybridsim.errors import InputError, NumericalError
-from hybridsim.inputs import FieldSchedule, SampledMotion, SineMotion
-from hybridsim.params import DamperParameters
-from hybridsim.solvers import compare, simulate
+from hybridsim.model.inputs import FieldSchedule, SampledMotion, SineMotion
+from hybridsim.model.params import DamperParameters
+from hybridsim.simulation.methods import compare, simulate
 from twins import inverse_twin, lock_logic_twin
 
 CONFIG = nominal_config()
@@ -254,7 +254,7 @@ def test_kernels_match_plain_python_twins(seed):
 
 
 def test_lookup_table_error_measured_and_small():
-    from hybridsim.lookup import build_inverse_table, table_error
+    from hybridsim.simulation.lookup import build_inverse_table, table_error
 
     table = build_inverse_table(DAMPER, control_max=5.0, force_max_N=8000.0)
     error = table_error(table, DAMPER)

@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hybridsim import _valve_kernels as kernels
-from hybridsim import physics
-from hybridsim.params import NOMINAL_RIG
+from hybridsim.kernels import valve as kernels
+from hybridsim.model import valve as physics
+from hybridsim.model.params import NOMINAL_RIG
 from twins import damper_force_twin, damper_velocity_twin, spring_force_twin
 
 DAMPER = NOMINAL_RIG.damper()

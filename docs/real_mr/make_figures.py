@@ -9,11 +9,11 @@ phase and regime (the diagnosis's step 2, "locate").  Usage::
 import sys
 from pathlib import Path
 
-from hybridsim.calibration import fit_recordings, prepare_recording
-from hybridsim.config import load_config
-from hybridsim.diagnosis import locate
+from hybridsim.fitting.calibration import fit_recordings, prepare_recording
+from hybridsim.model.config import load_config
+from hybridsim.diagnosis.pipeline import locate
 from hybridsim.plots import plot_recording_overlay, plot_residual_map
-from hybridsim.recordings import read_recording_set
+from hybridsim.fitting.recordings import read_recording_set
 
 ROOT = Path(__file__).resolve().parent.parent.parent
 

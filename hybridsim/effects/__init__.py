@@ -2,7 +2,7 @@
 
 One module per effect, each defining ``EFFECT``; the registry below is the only
 other place an effect is named.  Every effect is built into the simulator
-(:mod:`hybridsim._extended_kernel`), not regressed on a residual.
+(:mod:`hybridsim.kernels.extended`), not regressed on a residual.
 
 >>> from hybridsim import effects
 >>> effects.names()
@@ -11,8 +11,14 @@ other place an effect is named.  Every effect is built into the simulator
 
 from __future__ import annotations
 
-from ._base import Effect, EffectContext, Parameter, extension_array
-from . import channel_skew, entrained_air, field_lag, flow_yield_loss, fluid_inertia, seal_friction, thermal_drift
+from hybridsim.effects._base import Effect, EffectContext, Parameter, extension_array
+from hybridsim.effects import channel_skew
+from hybridsim.effects import entrained_air
+from hybridsim.effects import field_lag
+from hybridsim.effects import flow_yield_loss
+from hybridsim.effects import fluid_inertia
+from hybridsim.effects import seal_friction
+from hybridsim.effects import thermal_drift
 
 REGISTRY = {
     module.EFFECT.name: module.EFFECT

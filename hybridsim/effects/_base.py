@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._extended_kernel import N_EXT
+from hybridsim.kernels.extended import N_EXT
 
 
 @dataclass(frozen=True)
@@ -120,7 +120,7 @@ def extension_array(active, damper, context=None):
     delay_s : float
         Force-channel delay (``channel_skew``), applied by the Python layer.
     """
-    from . import REGISTRY
+    from hybridsim.effects import REGISTRY
 
     context = context or EffectContext()
     ext = np.zeros(N_EXT)

@@ -1,6 +1,6 @@
 """channel_skew: a time offset between the force and displacement channels of the recorder."""
 
-from ._base import Effect, Parameter
+from hybridsim.effects._base import Effect, Parameter
 
 
 def _apply(values, ext, damper, context):

@@ -1,7 +1,7 @@
 """entrained_air: gas in the fluid columns -- a pressure-dependent bulk modulus, a stiffening spring."""
 
-from .._extended_kernel import EXT_GAS_AREA, EXT_GAS_COLUMN, EXT_GAS_FRACTION, EXT_GAS_POLYTROPIC, EXT_GAS_PRESSURE
-from ._base import Effect, Parameter
+from hybridsim.kernels.extended import EXT_GAS_AREA, EXT_GAS_COLUMN, EXT_GAS_FRACTION, EXT_GAS_POLYTROPIC, EXT_GAS_PRESSURE
+from hybridsim.effects._base import Effect, Parameter
 
 POLYTROPIC_INDEX = 1.4  # adiabatic: the compression of a stroke is fast against heat exchange
 

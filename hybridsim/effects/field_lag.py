@@ -1,7 +1,7 @@
 """field_lag: the yield stress follows the commanded field through a first-order lag."""
 
-from .._extended_kernel import EXT_FIELD_LAG
-from ._base import Effect, Parameter
+from hybridsim.kernels.extended import EXT_FIELD_LAG
+from hybridsim.effects._base import Effect, Parameter
 
 
 def _apply(values, ext, damper, context):

@@ -1,6 +1,6 @@
 """flow_yield_loss: the seed's dynamic Hedstrom number -- yield lost as flow breaks the chains."""
 
-from ._base import Effect, Parameter
+from hybridsim.effects._base import Effect, Parameter
 
 
 def _apply(values, ext, damper, context):

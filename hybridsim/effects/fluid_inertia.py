@@ -1,7 +1,7 @@
 """fluid_inertia: the fluid in the valve has mass -- an extra degree of freedom and true stick-slip."""
 
-from .._extended_kernel import EXT_FLUID_MASS
-from ._base import Effect, Parameter
+from hybridsim.kernels.extended import EXT_FLUID_MASS
+from hybridsim.effects._base import Effect, Parameter
 
 
 def _apply(values, ext, damper, context):

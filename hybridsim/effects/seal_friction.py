@@ -1,7 +1,7 @@
 """seal_friction: Coulomb friction of seals and bellows in parallel with the damper."""
 
-from .._extended_kernel import EXT_SEAL_FORCE, EXT_SEAL_SPEED
-from ._base import Effect, Parameter
+from hybridsim.kernels.extended import EXT_SEAL_FORCE, EXT_SEAL_SPEED
+from hybridsim.effects._base import Effect, Parameter
 
 
 def _apply(values, ext, damper, context):

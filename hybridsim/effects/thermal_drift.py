@@ -1,7 +1,7 @@
 """thermal_drift: the fluid warms with the dissipated energy and its viscosity falls."""
 
-from .._extended_kernel import EXT_COOLING, EXT_HEAT_CAPACITY, EXT_THERMAL_COEFF
-from ._base import Effect, Parameter
+from hybridsim.kernels.extended import EXT_COOLING, EXT_HEAT_CAPACITY, EXT_THERMAL_COEFF
+from hybridsim.effects._base import Effect, Parameter
 
 
 def _apply(values, ext, damper, context):

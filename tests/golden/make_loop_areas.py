@@ -1,7 +1,7 @@
 """Regenerate ``loop_areas.json``: golden loop areas from the SciPy reference at tight tolerance.
 
 The golden values are NOT produced by the code under test (techniques 1 and 2):
-they come from :mod:`hybridsim.reference` -- ``solve_ivp`` (DOP853) at
+they come from :mod:`hybridsim.simulation.reference` -- ``solve_ivp`` (DOP853) at
 ``rtol = 1e-12``, integrated piecewise between located mode changes, so each
 piece is smooth.  Run from the repository root:
 
@@ -15,9 +15,9 @@ import pathlib
 import numpy as np
 import scipy
 
-from hybridsim.config import nominal_config
-from hybridsim.inputs import FieldSchedule, SineMotion
-from hybridsim.solvers import simulate
+from hybridsim.model.config import nominal_config
+from hybridsim.model.inputs import FieldSchedule, SineMotion
+from hybridsim.simulation.methods import simulate
 
 RTOL = 1e-12
 CONDITIONS = [
@@ -44,7 +44,7 @@ def main():
                      "loop_area_J": result.loop_area_J, "dissipated_J": result.dissipated_J})
         print(condition, result.loop_area_J)
     data = {
-        "how": "hybridsim.reference (scipy solve_ivp DOP853, piecewise between located mode changes) "
+        "how": "hybridsim.simulation.reference (scipy solve_ivp DOP853, piecewise between located mode changes) "
                f"at rtol={RTOL}; nominal rig preset; 8 mm sinusoid from rest; loop area over the last motion cycle",
         "scipy": scipy.__version__,
         "numpy": np.__version__,

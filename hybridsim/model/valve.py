@@ -1,7 +1,7 @@
 """The seed's valve physics as a Python API: arrays in, arrays out, SI units.
 
 Thin, validating wrappers around the numba kernels of
-:mod:`hybridsim._valve_kernels`.
+:mod:`hybridsim.kernels.valve`.
 
 Dimensional form (seed eq. 1): with ``P_N = 12 mu l |Q| / (b h^3)`` and
 ``P_y = 2 l tau_b / h`` the valve pressure drop is the largest root of
@@ -23,8 +23,8 @@ import functools
 
 import numpy as np
 
-from . import _valve_kernels as kernels
-from .params import DamperParameters, RigGeometry
+from hybridsim.kernels import valve as kernels
+from hybridsim.model.params import DamperParameters, RigGeometry
 
 __all__ = [
     "yield_stress",

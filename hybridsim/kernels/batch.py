@@ -1,6 +1,6 @@
 """Batch runs: many parameter sets through technique 1 in one numba call, parallel over cores.
 
-Each set runs the serial kernel :func:`~hybridsim._extended_kernel.run_extended`
+Each set runs the serial kernel :func:`~hybridsim.kernels.extended.run_extended`
 (which, with no extension active, is the seed kernel itself), so a set's result
 is bit-identical to a single run.  Scratch arrays
 are allocated once per set, never inside the step loop.
@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ._extended_kernel import run_extended
-from ._lock_kernel import N_EVENT, N_OUT, N_SUMMARY, OUT_FORCE
+from hybridsim.kernels.extended import run_extended
+from hybridsim.kernels.lock import N_EVENT, N_OUT, N_SUMMARY, OUT_FORCE
 
 
 @njit(cache=True, parallel=True, error_model="numpy")

@@ -1,7 +1,7 @@
 """``hybridsim prove``: the diagnosis run blind on synthetic sets with each effect (or none) concealed.
 
 For every seed and every concealed effect (and ``none``) a set is written with
-:func:`hybridsim.synthetic.write_set`; the diagnosis reads only the set's files
+:func:`hybridsim.synthetic.generator.write_set`; the diagnosis reads only the set's files
 and its nominal ``config.toml``; the truth file beside the set is opened only
 afterwards, to score the answer.
 """
@@ -12,7 +12,7 @@ import json
 import time
 from pathlib import Path
 
-from . import effects as registry
+from hybridsim import effects as registry
 
 
 def _size_note(run):
@@ -21,10 +21,10 @@ def _size_note(run):
 
 def run_proof(*, seeds=1, out="hybridsim-prove", progress=True):
     """Diagnose every effect and none for ``seeds`` seeds; print the confusion table; write ``prove.json``."""
-    from .config import load_config
-    from .diagnosis import diagnose
-    from .recordings import read_recording_set
-    from .synthetic import write_set
+    from hybridsim.model.config import load_config
+    from hybridsim.diagnosis.pipeline.pipeline import diagnose
+    from hybridsim.fitting.recordings import read_recording_set
+    from hybridsim.synthetic.generator.generator import write_set
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

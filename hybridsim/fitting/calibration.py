@@ -34,13 +34,13 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .batch import simulate_batch
-from .config import RigConfig
-from .errors import InputError
-from . import effects as effects_registry
-from .effects import EffectContext, extension_array
-from .params import DamperParameters
-from .physics import damper_function_is_increasing
+from hybridsim.simulation.batch import simulate_batch
+from hybridsim.model.config import RigConfig
+from hybridsim.errors import InputError
+from hybridsim import effects as effects_registry
+from hybridsim.effects import EffectContext, extension_array
+from hybridsim.model.params import DamperParameters
+from hybridsim.model.valve import damper_function_is_increasing
 
 #: Largest simulation step used for recordings, s (an integer fraction of the sample interval).
 MAX_STEP_S = 2.5e-4
@@ -109,7 +109,7 @@ class PreparedRecording:
         ``effects = {name: {parameter: value}}`` (:mod:`hybridsim.effects`).
         Models with the same channel delay share one parallel batch call.
         """
-        from .solvers import skewed_times
+        from hybridsim.simulation.methods import skewed_times
 
         expanded = []
         for model in models:

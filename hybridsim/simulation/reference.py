@@ -21,9 +21,9 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from . import _valve_kernels as valve
-from . import status as codes
-from ._lock_kernel import STOP_FIELD
+from hybridsim.kernels import valve as valve
+from hybridsim.simulation import status as codes
+from hybridsim.kernels.lock import STOP_FIELD
 
 
 def _sign(value):
@@ -31,14 +31,14 @@ def _sign(value):
 
 
 def run_reference(job, *, rtol=1e-11, method="DOP853"):
-    """Integrate a prepared job (:func:`hybridsim.solvers.prepare`) with SciPy.
+    """Integrate a prepared job (:func:`hybridsim.simulation.methods.prepare`) with SciPy.
 
     Returns
     -------
     SimulationResult
         ``method="reference"``; ``steps`` counts SciPy's accepted steps.
     """
-    from .solvers import Event, _wrap
+    from hybridsim.simulation.methods import Event, _wrap
 
     damper = job.damper
     k = damper.stiffness_N_m
@@ -59,7 +59,7 @@ def run_reference(job, *, rtol=1e-11, method="DOP853"):
             s_, c_ = math.sin(omega * t + phase0), math.cos(omega * t + phase0)
             return offset + amplitude * s_, amplitude * omega * c_, -amplitude * omega * omega * s_
     else:
-        from ._motion_kernels import motion_state
+        from hybridsim.kernels.motion import motion_state
 
         arguments = motion.kernel_arguments()
 

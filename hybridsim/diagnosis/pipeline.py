@@ -3,7 +3,7 @@
 DESIGN.md section 6.  The diagnosis sees only the recordings and the nominal
 config: nothing of the generator.
 
-1. **Baseline** -- the seed model recalibrated (:func:`hybridsim.calibration.fit_recordings`).
+1. **Baseline** -- the seed model recalibrated (:func:`hybridsim.fitting.calibration.fit_recordings`).
 2. **Locate** -- the baseline residual's energy split by regime (locked, flow,
    near flow reversal, near piston reversal, after field steps, high velocity),
    by recording and by cycle (drift); structure told from noise by comparing
@@ -31,9 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import effects as registry
-from .calibration import FitResult, fit_recordings, nrmse, prepare_recording
-from .effects import EffectContext
+from hybridsim import effects as registry
+from hybridsim.fitting.calibration import FitResult, fit_recordings, nrmse, prepare_recording
+from hybridsim.effects import EffectContext
 
 #: Decisive evidence (Kass and Raftery): an effective-sample BIC lower by at least this.
 DECISIVE_DELTA_BIC = 10.0
@@ -78,7 +78,7 @@ def regimes_of(prepared, damper):
     -------
     dict of str -> ndarray of bool (over the recording's samples)
     """
-    from .solvers import simulate
+    from hybridsim.simulation.methods import simulate
 
     recording = prepared.recording
     t = recording.t_s
@@ -405,7 +405,7 @@ def _structure_ratio(fit, prepared):
 
 def write_report(diagnosis: Diagnosis, out):
     """``diagnosis.json``, ``report.md`` and figures into ``out``; returns the paths."""
-    from .plots import plot_recording_overlay, plot_residual_map
+    from hybridsim.plots import plot_recording_overlay, plot_residual_map
 
     out = Path(out)
     figures = out / "figures"

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .inputs import SineMotion
-from .recordings import Recording, count_cycles
-from .solvers import simulate
+from hybridsim.model.inputs import SineMotion
+from hybridsim.fitting.recordings import Recording, count_cycles
+from hybridsim.simulation.methods import simulate
 
 
 def synthetic_recording(damper, *, frequency_Hz, amplitude_m, field, duration_s, sample_hz=1000.0, rng=None,
@@ -89,9 +89,9 @@ def make_set(effect, seed, *, nominal=None):
     truth : dict
         Everything the generator knew (written beside the set, never in it).
     """
-    from .config import nominal_config
-    from .effects import EffectContext, get
-    from .inputs import FieldSchedule
+    from hybridsim.model.config import nominal_config
+    from hybridsim.effects import EffectContext, get
+    from hybridsim.model.inputs import FieldSchedule
 
     if effect != "none":
         get(effect)  # refuse unknown names early
@@ -172,8 +172,8 @@ def write_set(effect, seed, out, *, truth_path=None):
     import json
     from pathlib import Path
 
-    from .config import nominal_config
-    from .recordings import write_recording
+    from hybridsim.model.config import nominal_config
+    from hybridsim.fitting.recordings import write_recording
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

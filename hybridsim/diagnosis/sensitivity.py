@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import effects as registry
+from hybridsim import effects as registry
 
 
 def effect_sensitivity(prepared, damper, name, *, context=None, base_force=None, step=None, threads=None):

@@ -23,9 +23,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
+from hybridsim.errors import InputError
 
-from ._motion_kernels import MOTION_SAMPLED, MOTION_SINE  # noqa: E402  (the kernels' motion codes)
+from hybridsim.kernels.motion import MOTION_SAMPLED, MOTION_SINE  # noqa: E402  (the kernels' motion codes)
 
 #: Shortest interval between field switches the model accepts, s.  The seed
 #: model's yield stress follows the field instantly; ER/MR fluids respond in
@@ -158,7 +158,7 @@ class SampledMotion:
 
     def evaluate(self, t):
         """Hermite-interpolated displacement and velocity, linear acceleration, at ``t``."""
-        from ._motion_kernels import motion_state
+        from hybridsim.kernels.motion import motion_state
 
         t = np.atleast_1d(np.asarray(t, dtype=float))
         code, params, tt, xx, vv, aa = self.kernel_arguments()

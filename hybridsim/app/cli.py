@@ -13,7 +13,7 @@ import os
 import sys
 from pathlib import Path
 
-from .errors import InputError, NumericalError
+from hybridsim.errors import InputError, NumericalError
 
 
 class _Parser(argparse.ArgumentParser):
@@ -45,8 +45,8 @@ def _add_simulation_options(parser):
 
 
 def _inputs(args):
-    from .config import load_config
-    from .inputs import FieldSchedule, SineMotion
+    from hybridsim.model.config import load_config
+    from hybridsim.model.inputs import FieldSchedule, SineMotion
 
     config = load_config(args.config)
     motion = SineMotion(args.amplitude_mm * 1e-3, args.frequency_hz)
@@ -66,7 +66,7 @@ def _write_json(path, data):
 
 
 def _command_simulate(args):
-    from .solvers import simulate
+    from hybridsim.simulation.methods import simulate
 
     config, motion, field = _inputs(args)
     result = simulate(config, motion, field, method=args.method, duration_s=args.duration_s, dt_s=args.dt,
@@ -85,7 +85,7 @@ def _command_simulate(args):
 
 
 def _command_compare(args):
-    from .solvers import compare
+    from hybridsim.simulation.methods import compare
 
     config, motion, field = _inputs(args)
     both = compare(config, motion, field, duration_s=args.duration_s, dt_s=args.dt, sample_hz=args.sample_hz)
@@ -143,9 +143,9 @@ def _load_ranges(path):
 def _command_sweep(args):
     import numpy as np
 
-    from .batch import parameter_grid, sweep
-    from .config import load_config
-    from .inputs import FieldSchedule, SineMotion
+    from hybridsim.simulation.batch import parameter_grid, sweep
+    from hybridsim.model.config import load_config
+    from hybridsim.model.inputs import FieldSchedule, SineMotion
 
     ranges, job = _load_ranges(args.ranges)
     config = load_config(args.config)
@@ -191,10 +191,10 @@ def _command_sweep(args):
 
 
 def _command_fit(args):
-    from .calibration import fit_recordings, prepare_recording
-    from .config import load_config
-    from .plots import plot_recording_overlay
-    from .recordings import read_recording_set
+    from hybridsim.fitting.calibration import fit_recordings, prepare_recording
+    from hybridsim.model.config import load_config
+    from hybridsim.plots import plot_recording_overlay
+    from hybridsim.fitting.recordings import read_recording_set
 
     config = load_config(args.config)
     recordings = read_recording_set(args.directory, config=config)
@@ -223,11 +223,11 @@ def _command_fit(args):
 def _command_synth(args):
     import json
 
-    from . import effects
-    from .calibration import fit_recordings
-    from .config import load_config
-    from .recordings import read_recording_set
-    from .synthetic import write_set
+    from hybridsim import effects
+    from hybridsim.fitting.calibration import fit_recordings
+    from hybridsim.model.config import load_config
+    from hybridsim.fitting.recordings import read_recording_set
+    from hybridsim.synthetic.generator.generator import write_set
 
     if args.effect != "none" and args.effect not in effects.names():
         raise InputError(f"unknown effect {args.effect!r} (known: none, {', '.join(effects.names())})", key="--effect")
@@ -252,9 +252,9 @@ def _command_synth(args):
 
 
 def _command_diagnose(args):
-    from .config import load_config
-    from .diagnosis import diagnose, write_report
-    from .recordings import read_recording_set
+    from hybridsim.model.config import load_config
+    from hybridsim.diagnosis.pipeline.pipeline import diagnose, write_report
+    from hybridsim.fitting.recordings import read_recording_set
 
     config = load_config(args.config)
     recordings = read_recording_set(args.directory, config=config)
@@ -270,13 +270,13 @@ def _command_diagnose(args):
 
 
 def _command_prove(args):
-    from .proof import run_proof
+    from hybridsim.synthetic.generator.proof import run_proof
 
     return run_proof(seeds=args.seeds, out=args.out)
 
 
 def _command_demo(args):
-    from .demo import run_demo
+    from hybridsim.app.demo import run_demo
 
     return run_demo(out=args.out)
 

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from ._jit import inline_kernel, kernel
+from hybridsim.kernels.jit import inline_kernel, kernel
 
 MOTION_SINE = 0
 MOTION_SAMPLED = 1

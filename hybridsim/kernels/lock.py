@@ -31,10 +31,10 @@ from __future__ import annotations
 
 import math
 
-from ._jit import inline_kernel, kernel
+from hybridsim.kernels.jit import inline_kernel, kernel
 
-from ._motion_kernels import MOTION_SINE, motion_state, sine_advance, sine_state
-from ._valve_kernels import damper_force, damper_force_slope, spring_force
+from hybridsim.kernels.motion import MOTION_SINE, motion_state, sine_advance, sine_state
+from hybridsim.kernels.valve import damper_force, damper_force_slope, spring_force
 
 # output channels (columns of ``out``)
 OUT_T = 0
@@ -66,7 +66,7 @@ SUM_FLOW_SOLVES = 5
 SUM_PEAK_FORCE = 6
 N_SUMMARY = 7
 
-# statuses (see hybridsim.status)
+# statuses (see hybridsim.simulation.status)
 SUCCESS = 0
 CHATTERING = 1
 NONFINITE = 2

@@ -2,7 +2,7 @@
 
 One compiled structure; every extension's size is a runtime entry of ``ext``
 (``EXT_*`` slots).  With every size zero the kernel hands over to the seed
-kernel :func:`~hybridsim._lock_kernel.run_lock_logic`, so the seed model is
+kernel :func:`~hybridsim.kernels.lock.run_lock_logic`, so the seed model is
 reproduced to the last bit.  Otherwise the general path below runs:
 
 * ``fluid_inertia`` (``EXT_FLUID_MASS`` m_f > 0): the fluid in the valve is a
@@ -40,8 +40,8 @@ import math
 
 import numpy as np
 
-from ._jit import inline_kernel, kernel
-from ._lock_kernel import (
+from hybridsim.kernels.jit import inline_kernel, kernel
+from hybridsim.kernels.lock import (
     STOP_SNAP,
     flow_velocity_for_force,
     CAUSE_FIELD_STEP,
@@ -78,8 +78,8 @@ from ._lock_kernel import (
     record_sample,
     run_lock_logic,
 )
-from ._motion_kernels import motion_state
-from ._valve_kernels import damper_force, damper_force_slope
+from hybridsim.kernels.motion import motion_state
+from hybridsim.kernels.valve import damper_force, damper_force_slope
 
 EXT_FLUID_MASS = 0
 EXT_SEAL_FORCE = 1
@@ -309,7 +309,7 @@ def run_extended(
 ):  # fmt: skip
     """Technique 1 with the extensions in ``ext`` (see the module docstring).
 
-    Arguments and returns as :func:`~hybridsim._lock_kernel.run_lock_logic`, plus
+    Arguments and returns as :func:`~hybridsim.kernels.lock.run_lock_logic`, plus
     ``ext`` (float64[N_EXT]).  With every extension at zero it *is* that kernel.
     """
     fluid_mass = ext[EXT_FLUID_MASS]

@@ -18,9 +18,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from . import status as codes
-from ._batch_kernel import run_lock_batch
-from ._lock_kernel import (
+from hybridsim.simulation import status as codes
+from hybridsim.kernels.batch import run_lock_batch
+from hybridsim.kernels.lock import (
     N_SUMMARY,
     SUM_DISSIPATION_END,
     SUM_DISSIPATION_START,
@@ -28,10 +28,10 @@ from ._lock_kernel import (
     SUM_WORK_END,
     SUM_WORK_START,
 )
-from .config import RigConfig
-from .errors import InputError
-from .params import DamperParameters
-from .solvers import _check_unique_inverse, prepare
+from hybridsim.model.config import RigConfig
+from hybridsim.errors import InputError
+from hybridsim.model.params import DamperParameters
+from hybridsim.simulation.methods import _check_unique_inverse, prepare
 
 
 @dataclass(frozen=True)
@@ -42,7 +42,7 @@ class BatchResult:
     ----------
     loop_area_J, dissipated_J, peak_force_N : ndarray
     status : ndarray of int
-        Kernel status per set (0 success; see :mod:`hybridsim.status`).
+        Kernel status per set (0 success; see :mod:`hybridsim.simulation.status`).
     steps : ndarray of int
     nrmse : ndarray or None
         ``rms(F_model - F_target) / rms(F_target)`` when a target force was given.
@@ -86,7 +86,7 @@ def simulate_batch(dampers, motion, field=0.0, *, duration_s=None, t_start_s=0.0
     threads : int, optional
         Numba threads (default: all cores).
     extensions : ndarray, shape (n_sets, N_EXT), optional
-        Extension sizes per set (see :mod:`hybridsim._extended_kernel`); zeros by default.
+        Extension sizes per set (see :mod:`hybridsim.kernels.extended`); zeros by default.
 
     Other parameters are those of :func:`hybridsim.simulate`.
     """
@@ -119,7 +119,7 @@ def simulate_batch(dampers, motion, field=0.0, *, duration_s=None, t_start_s=0.0
     summaries = np.zeros((n_sets, N_SUMMARY))
     status = np.zeros(n_sets, dtype=np.int64)
     steps = np.zeros(n_sets, dtype=np.int64)
-    from ._extended_kernel import N_EXT
+    from hybridsim.kernels.extended import N_EXT
 
     if extensions is None:
         extensions = np.zeros((n_sets, N_EXT))
@@ -179,7 +179,7 @@ def apply_overrides(config: RigConfig, overrides):
     InputError
         For a key the config's form does not have.
     """
-    from .config import _FULL_SCHEMA, _LUMPED_SCHEMA
+    from hybridsim.model.config import _FULL_SCHEMA, _LUMPED_SCHEMA
 
     schema = _FULL_SCHEMA if config.form == "full" else _LUMPED_SCHEMA
     changes = {}
@@ -224,7 +224,7 @@ def sweep(config, motion, field, sets, *, executor=None, chunk_size=None, progre
     options
         Passed to :func:`simulate_batch` (``duration_s``, ``dt_s``, ``traces`` ...).
     """
-    from .solvers import _schedule_of
+    from hybridsim.simulation.methods import _schedule_of
 
     control_peak = _schedule_of(field).max_abs_value
     dampers = []

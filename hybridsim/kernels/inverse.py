@@ -22,9 +22,9 @@ from __future__ import annotations
 
 import math
 
-from ._jit import inline_kernel, kernel
+from hybridsim.kernels.jit import inline_kernel, kernel
 
-from ._lock_kernel import (
+from hybridsim.kernels.lock import (
     REGULAR_TOLERANCE,
     STOP_SNAP,
     CAUSE_FIELD_STEP,
@@ -57,8 +57,8 @@ from ._lock_kernel import (
     next_step_end,
     record_sample,
 )
-from ._motion_kernels import MOTION_SINE, RESYNC_STEPS, motion_state, sine_state
-from ._valve_kernels import damper_velocity_exact, damper_velocity_newton, spring_force
+from hybridsim.kernels.motion import MOTION_SINE, RESYNC_STEPS, motion_state, sine_state
+from hybridsim.kernels.valve import damper_velocity_exact, damper_velocity_newton, spring_force
 
 INVERSE_EXACT = 0
 INVERSE_TABLE = 1
@@ -210,7 +210,7 @@ def run_inverse(
 ):
     """Integrate ``x1' = chi^-1(kappa(x - x1))`` by RK4 from ``t_start`` to ``stop_t[-1]``.
 
-    Arguments as :func:`hybridsim._lock_kernel.run_lock_logic`, plus
+    Arguments as :func:`hybridsim.kernels.lock.run_lock_logic`, plus
     ``stop_control``/``control_initial`` (control values, for the table), the
     chi^-1 route ``inverse_code`` and the table (``control_step``,
     ``force_step``, ``table[n_control, n_force]``; a dummy when unused).

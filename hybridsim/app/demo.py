@@ -24,10 +24,10 @@ def run_demo(*, out="hybridsim-demo"):
     """Run the demo, write figures and ``summary.md`` into ``out``, return 0."""
     import numpy as np
 
-    from .config import nominal_config
-    from .inputs import FieldSchedule, SineMotion
-    from .plots import plot_damper_functions
-    from .solvers import compare
+    from hybridsim.model.config import nominal_config
+    from hybridsim.model.inputs import FieldSchedule, SineMotion
+    from hybridsim.plots import plot_damper_functions
+    from hybridsim.simulation.methods import compare
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -75,10 +75,10 @@ def run_demo(*, out="hybridsim-demo"):
                      f"{row['loop_area_reference_J']:.8g} | {row['loop_area_rel_diff']:.1e} | {row['force_max_abs_diff_N']:.2e} |")
     lines += ["", "Figures: fig10_damper_functions.png, loops_2Hz_2kVmm.png, field_steps_4Hz.png", ""]
 
-    from .config import load_config
-    from .diagnosis import diagnose, write_report
-    from .recordings import read_recording_set
-    from .synthetic import write_set
+    from hybridsim.model.config import load_config
+    from hybridsim.diagnosis.pipeline.pipeline import diagnose, write_report
+    from hybridsim.fitting.recordings import read_recording_set
+    from hybridsim.synthetic.generator.generator import write_set
 
     recordings_dir = out / "recordings"
     write_set(DEMO_EFFECT, DEMO_SEED, recordings_dir, truth_path=out / "recordings.truth.json")

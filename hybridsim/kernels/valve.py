@@ -1,7 +1,7 @@
 """Numba scalar kernels of the valve: Bingham root, damper function, inverse, spring.
 
 Plain floats in, plain floats out; no objects, nothing allocated. The Python
-layer (:mod:`hybridsim.physics`) validates inputs and converts units; these
+layer (:mod:`hybridsim.model.valve`) validates inputs and converts units; these
 functions assume SI and valid arguments.
 
 The forward damper function solves the slit Bingham-plastic cubic (seed eq. 1)
@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 
-from ._jit import kernel
+from hybridsim.kernels.jit import kernel
 
 #: Newton iterations allowed in :func:`bingham_excess`; a few suffice.
 BINGHAM_MAX_ITERATIONS = 60

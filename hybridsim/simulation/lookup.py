@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import physics
-from ._inverse_kernel import table_velocity
-from .params import DamperParameters
+from hybridsim.model import valve as physics
+from hybridsim.kernels.inverse import table_velocity
+from hybridsim.model.params import DamperParameters
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ file, line and column; nothing is dropped, clipped, repaired or guessed.
 Units are converted on the way in: time to s, displacement to m, force to N,
 field to kV/mm, temperature to K.  Velocity and acceleration are derived from
 the measured displacement by the Savitzky-Golay smoothing differentiator of
-:func:`hybridsim.inputs.smooth_derivatives`.
+:func:`hybridsim.model.inputs.smooth_derivatives`.
 """
 
 from __future__ import annotations
@@ -28,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
-from .inputs import FieldSchedule, SampledMotion
+from hybridsim.errors import InputError
+from hybridsim.model.inputs import FieldSchedule, SampledMotion
 
 MAGIC = "# hybridsim recording v1"
 

@@ -18,8 +18,8 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .errors import InputError
-from .params import CONTROL_UNITS, NOMINAL_RIG, DamperParameters, RigGeometry
+from hybridsim.errors import InputError
+from hybridsim.model.params import CONTROL_UNITS, NOMINAL_RIG, DamperParameters, RigGeometry
 
 YIELD_EXPONENT_RANGE = (0.1, 4.0)
 
@@ -279,7 +279,7 @@ def config_from_dict(data, *, source="<memory>", text=""):
         max_field_kV_per_mm=values.get("max_field_kV_per_mm", NOMINAL_RIG.max_field_kV_per_mm),
     )
     if loss > 0.0:
-        from .physics import damper_function_is_increasing
+        from hybridsim.model.valve import damper_function_is_increasing
 
         damper = geometry.damper()
         if not damper_function_is_increasing(damper, damper.control_max):

@@ -19,16 +19,16 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import _inverse_kernel as inverse_kernel
-from . import _lock_kernel as lock_kernel
-from . import status as codes
-from .config import RigConfig
-from .errors import InputError, NumericalError
-from ._extended_kernel import run_extended
-from ._motion_kernels import merge_stops
-from .inputs import FieldSchedule, SampledMotion, SineMotion
-from .lookup import InverseTable, build_inverse_table
-from .params import DamperParameters
+from hybridsim.kernels import inverse as inverse_kernel
+from hybridsim.kernels import lock as lock_kernel
+from hybridsim.simulation import status as codes
+from hybridsim.model.config import RigConfig
+from hybridsim.errors import InputError, NumericalError
+from hybridsim.kernels.extended import run_extended
+from hybridsim.kernels.motion import merge_stops
+from hybridsim.model.inputs import FieldSchedule, SampledMotion, SineMotion
+from hybridsim.simulation.lookup import InverseTable, build_inverse_table
+from hybridsim.model.params import DamperParameters
 
 METHODS = ("lock", "inverse", "reference")
 
@@ -89,7 +89,7 @@ class SimulationResult:
     events : list of Event
         Built on access from ``event_log`` (the kernel's ``[n, 5]`` array, or a list).
     status : int
-        0 on success; see :mod:`hybridsim.status`.
+        0 on success; see :mod:`hybridsim.simulation.status`.
     message : str
     loop_area_J, dissipated_J : float
         ``closed integral F dx`` and the damper's dissipation over ``loop_window_s``,
@@ -184,7 +184,7 @@ class SimulationResult:
 
     def plot(self, path=None, *, title=None):
         """Force/velocity, force/displacement and force/time (mode shaded); PNG if ``path``."""
-        from .plots import plot_simulation
+        from hybridsim.plots import plot_simulation
 
         return plot_simulation(self, path=path, title=title)
 
@@ -234,7 +234,7 @@ def _check_unique_inverse(damper, control_peak):
     strictly increasing.  A falling stretch gives two or three speeds for one force, and a solver
     would pick one by accident of its starting guess.
     """
-    from .physics import damper_function_is_increasing
+    from hybridsim.model.valve import damper_function_is_increasing
 
     if damper.hedstrom_loss > 0.0 and not damper_function_is_increasing(damper, control_peak):
         raise InputError(
@@ -486,10 +486,10 @@ def simulate(model, motion, field=0.0, *, method="lock", duration_s=None, t_star
     if effects:
         if method != "lock":
             raise InputError("the candidate physics are built into technique 1 only (method 'lock')", key="method")
-        from .effects import extension_array
+        from hybridsim.effects import extension_array
 
         for name in effects:
-            from .effects import get
+            from hybridsim.effects import get
 
             try:
                 get(name)
@@ -504,7 +504,7 @@ def simulate(model, motion, field=0.0, *, method="lock", duration_s=None, t_star
     job = prepare(model, motion, field, duration_s=duration_s, t_start_s=t_start_s, dt_s=dt_s, sample_hz=sample_hz,
                   sample_times_s=sample_times_s, loop_window_s=loop_window_s, x1_initial_m=x1_initial_m, method=method)
     if method == "reference":
-        from .reference import run_reference
+        from hybridsim.simulation.reference import run_reference
 
         return run_reference(job, rtol=reference_rtol)
     status, events, n_steps, t_reached, out, summary, elapsed = _run_kernel(
@@ -608,7 +608,7 @@ class Comparison:
         }
 
     def plot(self, path=None):
-        from .plots import plot_comparison
+        from hybridsim.plots import plot_comparison
 
         return plot_comparison(self, path=path)
 

@@ -11,7 +11,7 @@ other place an effect is named.  Every effect is built into the simulator
 
 from __future__ import annotations
 
-from hybridsim.effects._base import Effect, EffectContext, Parameter, extension_array
+from hybridsim.effects._base import Assembly, Effect, EffectContext, Parameter, assemble, extension_array
 from hybridsim.effects import channel_skew
 from hybridsim.effects import entrained_air
 from hybridsim.effects import field_lag
@@ -39,4 +39,4 @@ def get(name):
         raise KeyError(f"unknown effect {name!r} (known: {', '.join(REGISTRY)})") from None
 
 
-__all__ = ["Effect", "EffectContext", "Parameter", "REGISTRY", "extension_array", "get", "names"]
+__all__ = ["Assembly", "assemble", "Effect", "EffectContext", "Parameter", "REGISTRY", "extension_array", "get", "names"]

@@ -101,6 +101,32 @@ class Effect:
         return {**self.defaults(), **values}
 
 
+@dataclass(frozen=True)
+class Assembly:
+    """A base model with a set of active effects put together: what a simulation runs.
+
+    Attributes
+    ----------
+    slots : ndarray, shape (N_EXT,)
+        The technique-1 kernel's extension slots.
+    damper : DamperParameters
+        The base model with the valve modifications applied.
+    channel_delay_s : float
+        Delay of the recorded force channel behind the displacement channel, s
+        (a measurement transform, applied by the simulation layer; 0 for none).
+    """
+
+    slots: np.ndarray
+    damper: object
+    channel_delay_s: float = 0.0
+
+
+def assemble(active, damper, context=None):
+    """Put the effects ``{name: {parameter: value}}`` onto ``damper``: an :class:`Assembly`."""
+    slots, applied, delay = extension_array(active or {}, damper, context)
+    return Assembly(slots=slots, damper=applied, channel_delay_s=float(delay))
+
+
 def extension_array(active, damper, context=None):
     """Kernel inputs for a set of active effects.
 

@@ -36,7 +36,7 @@ import numpy as np
 
 from hybridsim.simulation.batch import simulate_batch
 from hybridsim.model.config import RigConfig
-from hybridsim.errors import InputError
+from hybridsim.errors import InputError, NumericalError
 from hybridsim import effects as effects_registry
 from hybridsim.effects import EffectContext, extension_array
 from hybridsim.model.params import DamperParameters
@@ -109,27 +109,14 @@ class PreparedRecording:
         ``effects = {name: {parameter: value}}`` (:mod:`hybridsim.effects`).
         Models with the same channel delay share one parallel batch call.
         """
-        from hybridsim.simulation.methods import skewed_times
+        from hybridsim.simulation.batch import forces_at_sample_times
 
-        expanded = []
-        for model in models:
-            damper, active = (model, None) if isinstance(model, DamperParameters) else model
-            expanded.append(extension_array(active or {}, damper, context))
-        forces = np.empty((len(models), self.recording.t_s.size))
-        t0, t1 = self.recording.t_s[0], self.recording.t_s[-1]
-        for delay in sorted({e[2] for e in expanded}):
-            rows = [i for i, e in enumerate(expanded) if e[2] == delay]
-            times, index = skewed_times(self.recording.t_s, delay, t0, t1) if delay else (self.recording.t_s, None)
-            result = simulate_batch(
-                [expanded[i][1] for i in rows], self.motion, self.schedule, duration_s=t1 - t0, t_start_s=t0,
-                dt_s=self.dt_s, sample_times_s=times, x1_initial_m=float(self.motion.x_m[0]), traces=True,
-                threads=threads, extensions=np.vstack([expanded[i][0] for i in rows]),
-            )
-            if np.any(result.status != 0):
-                bad = int(np.flatnonzero(result.status != 0)[0])
-                raise RuntimeError(f"{self.name}: {result.messages()[bad]}")
-            forces[rows] = result.force if index is None else result.force[:, index]
-        return forces
+        try:
+            return forces_at_sample_times(models, self.motion, self.schedule, sample_times_s=self.recording.t_s,
+                                          dt_s=self.dt_s, x1_initial_m=float(self.motion.x_m[0]), threads=threads,
+                                          context=context)
+        except NumericalError as error:
+            raise RuntimeError(f"{self.name}: {error}") from None
 
 
 def prepare_recording(recording, *, startup_cycles=1.0):

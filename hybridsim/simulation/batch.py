@@ -155,6 +155,61 @@ def simulate_batch(dampers, motion, field=0.0, *, duration_s=None, t_start_s=0.0
     )
 
 
+def forces_at_sample_times(models, motion, schedule, *, sample_times_s, dt_s, x1_initial_m=0.0, threads=None,
+                           context=None):
+    """Force traces of many models at a recording's sample times (technique 1, parallel batch).
+
+    Parameters
+    ----------
+    models : sequence
+        :class:`DamperParameters`, or ``(damper, effects)`` pairs with
+        ``effects = {name: {parameter: value}}`` (:mod:`hybridsim.effects`).
+    motion : SampledMotion or SineMotion
+    schedule : FieldSchedule
+    sample_times_s : ndarray, shape (n,)
+        Where the forces are wanted, s; the simulation runs from the first to the last.
+    dt_s : float
+        Fixed step, s.
+    x1_initial_m : float
+        Damper displacement at the first sample, m.
+    context : EffectContext, optional
+
+    Returns
+    -------
+    ndarray, shape (len(models), n)
+        Force, N.  Models with the same channel delay share one parallel call.
+
+    Raises
+    ------
+    NumericalError
+        A model's kernel returned a non-zero status (its message names it).
+    """
+    from hybridsim.effects import assemble
+    from hybridsim.errors import NumericalError
+    from hybridsim.simulation.methods import skewed_times
+
+    sample_times = np.asarray(sample_times_s, dtype=float)
+    assemblies = []
+    for model in models:
+        damper, active = (model, None) if isinstance(model, DamperParameters) else model
+        assemblies.append(assemble(active or {}, damper, context))
+    forces = np.empty((len(assemblies), sample_times.size))
+    t0, t1 = sample_times[0], sample_times[-1]
+    for delay in sorted({a.channel_delay_s for a in assemblies}):
+        rows = [i for i, a in enumerate(assemblies) if a.channel_delay_s == delay]
+        times, index = skewed_times(sample_times, delay, t0, t1) if delay else (sample_times, None)
+        result = simulate_batch(
+            [assemblies[i].damper for i in rows], motion, schedule, duration_s=t1 - t0, t_start_s=t0, dt_s=dt_s,
+            sample_times_s=times, x1_initial_m=x1_initial_m, traces=True, threads=threads,
+            extensions=np.vstack([assemblies[i].slots for i in rows]),
+        )
+        if np.any(result.status != 0):
+            bad = int(np.flatnonzero(result.status != 0)[0])
+            raise NumericalError(result.messages()[bad], status=int(result.status[bad]), time_s=float("nan"))
+        forces[rows] = result.force if index is None else result.force[:, index]
+    return forces
+
+
 def _check_damper_like(job, damper):
     """The per-set checks of :func:`prepare` that depend on the parameters."""
     if not isinstance(damper, DamperParameters):

@@ -22,9 +22,9 @@ def _size_note(run):
 def run_proof(*, seeds=1, out="hybridsim-prove", progress=True):
     """Diagnose every effect and none for ``seeds`` seeds; print the confusion table; write ``prove.json``."""
     from hybridsim.model.config import load_config
-    from hybridsim.diagnosis.pipeline.pipeline import diagnose
+    from hybridsim.diagnosis.pipeline import diagnose
     from hybridsim.fitting.recordings import read_recording_set
-    from hybridsim.synthetic.generator.generator import write_set
+    from hybridsim.synthetic.generator import write_set
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

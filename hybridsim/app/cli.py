@@ -227,7 +227,7 @@ def _command_synth(args):
     from hybridsim.fitting.calibration import fit_recordings
     from hybridsim.model.config import load_config
     from hybridsim.fitting.recordings import read_recording_set
-    from hybridsim.synthetic.generator.generator import write_set
+    from hybridsim.synthetic.generator import write_set
 
     if args.effect != "none" and args.effect not in effects.names():
         raise InputError(f"unknown effect {args.effect!r} (known: none, {', '.join(effects.names())})", key="--effect")
@@ -253,7 +253,7 @@ def _command_synth(args):
 
 def _command_diagnose(args):
     from hybridsim.model.config import load_config
-    from hybridsim.diagnosis.pipeline.pipeline import diagnose, write_report
+    from hybridsim.diagnosis.pipeline import diagnose, write_report
     from hybridsim.fitting.recordings import read_recording_set
 
     config = load_config(args.config)
@@ -270,7 +270,7 @@ def _command_diagnose(args):
 
 
 def _command_prove(args):
-    from hybridsim.synthetic.generator.proof import run_proof
+    from hybridsim.synthetic.proof import run_proof
 
     return run_proof(seeds=args.seeds, out=args.out)
 

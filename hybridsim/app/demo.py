@@ -76,9 +76,9 @@ def run_demo(*, out="hybridsim-demo"):
     lines += ["", "Figures: fig10_damper_functions.png, loops_2Hz_2kVmm.png, field_steps_4Hz.png", ""]
 
     from hybridsim.model.config import load_config
-    from hybridsim.diagnosis.pipeline.pipeline import diagnose, write_report
+    from hybridsim.diagnosis.pipeline import diagnose, write_report
     from hybridsim.fitting.recordings import read_recording_set
-    from hybridsim.synthetic.generator.generator import write_set
+    from hybridsim.synthetic.generator import write_set
 
     recordings_dir = out / "recordings"
     write_set(DEMO_EFFECT, DEMO_SEED, recordings_dir, truth_path=out / "recordings.truth.json")

@@ -45,17 +45,31 @@ class InputError(ValueError):
 
 
 class NumericalError(RuntimeError):
-    """A solver reported numerical trouble (chattering, instability, non-convergence).
+    """Our own numerical failure (chattering, instability, non-convergence, a non-finite result).
 
-    Attributes
+    Never the user's fault: the command line reports it with exit status 1.
+
+    Parameters
     ----------
-    status : int
-        The kernel's status code (see :mod:`hybridsim.simulation.status`).
-    time_s : float
-        Simulation time at which the trouble was detected.
+    message : str
+        What failed, in plain words.
+    status : int, optional
+        The kernel's status code (see :mod:`hybridsim.simulation.status`); None
+        when the failure was found outside a kernel.
+    time_s : float, optional
+        Simulation time at which the trouble was detected, s.
+    recording : str, optional
+        Name of the recording being simulated or fitted, where there is one.
+    step : str, optional
+        The step of the computation (``"refit of channel_skew"``, say).
     """
 
-    def __init__(self, message, *, status, time_s=float("nan")):
+    def __init__(self, message, *, status=None, time_s=float("nan"), recording=None, step=None):
         self.status = status
         self.time_s = time_s
-        super().__init__(message)
+        self.recording = recording
+        self.step = step
+        self.reason = message
+        where = ", ".join(part for part in (f"recording {recording}" if recording else None,
+                                            f"step: {step}" if step else None) if part)
+        super().__init__(f"{message} ({where})" if where else message)

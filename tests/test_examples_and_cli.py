@@ -74,3 +74,99 @@ def test_bad_config_key_exit_2(tmp_path):
     run = subprocess.run([sys.executable, "-m", "hybridsim", "simulate", "--config", str(path)], capture_output=True, text=True)
     assert run.returncode == 2
     assert "lumped.damping_N_s_m" in run.stderr and "line 2" in run.stderr
+
+
+# --- exit status: 2 for the user's input, 1 for our own failures (one line, no traceback) ---
+
+import math
+import types
+
+from hybridsim.errors import InputError as _InputError
+from hybridsim.errors import NumericalError
+
+
+def one_recording_set(folder):
+    folder.mkdir()
+    t = [i / 500 for i in range(2000)]
+    lines = ["# hybridsim recording v1", "t_s,x_m,F_N,E_kV_per_mm"]
+    lines += [f"{ti:.3f},{8e-3 * math.sin(4 * math.pi * ti):.9f},{1500 * math.cos(4 * math.pi * ti):.3f},2.0" for ti in t]
+    (folder / "rec.csv").write_text("\n".join(lines) + "\n")
+    return folder
+
+
+def fake_fit(nrmse_fit, holdout=("rec.csv",)):
+    data = {"params": {"fluid.viscosity_Pa_s": 0.1}, "stderr": {"fluid.viscosity_Pa_s": 0.01},
+            "nrmse": {"rec.csv": nrmse_fit}, "nrmse_fit": nrmse_fit, "nrmse_holdout": float("nan") if not holdout else 0.05,
+            "holdout": list(holdout)}
+    return types.SimpleNamespace(to_json=lambda: dict(data), holdout=list(holdout))
+
+
+def test_a_fit_ending_in_nan_exits_1_and_writes_nothing(tmp_path, monkeypatch, capsys):
+    import hybridsim.fitting.calibration as calibration
+
+    monkeypatch.setattr(calibration, "fit_recordings", lambda recordings, config, **options: fake_fit(float("nan")))
+    folder = one_recording_set(tmp_path / "set")
+    status = main(["fit", str(folder), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert status == 1
+    assert not (tmp_path / "out" / "fit.json").exists()
+    assert "non-finite" in err and "nrmse_fit" in err and "calibration of" in err
+    assert "Traceback" not in err and len([l for l in err.splitlines() if l.startswith("hybridsim:")]) == 1
+
+
+def test_fit_json_check():
+    from hybridsim.app.cli import _fit_json
+
+    assert _fit_json(fake_fit(0.05), "set")["nrmse_fit"] == 0.05
+    # nothing held out: the hold-out NRMSE is absent (null), not NaN, and that is no failure
+    assert _fit_json(fake_fit(0.05, holdout=()), "set")["nrmse_holdout"] is None
+    with pytest.raises(NumericalError, match="nrmse.rec.csv"):
+        _fit_json(fake_fit(float("inf")), "set")
+
+
+@pytest.mark.parametrize("error, status, words", [
+    (NumericalError("chattering: the mode switched too often", status=1, time_s=0.5), 1, "numerical failure in simulate"),
+    (RuntimeError("the flow step did not converge"), 1, "internal failure in simulate, simulation (lock)"),
+    (FloatingPointError("overflow in the residual"), 1, "numerical failure in simulate"),
+    (_InputError("must be positive", key="fluid.viscosity_Pa_s"), 2, "key 'fluid.viscosity_Pa_s'"),
+])
+def test_exit_status_by_kind_of_failure(monkeypatch, capsys, error, status, words):
+    import hybridsim.simulation.methods as methods
+
+    def fail(*arguments, **options):
+        raise error
+
+    monkeypatch.setattr(methods, "simulate", fail)
+    assert main(["simulate"]) == status
+    err = capsys.readouterr().err
+    assert words in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_a_numerical_failure_names_the_recording_and_the_step(tmp_path, monkeypatch, capsys):
+    import hybridsim.diagnosis.pipeline as pipeline
+
+    def fail(recordings, config, **options):
+        raise NumericalError("sample times are not strictly increasing after the skew", recording="rec.csv",
+                             step="refit of channel_skew")
+
+    monkeypatch.setattr(pipeline, "diagnose", fail)
+    folder = one_recording_set(tmp_path / "set")
+    assert main(["diagnose", str(folder), "--out", str(tmp_path / "out")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "numerical failure in diagnose, diagnosis of" in err
+    assert "recording rec.csv" in err and "refit of channel_skew" in err
+
+
+def test_internal_failure_in_a_subprocess_has_no_traceback(tmp_path):
+    # the same through a real process and the console entry: exit 1, one line on stderr
+    code = ("import sys, hybridsim.simulation.methods as m\n"
+            "from hybridsim.errors import NumericalError\n"
+            "def fail(*a, **k): raise NumericalError('the state became non-finite', status=2, time_s=0.1)\n"
+            "m.simulate = fail\n"
+            "from hybridsim.app.cli import main\n"
+            "sys.exit(main(['simulate']))\n")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert run.returncode == 1
+    assert "Traceback" not in run.stderr and "non-finite" in run.stderr
+    assert len(run.stderr.strip().splitlines()) == 1

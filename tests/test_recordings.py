@@ -154,3 +154,85 @@ def test_cli_exit_2_on_bad_recording(tmp_path):
     assert run.returncode == 2
     assert "rec.csv" in run.stderr and "line 15" in run.stderr and "column F_kN" in run.stderr
     assert "Traceback" not in run.stderr
+
+
+def rig_csv(n=4000, rate_hz=1000.0, amplitude_N=2000.0, noise_N=20.0, seed=0):
+    """A 2 kN, 2 Hz test at 1 kHz with white force noise (data from line 4: magic, metadata, header)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / rate_hz
+    force = amplitude_N * np.cos(2 * np.pi * 2.0 * t) + rng.normal(0.0, noise_N, n)
+    lines = ["# hybridsim recording v1", "# frequency_Hz: 2.0", "t_s,x_m,F_N,E_kV_per_mm"]
+    lines += [f"{ti:.3f},{8e-3 * np.sin(2 * np.pi * 2.0 * ti):.9f},{fi:.3f},2.0" for ti, fi in zip(t, force)]
+    return lines
+
+
+LINE_2000 = 2000 - 1  # index into the list of lines of the sample written on line 2000
+
+
+@pytest.mark.parametrize("cell", ["1e300", "-1e300", "5e6", "1.5e308"])
+def test_a_force_physics_rules_out_is_refused_by_file_line_and_column(tmp_path, cell):
+    lines = replace_cell(rig_csv(), LINE_2000, 2, cell)
+    path = write(tmp_path, lines)
+    with pytest.raises(InputError, match="not a physical sample") as caught:
+        read_recording(path, config=nominal_config())
+    assert (caught.value.file, caught.value.line, caught.value.column) == (str(path), 2000, "F_N")
+
+
+def test_the_force_limit_scales_with_the_recording(tmp_path):
+    # the same 5 MN sample that is refused in a 2 kN test is a lone spike, not impossible, in a 4 MN test
+    big = [line if i < 3 else ",".join(c if j != 2 else f"{float(c) * 2e3:.6g}" for j, c in enumerate(line.split(",")))
+           for i, line in enumerate(rig_csv())]
+    recording = read_recording(write(tmp_path, replace_cell(big, LINE_2000, 2, "5e6")), config=nominal_config())
+    assert recording.force_N[LINE_2000 - 3] == 5e6
+
+
+def test_a_lone_spike_is_reported_by_line_and_kept(tmp_path):
+    clean = rig_csv()
+    value = float(clean[LINE_2000].split(",")[2]) + 20 * 20.0  # 20 noise standard deviations
+    path = write(tmp_path, replace_cell(list(clean), LINE_2000, 2, f"{value:.3f}"))
+    recording = read_recording(path, config=nominal_config())
+    assert len(recording.warnings) == 1
+    assert str(path) in recording.warnings[0] and "line 2000" in recording.warnings[0]
+    assert "column F_N" in recording.warnings[0] and "lone spike" in recording.warnings[0]
+    # nothing dropped or clipped: the sample is the file's value
+    assert recording.force_N.size == 4000 and recording.force_N[LINE_2000 - 3] == pytest.approx(value)
+
+
+@pytest.mark.parametrize("case", ["noise only", "5-sigma sample", "field step", "written without noise"])
+def test_no_spike_reported_where_there_is_none(tmp_path, case):
+    lines = rig_csv()
+    if case == "5-sigma sample":
+        value = float(lines[LINE_2000].split(",")[2]) + 5 * 20.0
+        lines = replace_cell(lines, LINE_2000, 2, f"{value:.3f}")
+    elif case == "field step":  # the force jumps by 800 N within one sample where the field steps
+        lines = lines[:3] + [",".join(c if j != 2 else f"{float(c) + (800.0 if i >= 2000 else 0.0):.3f}"
+                                      for j, c in enumerate(line.split(",")))
+                             for i, line in enumerate(lines[3:])]
+    elif case == "written without noise":
+        lines = good_csv()
+    recording = read_recording(write(tmp_path, lines), config=nominal_config())
+    assert recording.warnings == ()
+
+
+def test_the_shipped_measured_set_has_no_spike_warnings():
+    # a filtered real force has sharp corners at the reversals; they are not spikes
+    assert all(r.warnings == () for r in read_recording_set(SHIPPED, config=MR_CONFIG))
+
+
+def test_a_utf8_byte_order_mark_is_accepted(tmp_path):
+    plain = read_recording(write(tmp_path, good_csv(), name="plain.csv"), config=nominal_config())
+    path = tmp_path / "exported.csv"
+    path.write_bytes(b"\xef\xbb\xbf" + ("\n".join(good_csv()) + "\n").encode("utf-8"))
+    exported = read_recording(path, config=nominal_config())
+    assert np.array_equal(exported.force_N, plain.force_N) and exported.metadata == plain.metadata
+
+
+def test_cli_fit_refuses_the_corrupt_cell_with_exit_2(tmp_path):
+    folder = tmp_path / "set"
+    folder.mkdir()
+    write(folder, replace_cell(rig_csv(), LINE_2000, 2, "1e300"))
+    run = subprocess.run([sys.executable, "-m", "hybridsim", "fit", str(folder), "--out", str(tmp_path / "out")],
+                         capture_output=True, text=True)
+    assert run.returncode == 2
+    assert "rec.csv" in run.stderr and "line 2000" in run.stderr and "column F_N" in run.stderr
+    assert "Traceback" not in run.stderr and not (tmp_path / "out" / "fit.json").exists()

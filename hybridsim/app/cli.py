@@ -1,7 +1,11 @@
-"""Command line (DESIGN.md section 9; the names are a contract).
+"""Command line (docs/design.md section 9; the names are a contract).
 
-Exit status: 0 done; 2 bad input (one message on stderr naming the file, line,
-column or key, no traceback); 1 an internal failure.
+Exit status: 0 done; 2 bad input (:class:`~hybridsim.errors.InputError`: one
+message on stderr naming the file, line, column or key, no traceback); 1 an
+internal failure -- a :class:`~hybridsim.errors.NumericalError` or another
+error of our own arithmetic, reported in one line naming the step the command
+was at (and the recording, where the error knows it), no traceback unless
+``HYBRIDSIM_DEBUG=1``.
 """
 
 from __future__ import annotations
@@ -14,6 +18,20 @@ import sys
 from pathlib import Path
 
 from hybridsim.errors import InputError, NumericalError
+
+
+class Stage:
+    """What a command is doing now, so a failure message can say where it happened."""
+
+    def __init__(self, command):
+        self.command = command
+        self.now = "start"
+
+    def __call__(self, description):
+        self.now = description
+
+    def __str__(self):
+        return f"{self.command}, {self.now}"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -61,14 +79,53 @@ def _inputs(args):
     return config, motion, field
 
 
-def _write_json(path, data):
-    Path(path).write_text(json.dumps(data, indent=2, default=float) + "\n", encoding="utf-8")
+def _write_json(path, data, *, allow_nan=True):
+    Path(path).write_text(json.dumps(data, indent=2, default=float, allow_nan=allow_nan) + "\n", encoding="utf-8")
+
+
+def _non_finite_entries(value, where=""):
+    """Dotted paths of every NaN or infinity inside a JSON-like value."""
+    if isinstance(value, bool) or value is None or isinstance(value, str):
+        return []
+    if isinstance(value, dict):
+        return [p for key, item in value.items() for p in _non_finite_entries(item, f"{where}.{key}" if where else str(key))]
+    if isinstance(value, (list, tuple)):
+        return [p for i, item in enumerate(value) for p in _non_finite_entries(item, f"{where}[{i}]")]
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return []
+    return [] if math.isfinite(number) else [where or "value"]
+
+
+def _fit_json(result, directory):
+    """``fit.json``'s mapping, or NumericalError if any number in it is not finite.
+
+    The one legitimate gap, a hold-out NRMSE when nothing is held out, is written
+    as ``null``; everything else must be a finite number (a NaN in ``fit.json``
+    is a failed fit, never a result).
+    """
+    data = result.to_json()
+    if not result.holdout:
+        data["nrmse_holdout"] = None
+    bad = _non_finite_entries(data)
+    if bad:
+        shown = ", ".join(bad[:5]) + (f" and {len(bad) - 5} more" if len(bad) > 5 else "")
+        raise NumericalError(f"the fit of {directory} ended with non-finite values ({shown}); nothing was written")
+    return data
+
+
+def _print_recording_warnings(recordings):
+    for recording in recordings:
+        for warning in recording.warnings:
+            print(f"warning: {warning}", file=sys.stderr)
 
 
 def _command_simulate(args):
     from hybridsim.simulation.methods import simulate
 
     config, motion, field = _inputs(args)
+    args.stage(f"simulation ({args.method})")
     result = simulate(config, motion, field, method=args.method, duration_s=args.duration_s, dt_s=args.dt,
                       sample_hz=args.sample_hz)
     if args.csv_path:
@@ -88,6 +145,7 @@ def _command_compare(args):
     from hybridsim.simulation.methods import compare
 
     config, motion, field = _inputs(args)
+    args.stage("simulation (lock, inverse, reference)")
     both = compare(config, motion, field, duration_s=args.duration_s, dt_s=args.dt, sample_hz=args.sample_hz)
     summary = both.summary()
     if args.json_path:
@@ -196,17 +254,23 @@ def _command_fit(args):
     from hybridsim.plots import plot_recording_overlay
     from hybridsim.fitting.recordings import read_recording_set
 
+    args.stage("reading the config and the recordings")
     config = load_config(args.config)
     recordings = read_recording_set(args.directory, config=config)
+    _print_recording_warnings(recordings)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     print(f"fit: {len(recordings)} recordings from {args.directory}, {config.form} config {config.source}", file=sys.stderr)
+    args.stage(f"calibration of {args.directory}")
     result = fit_recordings(recordings, config, progress=True)
-    _write_json(out / "fit.json", result.to_json())
+    data = _fit_json(result, args.directory)
+    args.stage(f"writing {out}")
+    _write_json(out / "fit.json", data, allow_nan=False)
     result.config.save(out / "fitted.toml")
     figures = out / "figures"
     figures.mkdir(exist_ok=True)
     for recording in recordings:
+        args.stage(f"figure of {recording.name}")
         mask = prepare_recording(recording).mask
         role = "hold-out" if recording.name in result.holdout else "fit"
         plot_recording_overlay(recording, result.forces[recording.name], figures / f"{Path(recording.name).stem}.png",
@@ -232,10 +296,12 @@ def _command_synth(args):
     if args.effect != "none" and args.effect not in effects.names():
         raise InputError(f"unknown effect {args.effect!r} (known: none, {', '.join(effects.names())})", key="--effect")
     out = Path(args.out)
+    args.stage(f"generation of the {args.effect} set (seed {args.seed})")
     truth, truth_path = write_set(args.effect, args.seed, out, truth_path=args.truth)
     print(f"synth: {len(truth['recordings'])} recordings with {args.effect} concealed (seed {args.seed}) in {out}; truth in {truth_path}")
     if not args.no_check:
         # how plausible does the recalibrated seed model look?  (the report the issue asks for)
+        args.stage(f"calibration of {out}")
         config = load_config(out / "config.toml")
         fit = fit_recordings(read_recording_set(out, config=config), config)
         # the noise floor pooled like the fit's NRMSE: sqrt(sum noise^2 / sum F^2) over the fit recordings
@@ -256,11 +322,15 @@ def _command_diagnose(args):
     from hybridsim.diagnosis.pipeline import diagnose, write_report
     from hybridsim.fitting.recordings import read_recording_set
 
+    args.stage("reading the config and the recordings")
     config = load_config(args.config)
     recordings = read_recording_set(args.directory, config=config)
+    _print_recording_warnings(recordings)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    args.stage(f"diagnosis of {args.directory}")
     result = diagnose(recordings, config, progress=True)
+    args.stage(f"writing the report to {out}")
     json_path, report_path = write_report(result, out)
     print(result.verdict)
     print(f"NRMSE fit {result.baseline.nrmse_fit:.4f} -> {result.final.nrmse_fit:.4f}, "
@@ -272,12 +342,14 @@ def _command_diagnose(args):
 def _command_prove(args):
     from hybridsim.synthetic.proof import run_proof
 
+    args.stage(f"proof over {args.seeds} seed(s)")
     return run_proof(seeds=args.seeds, out=args.out)
 
 
 def _command_demo(args):
     from hybridsim.app.demo import run_demo
 
+    args.stage("demo")
     return run_demo(out=args.out)
 
 
@@ -325,30 +397,53 @@ def build_parser():
     return parser
 
 
+def _numerical_failure_types():
+    import numpy as np
+
+    # ours (NumericalError is a RuntimeError), and what float arithmetic and linear algebra raise
+    return (RuntimeError, ArithmeticError, np.linalg.LinAlgError)
+
+
+def _one_line(text):
+    return " ".join(str(text).split())
+
+
 def main(argv=None):
-    """Entry point of the ``hybridsim`` console script; returns the exit status."""
+    """Entry point of the ``hybridsim`` console script; returns the exit status.
+
+    0 done; 2 bad input (:class:`InputError`); 1 an internal failure: one line on
+    stderr naming the command's step (and the recording, where the error names
+    one), no traceback unless ``HYBRIDSIM_DEBUG`` is set.
+    """
     parser = build_parser()
+    stage = None
     try:
         args = parser.parse_args(argv)
         if not getattr(args, "command", None):
             parser.print_help()
             return 2
+        stage = args.stage = Stage(args.command)
         return args.handler(args)
     except InputError as error:
         if error.key in _OPTION_NAMES and error.file is None:
             error = InputError(error.reason, key=_OPTION_NAMES[error.key])
-        print(f"hybridsim: error: {error}", file=sys.stderr)
-        return 2
-    except NumericalError as error:
-        print(f"hybridsim: numerical trouble: {error}", file=sys.stderr)
+        print(f"hybridsim: error: {_one_line(error)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130
     except Exception as error:  # noqa: BLE001 -- the contract: internal failure is exit 1, one message
         if os.environ.get("HYBRIDSIM_DEBUG"):
             raise
-        print(f"hybridsim: internal error: {type(error).__name__}: {error} (set HYBRIDSIM_DEBUG=1 for a traceback)",
-              file=sys.stderr)
+        where = f" in {stage}" if stage is not None else ""
+        recording = getattr(error, "recording", None)
+        if recording and not isinstance(error, NumericalError):  # a NumericalError names it in its message
+            where += f", recording {recording}"
+        if isinstance(error, _numerical_failure_types()):
+            kind = "numerical failure" if isinstance(error, (NumericalError, ArithmeticError)) else "internal failure"
+            print(f"hybridsim: {kind}{where}: {_one_line(error)}", file=sys.stderr)
+        else:
+            print(f"hybridsim: internal error{where}: {type(error).__name__}: {_one_line(error)} "
+                  f"(set HYBRIDSIM_DEBUG=1 for a traceback)", file=sys.stderr)
         return 1
 
 

@@ -12,7 +12,23 @@ temperature.  CSV format::
 MATLAB ``.mat`` files hold the same names as variables (vectors of equal
 length) and optional ``meta_<key>`` strings.  A recording set is a folder of
 such files.  Every problem is refused with an :class:`InputError` naming the
-file, line and column; nothing is dropped, clipped, repaired or guessed.
+file, line and column; nothing is dropped, clipped, repaired or guessed.  A
+UTF-8 byte-order mark at the start (spreadsheet exports write one) is accepted.
+
+Two kinds of doubtful force sample are told apart (docs/design.md section 4):
+
+* **ruled out by physics** -- beyond :data:`FORCE_LIMIT_FACTOR` times the
+  recording's median absolute force (the median taken as at least
+  :data:`FORCE_SCALE_FLOOR_N`), or beyond :data:`FORCE_FLOAT_LIMIT_N`.  A load
+  cell on a damper rig measures within a few times its test's typical force; a
+  sample a thousand times the median is an overflow, a unit slip or a corrupt
+  cell, and its square (every fit sums squared forces) would swamp or overflow
+  the arithmetic.  Refused with an :class:`InputError`.
+* **implausible** -- a lone sample more than :data:`SPIKE_SIGMAS` noise
+  standard deviations off the line through its two neighbours, and many times
+  further off than those neighbours move themselves.  It may be a glitch or a
+  real knock; the recording is kept unchanged and the sample is listed in
+  :attr:`Recording.warnings` (file and line) for the user to judge.
 
 Units are converted on the way in: time to s, displacement to m, force to N,
 field to kV/mm, temperature to K.  Velocity and acceleration are derived from
@@ -55,6 +71,20 @@ SAMPLING_TOLERANCE = 0.01
 #: Largest |displacement| accepted when the config gives no stroke, m.
 DEFAULT_STROKE_M = 0.5
 MIN_CYCLES = 2
+#: A force beyond this many times the recording's median absolute force is ruled out by physics.
+FORCE_LIMIT_FACTOR = 1e3
+#: Smallest median absolute force the limit above is scaled from, N (a recording of almost nothing).
+FORCE_SCALE_FLOOR_N = 1.0
+#: Largest force magnitude accepted at all, N: its square and sums of squares stay finite in float64.
+FORCE_FLOAT_LIMIT_N = 1e150
+#: A lone force sample this many noise standard deviations off its neighbours' line is reported
+#: (white noise of 1e6 samples stays within ~5; a "20-sigma" glitch is well beyond).
+SPIKE_SIGMAS = 10.0
+#: ... and only if it is this many times further off than its neighbours' own steps (so the corner
+#: of a smooth or filtered force at a reversal, a large deviation where noise is tiny, is no spike).
+SPIKE_LOCAL_FACTOR = 3.0
+#: Spikes listed one by one in the warnings; the rest are counted.
+SPIKES_LISTED = 10
 
 
 @dataclass(frozen=True)
@@ -74,6 +104,9 @@ class Recording:
         Median sampling interval.
     cycles : float
         Number of displacement cycles (from zero crossings of the mean-removed displacement).
+    warnings : tuple of str
+        Implausible but possible samples, each naming the file and line (kept
+        as recorded: the user decides).
     """
 
     path: str
@@ -86,6 +119,7 @@ class Recording:
     metadata: dict = field(default_factory=dict)
     sample_interval_s: float = float("nan")
     cycles: float = float("nan")
+    warnings: tuple = ()
 
     @property
     def name(self):
@@ -160,7 +194,8 @@ def read_csv(path):
     """Parse a recording CSV: (columns dict name -> ndarray, metadata, data line numbers, header line)."""
     path = str(path)
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        # utf-8-sig: a leading byte-order mark (spreadsheet exports) is not part of the magic line
+        text = Path(path).read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         _fail("recording not found", path)
     except (OSError, UnicodeDecodeError) as error:
@@ -305,6 +340,9 @@ def read_recording(path, *, config=None):
     cycles = count_cycles(t, x)
     if cycles < MIN_CYCLES:
         _fail(f"only {cycles:g} displacement cycles; at least {MIN_CYCLES} are needed", path)
+    force_name = names[roles["force"]]
+    _check_force_is_physical(scaled["force"], path, numbers, force_name, where)
+    spikes = _force_spike_warnings(scaled["force"], path, numbers, force_name, where)
     return Recording(
         path=path,
         t_s=np.ascontiguousarray(t),
@@ -316,7 +354,59 @@ def read_recording(path, *, config=None):
         metadata=metadata,
         sample_interval_s=interval,
         cycles=cycles,
+        warnings=spikes,
     )
+
+
+def _check_force_is_physical(force_N, path, numbers, column, where):
+    """Refuse the first force sample that physics rules out (see the module docstring)."""
+    scale = max(float(np.median(np.abs(force_N))), FORCE_SCALE_FLOOR_N)
+    limit = min(FORCE_LIMIT_FACTOR * scale, FORCE_FLOAT_LIMIT_N)
+    beyond = np.flatnonzero(np.abs(force_N) > limit)
+    if beyond.size:
+        i = int(beyond[0])
+        _fail(f"force {force_N[i]:.6g} N is not a physical sample: beyond {limit:.3g} N "
+              f"({FORCE_LIMIT_FACTOR:g} x the recording's median |F| of {scale:.4g} N, at most "
+              f"{FORCE_FLOAT_LIMIT_N:g} N); a corrupt cell or a unit slip?",
+              path, numbers[i], column)
+
+
+def _force_spike_warnings(force_N, path, numbers, column, where):
+    """Warnings for lone force samples far off the line through their neighbours (nothing is changed).
+
+    For sample i the deviation ``F[i] - (F[i-1] + F[i+1]) / 2`` is the height of
+    a lone spike, and for white noise of standard deviation s it has standard
+    deviation ``sqrt(1.5) s``; s is estimated robustly from all samples (1.4826
+    x the median absolute deviation, divided by sqrt(1.5)).  A sample is
+    reported when its deviation exceeds :data:`SPIKE_SIGMAS` s, exceeds both
+    neighbours' deviations, and exceeds :data:`SPIKE_LOCAL_FACTOR` times how
+    far the neighbours move themselves: their own steps ``|F[i-1] - F[i-2]|``,
+    ``|F[i+2] - F[i+1]|`` (large at the corner of a smooth force at a reversal)
+    and their difference ``|F[i+1] - F[i-1]|`` (large across a field step's jump).
+    """
+    if force_N.size < 5:
+        return ()
+    deviation = np.abs(force_N[1:-1] - 0.5 * (force_N[:-2] + force_N[2:]))
+    signed = force_N[1:-1] - 0.5 * (force_N[:-2] + force_N[2:])
+    noise = 1.4826 * float(np.median(np.abs(signed - np.median(signed)))) / math.sqrt(1.5)
+    if not noise > 0.0:
+        return ()  # a force column without noise (constant, or written by formula): nothing to judge against
+    steps = np.abs(np.diff(force_N))
+    # neighbours' own steps for the samples 1 .. n-2: left |F[i-1] - F[i-2]|, right |F[i+2] - F[i+1]|
+    left = np.concatenate([[0.0], steps[:-2]])
+    right = np.concatenate([steps[2:], [0.0]])
+    across = np.abs(force_N[2:] - force_N[:-2])
+    padded = np.concatenate([[0.0], deviation, [0.0]])
+    lone = ((deviation > SPIKE_SIGMAS * noise) & (deviation > padded[:-2]) & (deviation > padded[2:])
+            & (deviation > SPIKE_LOCAL_FACTOR * np.maximum(np.maximum(left, right), across)))
+    index = np.flatnonzero(lone) + 1  # sample index in the recording
+    warnings = [f"{path}, {where} {numbers[i]}, column {column}: force {force_N[i]:.6g} N is a lone spike, "
+                f"{deviation[i - 1] / noise:.0f} noise standard deviations off its neighbours' line; kept as recorded"
+                for i in index[:SPIKES_LISTED]]
+    if index.size > SPIKES_LISTED:
+        warnings.append(f"{path}: {index.size - SPIKES_LISTED} more lone force spikes beyond {SPIKE_SIGMAS:g} "
+                        f"noise standard deviations")
+    return tuple(warnings)
 
 
 def count_cycles(t, x):

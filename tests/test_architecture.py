@@ -10,10 +10,11 @@ The rules:
 
       kernels <- model <- effects <- simulation <- fitting <- diagnosis <- synthetic <- app
 
-  and a module imports only from its own layer or a lower one.  ``errors`` and
-  ``plots`` are shared leaves: ``errors`` imports nothing of the package and
-  anything but the kernels may import it; ``plots`` imports ``errors`` and,
-  inside functions only, ``model``; anything above ``model`` may import it;
+  and a module imports only from its own layer or a lower one.  ``errors``,
+  ``progress`` and ``plots`` are shared leaves: ``errors`` and ``progress``
+  import nothing of the package and anything but the kernels may import them;
+  ``plots`` imports ``errors`` and, inside functions only, ``model``; anything
+  above ``model`` may import it;
 - nothing imports ``hybridsim.app`` except ``hybridsim/__main__.py``; the
   package facade ``hybridsim/__init__.py`` is imported from ``app`` only;
 - no import cycle, between subpackages or between modules (a cycle through
@@ -39,6 +40,8 @@ PACKAGE = ROOT / "hybridsim"
 
 #: bottom first; a module may import its own layer and the layers before it
 LAYERS = ("kernels", "model", "effects", "simulation", "fitting", "diagnosis", "synthetic", "app")
+#: shared leaves: they import nothing of the package, and anything but the kernels may import them
+LEAVES = ("errors", "progress")
 #: what a kernel module may import from outside the package
 KERNEL_THIRD_PARTY = {"numpy", "numba", "math", "__future__"}
 
@@ -166,10 +169,10 @@ def allowed(source, target):
     """May a module in room ``source`` import from room ``target``?  (None: yes; else the rule broken.)"""
     if source == target:
         return None
-    if target == "errors":
+    if source in LEAVES:
+        return f"{source}.py is a leaf: it imports nothing of the package"
+    if target in LEAVES:
         return None if source != "kernels" else "kernels import only kernels"
-    if source == "errors":
-        return "errors.py is a leaf: it imports nothing of the package"
     if target == "plots":
         return None if source not in ("kernels", "model") else "plots sits above model"
     if source == "plots":
@@ -333,6 +336,7 @@ def test_the_rules_catch_what_they_are_meant_to():
     assert allowed("model", "simulation")
     assert allowed("fitting", "diagnosis")
     assert allowed("errors", "model")
+    assert allowed("progress", "errors") and allowed("kernels", "progress") and not allowed("fitting", "progress")
     assert allowed("plots", "fitting")
     assert allowed("model", "plots")
     assert allowed("simulation", "fitting") and not allowed("fitting", "simulation")

@@ -198,12 +198,41 @@ def _load_ranges(path):
     return ranges, settings
 
 
+class _ReportingExecutor:
+    """An executor for :func:`hybridsim.simulation.batch.sweep` that reports each finished chunk.
+
+    ``sweep`` submits every chunk as ``submit(fn, dampers, ...)``; with no inner
+    executor the chunk runs at once in this thread (the numba batch is parallel
+    over cores itself), else on ``inner`` (a ``dask.distributed`` executor, say).
+    """
+
+    def __init__(self, progress, inner=None):
+        self.progress = progress
+        self.inner = inner
+
+    def submit(self, function, chunk, *arguments, **keywords):
+        from concurrent.futures import Future
+
+        if self.inner is not None:
+            future = self.inner.submit(function, chunk, *arguments, **keywords)
+            future.add_done_callback(lambda done: self.progress.update(len(chunk)))
+            return future
+        future = Future()
+        try:
+            future.set_result(function(chunk, *arguments, **keywords))
+        except BaseException as error:  # noqa: BLE001 -- handed to sweep through the future, as an executor would
+            future.set_exception(error)
+        self.progress.update(len(chunk))
+        return future
+
+
 def _command_sweep(args):
     import numpy as np
 
-    from hybridsim.simulation.batch import parameter_grid, sweep
     from hybridsim.model.config import load_config
     from hybridsim.model.inputs import FieldSchedule, SineMotion
+    from hybridsim.progress import Progress
+    from hybridsim.simulation.batch import parameter_grid, sweep
 
     ranges, job = _load_ranges(args.ranges)
     config = load_config(args.config)
@@ -213,16 +242,18 @@ def _command_sweep(args):
              else FieldSchedule.constant(float(job["field_kv_mm"])))
     options = dict(duration_s=float(job["duration_s"]), dt_s=float(job["dt"]), sample_hz=float(job["sample_hz"]))
     client = None
-    executor = None
+    inner = None
     if args.scheduler:
         try:
             from dask.distributed import Client
         except ImportError:
             raise InputError("--scheduler needs dask.distributed: pip install 'hybridsim[distributed]'", key="--scheduler") from None
         client = Client(args.scheduler)
-        executor = client
+        inner = client.get_executor()
+    args.stage(f"sweep of {len(sets)} sets")
     try:
-        result = sweep(config, motion, field, sets, executor=executor, progress=True, **options)
+        with Progress(len(sets), description="sweep", unit="sets", quiet=args.quiet) as progress:
+            result = sweep(config, motion, field, sets, executor=_ReportingExecutor(progress, inner), **options)
     finally:
         if client is not None:
             client.close()
@@ -369,6 +400,7 @@ def build_parser():
     sw.add_argument("--config", help="base rig config (default: the nominal rig preset)")
     sw.add_argument("--out", required=True, help="output table (.csv, or .parquet with pyarrow)")
     sw.add_argument("--scheduler", help="dask.distributed scheduler address: run the chunks on its workers")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar (the plain progress lines stay)")
     sw.set_defaults(handler=_command_sweep)
     fit = sub.add_parser("fit", help="calibrate the seed model to a recording set (seed section 7)")
     fit.add_argument("directory", help="folder of recordings (.csv or .mat)")

@@ -1,4 +1,4 @@
-"""Rig recordings: read, validate, convert units (DESIGN.md section 4).
+"""Rig recordings: read, validate, convert units (docs/design.md section 4).
 
 A recording is one test on the rig: time, piston displacement, force and the
 control input (ER field, MR coil current or driver voltage), optionally the

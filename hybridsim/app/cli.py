@@ -310,7 +310,9 @@ def _command_fit(args):
     for key, value in result.params.items():
         error = result.stderr.get(key)
         print(f"  {key} = {value:.6g}" + (f" +/- {error:.2g}" if error is not None else " (fixed)"))
-    print(f"NRMSE: fit {result.nrmse_fit:.4f}, hold-out {result.nrmse_holdout:.4f} ({', '.join(result.holdout) or 'none'})")
+    held_out = (f"hold-out {result.nrmse_holdout:.4f} ({', '.join(result.holdout)})" if result.holdout
+                else "no recording held out")
+    print(f"NRMSE: fit {result.nrmse_fit:.4f}, {held_out}")
     print(f"wrote {out / 'fit.json'}, {out / 'fitted.toml'} and {len(recordings)} figures in {figures}")
     return 0
 

@@ -654,8 +654,8 @@ def _non_round(rng, low, high, decimals):
 
 def _draw_effect(kind, rng, base, geometry, field_max, speed_max):
     if kind == "stribeck_friction":
-        coulomb = float(rng.uniform(25.0, 80.0))
-        return StribeckFriction(coulomb_force_N=coulomb, static_force_N=coulomb * float(rng.uniform(1.5, 2.5)),
+        coulomb = float(rng.uniform(15.0, 50.0))
+        return StribeckFriction(coulomb_force_N=coulomb, static_force_N=coulomb * float(rng.uniform(1.3, 2.0)),
                                 stribeck_speed_m_s=float(rng.uniform(0.005, 0.02)),
                                 regularising_speed_m_s=float(rng.uniform(5e-4, 2e-3)))
     if kind == "slew_limited_field_lag":
@@ -667,10 +667,11 @@ def _draw_effect(kind, rng, base, geometry, field_max, speed_max):
                              bladder_pressure_Pa=float(rng.uniform(1.5e5, 2.5e5)), area_m2=geometry.area_m2,
                              column_m3=geometry.column_m3)
     if kind == "two_node_thermal":
-        return TwoNodeThermal(viscosity_temperature_coeff_per_K=float(rng.uniform(0.03, 0.1)),
-                              fluid_heat_capacity_J_per_K=float(rng.uniform(150.0, 400.0)),
-                              housing_heat_capacity_J_per_K=float(rng.uniform(1500.0, 4000.0)),
-                              fluid_housing_conductance_W_per_K=float(rng.uniform(2.0, 8.0)),
+        # the fluid in and near the valve warms first (tens of J/K), the housing slowly (a 10-60 s path)
+        return TwoNodeThermal(viscosity_temperature_coeff_per_K=float(rng.uniform(0.02, 0.06)),
+                              fluid_heat_capacity_J_per_K=float(rng.uniform(20.0, 60.0)),
+                              housing_heat_capacity_J_per_K=float(rng.uniform(500.0, 2000.0)),
+                              fluid_housing_conductance_W_per_K=float(rng.uniform(1.0, 4.0)),
                               housing_ambient_conductance_W_per_K=float(rng.uniform(0.5, 2.0)))
     if kind == "exponential_yield_loss":
         for _ in range(50):  # redraw until chi is increasing (a unique massless model)
@@ -685,7 +686,7 @@ def _draw_effect(kind, rng, base, geometry, field_max, speed_max):
     if kind == "channel_delay":
         return ChannelDelay(delay_s=float(rng.choice([-1.0, 1.0]) * rng.uniform(5e-4, 3e-3)))
     if kind == "free_play":
-        return FreePlay(gap_m=float(rng.uniform(5e-5, 1.5e-4)))
+        return FreePlay(gap_m=float(rng.uniform(3e-5, 1e-4)))
     if kind == "stroke_end_friction":
         return StrokeEndFriction(end_force_N=float(rng.uniform(80.0, 250.0)), stroke_end_m=float(rng.uniform(0.013, 0.018)),
                                  exponent=float(rng.uniform(3.0, 6.0)), regularising_speed_m_s=float(rng.uniform(5e-4, 2e-3)))

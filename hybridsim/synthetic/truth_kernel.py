@@ -217,7 +217,8 @@ def column_extension(force, params):
     fraction = params[P_AIR_FRACTION]
     area = params[P_AIR_AREA]
     pressure = params[P_AIR_PRESSURE]
-    gas = params[P_AIR_COLUMN] / area * (1.0 - (pressure / (pressure + force / area)) ** (1.0 / params[P_AIR_EXPONENT]))
+    # 1 - (p0 / (p0 + f / A))^(1/n), without the cancellation at small f (Newton needs clean residuals there)
+    gas = params[P_AIR_COLUMN] / area * -math.expm1(-math.log1p(force / (area * pressure)) / params[P_AIR_EXPONENT])
     return force * (1.0 - fraction) / params[P_STIFFNESS] + fraction * gas
 
 
@@ -255,10 +256,13 @@ def column_force(extension, params):
         candidate = force - residual / column_extension_slope(force, params)
         if not (low <= candidate <= high):
             candidate = 0.5 * (low + high)
-        converged = abs(candidate - force) <= 1e-14 * (1.0 + force) or high - low <= 1e-14 * (1.0 + force)
+        converged = abs(candidate - force) <= 1e-14 * force or high - low <= 1e-14 * force
         force = candidate
         if converged:
             return force
+    # rounding can keep the last digits moving: accept what rounding allows, fail on anything worse
+    if abs(column_extension(force, params) - extension) <= 1e-13 * extension:
+        return force
     return math.nan
 
 

@@ -668,8 +668,8 @@ def _draw_effect(kind, rng, base, geometry, field_max, speed_max):
                              column_m3=geometry.column_m3)
     if kind == "two_node_thermal":
         # the fluid in and near the valve warms first (tens of J/K), the housing slowly (a 10-60 s path)
-        return TwoNodeThermal(viscosity_temperature_coeff_per_K=float(rng.uniform(0.02, 0.06)),
-                              fluid_heat_capacity_J_per_K=float(rng.uniform(20.0, 60.0)),
+        return TwoNodeThermal(viscosity_temperature_coeff_per_K=float(rng.uniform(0.04, 0.1)),
+                              fluid_heat_capacity_J_per_K=float(rng.uniform(15.0, 40.0)),
                               housing_heat_capacity_J_per_K=float(rng.uniform(500.0, 2000.0)),
                               fluid_housing_conductance_W_per_K=float(rng.uniform(1.0, 4.0)),
                               housing_ambient_conductance_W_per_K=float(rng.uniform(0.5, 2.0)))

@@ -141,7 +141,8 @@ def test_kernel_agrees_with_an_independent_twin(case):
     kernel_force = _run(model, test).spring_force_N
     twin_force = _twin(model, test, times)
     peak = np.max(np.abs(twin_force))
-    # measured: 1e-9 .. 3e-8 of the peak (the twin's rtol 1e-10 and the kernel's RK4 at 1e-5 s)
+    # measured 2.6e-8 .. 2.1e-7 of the peak; the largest is a constant offset over locked stretches that does not
+    # change with the kernel's step (1e-5 .. 2.5e-6 s): the twin's own error at rtol 1e-10 through the yield kinks
     assert np.max(np.abs(kernel_force - twin_force)) < 1e-6 * peak
 
 
@@ -276,13 +277,14 @@ def _order(model, test, steps):
 def test_rk4_convergence_orders():
     steps = (1e-3 / 2, 1e-3 / 4, 1e-3 / 8, 1e-3 / 64)
     smooth, _ = _order(T.TruthModel(BASE), _test(field=0.0, duration=0.5), steps)
-    # zero field: chi^-1 is linear, the RHS smooth -> fourth order (measured 3.99, 4.00)
-    assert all(3.8 < p < 4.2 for p in smooth)
+    # zero field: chi^-1 is linear, the RHS smooth -> fourth order (measured 4.19, 4.09 at dt = 0.5, 0.25, 0.125 ms)
+    assert all(3.7 < p < 4.5 for p in smooth)
     yielding, errors = _order(T.TruthModel(BASE), _test(field=2.0, duration=0.5), steps)
-    # with yield: unlock instants fall inside steps where chi^-1 has a zero-gradient kink (C^1, not C^2):
-    # measured orders 2.4 .. 3.2 -- between 2 and 4, with errors far below the noise anyway
-    assert all(2.2 < p < 4.2 for p in yielding)
-    assert errors[0] < 1e-3 * 2000.0
+    # with yield: unlocks fall inside steps, where chi^-1 has a kink of zero gradient (the RHS is C^1, not
+    # C^2): the local error there is not O(h^5), and the observed order wanders (measured 3.06, 4.40);
+    # the error itself is tiny (6.7e-3 N at dt = 0.5 ms on a ~3 kN peak)
+    assert all(2.5 < p < 4.8 for p in yielding)
+    assert errors[0] < 1e-5 * 3000.0
 
 
 # --- the seed model, by the package's technique 1 ------------------------------------------------

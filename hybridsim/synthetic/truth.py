@@ -476,13 +476,23 @@ def _play_breakpoints(test, gap, t_start, t_end):
     return times, piston_start
 
 
-def _merge(times, tolerance):
-    """Sorted unique times, merging any closer than ``tolerance`` (returns merged, index of each input)."""
-    order = np.argsort(times, kind="stable")
+def _merge(times, priority, tolerance):
+    """Sorted times with any closer than ``tolerance`` merged (returns merged, index of each input).
+
+    A merged group takes the time of its member of lowest ``priority`` (the
+    samples), so a sample is never moved by a nearby switch or shifted time.
+    """
+    order = np.lexsort((priority, times))
     ordered = times[order]
     keep = np.concatenate([[True], np.diff(ordered) > tolerance])
-    merged = ordered[keep]
     group = np.cumsum(keep) - 1
+    merged = np.empty(int(group[-1]) + 1)
+    best = np.full(merged.size, np.iinfo(np.int64).max)
+    for position, member in enumerate(order):
+        g = group[position]
+        if priority[member] < best[g]:
+            best[g] = priority[member]
+            merged[g] = times[member]
     index = np.empty(times.size, dtype=np.int64)
     index[order] = group
     return merged, index
@@ -527,7 +537,9 @@ def simulate_truth(model, test, *, sample_times_s, max_step_s=MAX_STEP_S, settle
     switches = np.array([t for t in test.switch_times_s if t_start < t < t_end])
     tolerance = 1e-9 * max_step_s
     requested = np.concatenate([[t_start], samples, force_times, switches, kinks, [t_end]])
-    breakpoints, index = _merge(requested, tolerance)
+    priority = np.concatenate([[1], np.zeros(samples.size), np.full(samples.size, 2), np.full(switches.size, 1),
+                               np.full(kinks.size, 3), [1]]).astype(np.int64)
+    breakpoints, index = _merge(requested, priority, tolerance)
     sample_rows = index[1:1 + samples.size]
     force_rows = index[1 + samples.size:1 + 2 * samples.size]
     # the field at a breakpoint holds until the next one; a switch merged onto a breakpoint applies there

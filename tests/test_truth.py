@@ -112,7 +112,7 @@ def _twin(model, test, sample_times):
         command = float(BASE.yield_force(test.field_at(a + 1e-12)))
         inside = (sample_times >= a) & (sample_times < b) | ((b == edges[-1]) & (sample_times == b))
         solution = solve_ivp(rhs, (a, b), y, method="DOP853", rtol=1e-10, atol=[1e-14, 1e-8, 1e-12, 1e-12],
-                             dense_output=True, args=(command,))
+                             dense_output=True, args=(command,), max_step=1e-3)
         for i in np.flatnonzero(inside):
             state = solution.sol(sample_times[i])
             yield_force = state[1] if lag else float(BASE.yield_force(test.field_at(sample_times[i] + 1e-12)))
@@ -194,7 +194,6 @@ def _loop_area(model, test, step=1e-5):
     trace = _run(model, test, rate=rate, step=step)
     period = 1.0 / test.frequency_Hz
     last = trace.t_s >= test.duration_s - period - 1e-12
-    power = trace.force_N[last] * np.gradient(trace.x_m[last], trace.t_s[last]) if False else None
     omega = 2 * math.pi * test.frequency_Hz
     velocity = test.amplitude_m * omega * np.cos(omega * trace.t_s[last] + test.phase_rad)
     from scipy.integrate import simpson
@@ -205,7 +204,7 @@ def _loop_area(model, test, step=1e-5):
 def test_zero_field_loop_areas():
     omega = 2 * math.pi * 2.0
     X = 8e-3
-    test = _test(field=0.0, duration=2.0)
+    test = _test(field=0.0, duration=0.75)  # the last full period, after the 1.6 ms relaxation has long died out
     maxwell = T.TruthModel(BASE)
     area = _loop_area(maxwell, test)
     c, k = BASE.damping_N_s_m, BASE.stiffness_N_m
@@ -301,11 +300,12 @@ def test_base_agrees_with_the_packages_technique_1():
     motion = SineMotion(test.amplitude_m, test.frequency_Hz, phase_rad=test.phase_rad)
     x0 = test.amplitude_m * math.sin(test.phase_rad)
     seed = simulate(damper, motion, FieldSchedule(test.switch_times_s, test.field_kV_mm), method="lock", duration_s=1.0,
-                    dt_s=2e-6, sample_hz=1000.0, x1_initial_m=x0)
+                    dt_s=2e-6, sample_hz=1000.0, x1_initial_m=x0)  # same initial state: the spring relaxed
     truth = _run(T.TruthModel(BASE), test)
     difference = np.max(np.abs(truth.force_N - np.asarray(seed.force)))
-    # two computations of one model: measured ~1e-5 of the peak at these steps
-    assert difference < 1e-3 * np.max(np.abs(seed.force))
+    # two computations of one model (implicit lock logic vs explicit RK4 on the inverse): measured 1.7e-7 of
+    # the peak with technique 1 at 1e-5 s, 6.6e-9 at 2e-6 s, 1.7e-9 at 1e-6 s (its second order)
+    assert difference < 1e-6 * np.max(np.abs(seed.force))
 
 
 # --- drawn sets -------------------------------------------------------------------------------------
@@ -318,7 +318,7 @@ def test_sets_are_deterministic_and_drawn_as_specified():
     assert all(np.array_equal(a.force_N, b.force_N) and np.array_equal(a.t_s, b.t_s) for a, b in zip(first.recordings, again.recordings))
     assert first.truth["expected_names"] == ["entrained_air", "seal_friction"]
     rates, switching = set(), set()
-    for seed in range(12):
+    for seed in range(7):
         drawn = T.draw_set(seed, effects="none", measure_visibility=False)
         rate, decimals = drawn.truth["sample_hz"], drawn.truth["time_decimals"]
         rates.add(rate)

@@ -355,8 +355,11 @@ class TruthModel:
                 total = total + effect.force_N(piston_m, piston_velocity_m_s)
         return total
 
-    def smallest_slope_N_s_m(self, field_max_kV_mm, speed_max_m_s):
+    def smallest_slope_N_s_m(self, field_max_kV_mm, speed_max_m_s, *, damping_N_s_m=None):
         """The smallest slope of chi up to ``speed_max_m_s`` at the largest field, N s/m.
+
+        ``damping_N_s_m`` replaces the base damping (a warmed fluid's is lower,
+        and a lower damping lets the loss pull chi down more easily).
 
         Raises
         ------
@@ -365,8 +368,8 @@ class TruthModel:
         """
         loss = self.effect("exponential_yield_loss")
         if loss is None:
-            return self.base.damping_N_s_m
-        damping = self.base.damping_N_s_m
+            return self.base.damping_N_s_m if damping_N_s_m is None else damping_N_s_m
+        damping = self.base.damping_N_s_m if damping_N_s_m is None else damping_N_s_m
         yield_force = float(self.base.yield_force(field_max_kV_mm))
         speeds = np.unique(np.concatenate([np.linspace(0.0, speed_max_m_s, 4001), np.geomspace(1e-6, speed_max_m_s, 400)]))
         forces = np.array([kernel.damper_forward(u, yield_force, damping, loss.yield_loss_fraction, loss.transition_speed_m_s)
@@ -462,12 +465,12 @@ def _play_breakpoints(test, gap, t_start, t_end):
     first = math.ceil((omega * t_start + test.phase_rad - 0.5 * math.pi) / math.pi)
     last = math.floor((omega * t_end + test.phase_rad - 0.5 * math.pi) / math.pi)
     reversals = [(0.5 * math.pi + k * math.pi - test.phase_rad) / omega for k in range(first, last + 1)]
-    times = list(reversals)
-    if gap > 0.0:
-        if gap >= 2.0 * amplitude:
-            raise InputError(f"free play {gap:g} m is as wide as the stroke {2 * amplitude:g} m", key="free_play.gap_m")
-        delay = math.acos(1.0 - gap / amplitude) / omega  # the rod crosses the gap after each reversal
-        times += [t + delay for t in reversals]
+    if gap <= 0.0:  # a rigid linkage has no kinks: the step stays the sample interval's divisor
+        return np.zeros(0), amplitude * math.sin(omega * t_start + test.phase_rad)
+    if gap >= 2.0 * amplitude:
+        raise InputError(f"free play {gap:g} m is as wide as the stroke {2 * amplitude:g} m", key="free_play.gap_m")
+    delay = math.acos(1.0 - gap / amplitude) / omega  # the rod crosses the gap after each reversal
+    times = reversals + [t + delay for t in reversals]
     times = np.array([t for t in times if t_start < t < t_end])
     angle = omega * t_start + test.phase_rad
     direction = math.copysign(1.0, math.cos(angle)) if math.cos(angle) != 0.0 else -math.copysign(1.0, math.sin(angle))
@@ -560,7 +563,10 @@ def simulate_truth(model, test, *, sample_times_s, max_step_s=MAX_STEP_S, settle
     if status != kernel.STATUS_OK:
         failure = {kernel.STATUS_NONFINITE: "a non-finite state", kernel.STATUS_SOLVE_FAILED: "a failed inverse solve"}[status]
         raise RuntimeError(f"true-model integration of {test.name} stopped with {failure}")
-    ratio = model.base.stiffness_N_m * max_step_s / min(slope_min, float(out[:, kernel.O_DAMPING].min()))
+    damping_min = float(out[:, kernel.O_DAMPING].min())
+    if damping_min < model.base.damping_N_s_m:  # the fluid warmed: chi must still be increasing at its thinnest
+        slope_min = model.smallest_slope_N_s_m(max(np.abs(test.field_kV_mm)), 3.0 * speed_max, damping_N_s_m=damping_min)
+    ratio = model.base.stiffness_N_m * max_step_s / min(slope_min, damping_min)
     if ratio > STABILITY_LIMIT:
         raise RuntimeError(f"true-model step {max_step_s:g} s breaks RK4's stability bound (k dt / c = {ratio:.3g} > {STABILITY_LIMIT})")
     at = out[sample_rows]
@@ -690,7 +696,8 @@ def _draw_effect(kind, rng, base, geometry, field_max, speed_max):
             effect = ExponentialYieldLoss(yield_loss_fraction=float(rng.uniform(0.15, 0.35)),
                                           transition_speed_m_s=float(rng.uniform(0.08, 0.3)))
             try:
-                TruthModel(base, (effect,)).smallest_slope_N_s_m(field_max, 3.0 * speed_max)
+                # at half the damping: margin for a warming fluid when thermal drift is concealed with it
+                TruthModel(base, (effect,)).smallest_slope_N_s_m(field_max, 3.0 * speed_max, damping_N_s_m=0.5 * base.damping_N_s_m)
                 return effect
             except InputError:
                 continue

@@ -112,8 +112,35 @@ class TrueBase:
 # --- concealed effects ------------------------------------------------------------------------------
 
 
+class _Effect:
+    """Shared behaviour of the concealed effects (frozen dataclasses with SI units in their field names).
+
+    Class attributes: ``kind`` (the truth's name), ``catalogue_name`` (what a
+    correct diagnosis names), ``slots`` (field -> kernel parameter slot, for the
+    effects the integrator carries).  Every field must be finite and > 0
+    unless a subclass's ``_check`` says otherwise.
+    """
+
+    kind: ClassVar[str]
+    catalogue_name: ClassVar[str]
+    slots: ClassVar[dict] = {}
+    signed: ClassVar[tuple] = ()
+
+    def __post_init__(self):
+        _positive(self, *[f.name for f in fields(self) if f.name not in self.signed])
+        self._check()
+
+    def _check(self):
+        pass
+
+    def fill(self, params):
+        """Write this effect's kernel parameters into ``params`` (shape (N_PARAMS,))."""
+        for name, slot in self.slots.items():
+            params[slot] = getattr(self, name)
+
+
 @dataclass(frozen=True)
-class StribeckFriction:
+class StribeckFriction(_Effect):
     """Seal friction with a Stribeck peak: ``(F_c + (F_s - F_c) exp(-(v / v_s)^2)) tanh(v / v_r)`` on the piston speed."""
 
     coulomb_force_N: float
@@ -124,19 +151,19 @@ class StribeckFriction:
     kind: ClassVar[str] = "stribeck_friction"
     catalogue_name: ClassVar[str] = "seal_friction"
 
-    def __post_init__(self):
-        _positive(self, "coulomb_force_N", "static_force_N", "stribeck_speed_m_s", "regularising_speed_m_s")
+    def _check(self):
         _require(self.static_force_N >= self.coulomb_force_N, self.kind, "static_force_N",
                  "the static (breakaway) force must be at least the Coulomb force")
 
     def force_N(self, piston_m, piston_velocity_m_s):
+        """Friction force (N) at piston positions and velocities (arrays)."""
         v = piston_velocity_m_s
         level = self.coulomb_force_N + (self.static_force_N - self.coulomb_force_N) * np.exp(-(v / self.stribeck_speed_m_s) ** 2)
         return level * np.tanh(v / self.regularising_speed_m_s)
 
 
 @dataclass(frozen=True)
-class SlewLimitedFieldLag:
+class SlewLimitedFieldLag(_Effect):
     """The yield force follows its command through a lag with a slew-rate limit: ``F_y' = clip((F_cmd - F_y) / tau, -S, S)``."""
 
     time_constant_s: float
@@ -144,18 +171,15 @@ class SlewLimitedFieldLag:
 
     kind: ClassVar[str] = "slew_limited_field_lag"
     catalogue_name: ClassVar[str] = "field_lag"
-
-    def __post_init__(self):
-        _positive(self, "time_constant_s", "slew_rate_N_per_s")
-
-    def fill(self, params):
-        params[kernel.P_LAG_TIME] = self.time_constant_s
-        params[kernel.P_LAG_SLEW] = self.slew_rate_N_per_s
+    slots: ClassVar[dict] = {"time_constant_s": kernel.P_LAG_TIME, "slew_rate_N_per_s": kernel.P_LAG_SLEW}
 
 
 @dataclass(frozen=True)
-class PolytropicAir:
-    """Entrained gas compressed exactly polytropically: column extension ``f (1 - phi) / k + phi V_c / A (1 - (p0 / (p0 + f / A))^(1/n))``."""
+class PolytropicAir(_Effect):
+    """Entrained gas compressed exactly polytropically: column extension ``f (1 - phi) / k + phi V_c / A (1 - (p0 / (p0 + f / A))^(1/n))``.
+
+    ``bladder_pressure_Pa`` is absolute.
+    """
 
     gas_fraction: float
     polytropic_exponent: float
@@ -165,23 +189,18 @@ class PolytropicAir:
 
     kind: ClassVar[str] = "polytropic_air"
     catalogue_name: ClassVar[str] = "entrained_air"
+    slots: ClassVar[dict] = {"gas_fraction": kernel.P_AIR_FRACTION, "polytropic_exponent": kernel.P_AIR_EXPONENT,
+                             "bladder_pressure_Pa": kernel.P_AIR_PRESSURE, "area_m2": kernel.P_AIR_AREA,
+                             "column_m3": kernel.P_AIR_COLUMN}
 
-    def __post_init__(self):
-        _positive(self, "gas_fraction", "polytropic_exponent", "bladder_pressure_Pa", "area_m2", "column_m3")
+    def _check(self):
         _require(self.gas_fraction < 0.5, self.kind, "gas_fraction", f"must be < 0.5, got {self.gas_fraction}")
         _require(1.0 <= self.polytropic_exponent <= 1.67, self.kind, "polytropic_exponent",
                  f"must be in [1, 1.67] (isothermal to monatomic adiabatic), got {self.polytropic_exponent}")
 
-    def fill(self, params):
-        params[kernel.P_AIR_FRACTION] = self.gas_fraction
-        params[kernel.P_AIR_EXPONENT] = self.polytropic_exponent
-        params[kernel.P_AIR_PRESSURE] = self.bladder_pressure_Pa
-        params[kernel.P_AIR_AREA] = self.area_m2
-        params[kernel.P_AIR_COLUMN] = self.column_m3
-
 
 @dataclass(frozen=True)
-class TwoNodeThermal:
+class TwoNodeThermal(_Effect):
     """Heating along a fluid-housing-ambient path; ``c = c0 exp(-b theta_f)`` with ``theta_f`` the fluid's temperature rise."""
 
     viscosity_temperature_coeff_per_K: float
@@ -192,21 +211,15 @@ class TwoNodeThermal:
 
     kind: ClassVar[str] = "two_node_thermal"
     catalogue_name: ClassVar[str] = "thermal_drift"
-
-    def __post_init__(self):
-        _positive(self, "viscosity_temperature_coeff_per_K", "fluid_heat_capacity_J_per_K", "housing_heat_capacity_J_per_K",
-                  "fluid_housing_conductance_W_per_K", "housing_ambient_conductance_W_per_K")
-
-    def fill(self, params):
-        params[kernel.P_THERMAL_COEFF] = self.viscosity_temperature_coeff_per_K
-        params[kernel.P_FLUID_CAPACITY] = self.fluid_heat_capacity_J_per_K
-        params[kernel.P_HOUSING_CAPACITY] = self.housing_heat_capacity_J_per_K
-        params[kernel.P_FLUID_HOUSING] = self.fluid_housing_conductance_W_per_K
-        params[kernel.P_HOUSING_AMBIENT] = self.housing_ambient_conductance_W_per_K
+    slots: ClassVar[dict] = {"viscosity_temperature_coeff_per_K": kernel.P_THERMAL_COEFF,
+                             "fluid_heat_capacity_J_per_K": kernel.P_FLUID_CAPACITY,
+                             "housing_heat_capacity_J_per_K": kernel.P_HOUSING_CAPACITY,
+                             "fluid_housing_conductance_W_per_K": kernel.P_FLUID_HOUSING,
+                             "housing_ambient_conductance_W_per_K": kernel.P_HOUSING_AMBIENT}
 
 
 @dataclass(frozen=True)
-class ExponentialYieldLoss:
+class ExponentialYieldLoss(_Effect):
     """Flow breaks the chains: ``F_y,eff(u) = F_y (1 - d (1 - exp(-|u| / u_c)))`` in the forward cubic."""
 
     yield_loss_fraction: float
@@ -214,32 +227,29 @@ class ExponentialYieldLoss:
 
     kind: ClassVar[str] = "exponential_yield_loss"
     catalogue_name: ClassVar[str] = "flow_yield_loss"
+    slots: ClassVar[dict] = {"yield_loss_fraction": kernel.P_LOSS_FRACTION, "transition_speed_m_s": kernel.P_LOSS_SPEED}
 
-    def __post_init__(self):
-        _positive(self, "yield_loss_fraction", "transition_speed_m_s")
+    def _check(self):
         _require(self.yield_loss_fraction < 1.0, self.kind, "yield_loss_fraction", f"must be < 1, got {self.yield_loss_fraction}")
-
-    def fill(self, params):
-        params[kernel.P_LOSS_FRACTION] = self.yield_loss_fraction
-        params[kernel.P_LOSS_SPEED] = self.transition_speed_m_s
 
 
 @dataclass(frozen=True)
-class ChannelDelay:
-    """The recorded force is the damper's force ``delay_s`` earlier: ``F_rec(t) = F(t - delay)``."""
+class ChannelDelay(_Effect):
+    """The recorded force is the damper's force ``delay_s`` earlier: ``F_rec(t) = F(t - delay)`` (applied by :func:`simulate_truth`)."""
 
     delay_s: float
 
     kind: ClassVar[str] = "channel_delay"
     catalogue_name: ClassVar[str] = "channel_skew"
+    signed: ClassVar[tuple] = ("delay_s",)
 
-    def __post_init__(self):
+    def _check(self):
         _require(math.isfinite(self.delay_s) and self.delay_s != 0.0 and abs(self.delay_s) <= 0.05, self.kind, "delay_s",
                  f"must be non-zero and within +-50 ms, got {self.delay_s!r}")
 
 
 @dataclass(frozen=True)
-class FreePlay:
+class FreePlay(_Effect):
     """Backlash in the linkage: the piston follows the rod through a play operator of total gap ``gap_m``.
 
     The piston stays while ``|x - x_p| < g / 2`` and follows beyond (``a_p = a``
@@ -252,16 +262,11 @@ class FreePlay:
 
     kind: ClassVar[str] = "free_play"
     catalogue_name: ClassVar[str] = "discovered"
-
-    def __post_init__(self):
-        _positive(self, "gap_m")
-
-    def fill(self, params):
-        params[kernel.P_GAP] = self.gap_m
+    slots: ClassVar[dict] = {"gap_m": kernel.P_GAP}
 
 
 @dataclass(frozen=True)
-class StrokeEndFriction:
+class StrokeEndFriction(_Effect):
     """Friction rising toward the stroke ends: ``F_e (|x_p| / X_end)^p tanh(v_p / v_r)``.  Outside the catalogue."""
 
     end_force_N: float
@@ -272,10 +277,8 @@ class StrokeEndFriction:
     kind: ClassVar[str] = "stroke_end_friction"
     catalogue_name: ClassVar[str] = "discovered"
 
-    def __post_init__(self):
-        _positive(self, "end_force_N", "stroke_end_m", "exponent", "regularising_speed_m_s")
-
     def force_N(self, piston_m, piston_velocity_m_s):
+        """Friction force (N) at piston positions and velocities (arrays)."""
         return (self.end_force_N * (np.abs(piston_m) / self.stroke_end_m) ** self.exponent
                 * np.tanh(piston_velocity_m_s / self.regularising_speed_m_s))
 
@@ -343,8 +346,7 @@ class TruthModel:
         params[kernel.P_MASS] = self.base.mass_kg
         params[kernel.P_LOSS_SPEED] = 1.0
         for effect in self.effects:
-            if hasattr(effect, "fill"):
-                effect.fill(params)
+            effect.fill(params)
         return params
 
     def output_force_N(self, piston_m, piston_velocity_m_s):

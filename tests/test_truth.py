@@ -350,3 +350,32 @@ def test_written_set_reads_back(tmp_path):
     for recording in recordings:
         assert np.allclose(recording.t_s, by_name[recording.name].t_s, rtol=0, atol=1e-12)
         assert np.allclose(recording.force_N, by_name[recording.name].force_N, rtol=1e-8)
+
+
+def test_lag_is_slew_limited_then_exponential():
+    lag = T.SlewLimitedFieldLag(time_constant_s=5e-3, slew_rate_N_per_s=1.5e5)
+    test = _test(values=(3.0, 1.0), times=(0.0, 0.3), duration=0.5)
+    trace = _run(T.TruthModel(BASE, (lag,)), test, rate=10000.0)
+    start, end = float(BASE.yield_force(3.0)), float(BASE.yield_force(1.0))
+    after = trace.t_s - 0.3
+    # slewing until (F_y - F_cmd) / tau falls to S, i.e. F_y - F_cmd = S tau; then exponential
+    slewing_for = (start - end - lag.slew_rate_N_per_s * lag.time_constant_s) / lag.slew_rate_N_per_s
+    slewing = (after >= 0) & (after <= slewing_for)
+    assert np.allclose(trace.yield_force_N[slewing], start - lag.slew_rate_N_per_s * after[slewing], rtol=0, atol=1e-6)
+    late = after > slewing_for + 1e-4
+    expected = end + lag.slew_rate_N_per_s * lag.time_constant_s * np.exp(-(after[late] - slewing_for) / lag.time_constant_s)
+    assert np.allclose(trace.yield_force_N[late], expected, rtol=1e-6)
+
+
+def test_generator_shares_no_code_with_the_catalogue():
+    import ast
+    from pathlib import Path
+
+    allowed = {"hybridsim.errors", "hybridsim.synthetic", "hybridsim.synthetic.truth_kernel", "hybridsim.model.config",
+               "hybridsim.fitting.recordings"}
+    for module in (T, K):
+        tree = ast.parse(Path(module.__file__).read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module] if isinstance(node, ast.ImportFrom) else []
+            for name in names:
+                assert not name.startswith("hybridsim") or name in allowed, (module.__name__, name)

@@ -117,12 +117,15 @@ class _Effect:
 
     Class attributes: ``kind`` (the truth's name), ``catalogue_name`` (what a
     correct diagnosis names), ``slots`` (field -> kernel parameter slot, for the
-    effects the integrator carries).  Every field must be finite and > 0
-    unless a subclass's ``_check`` says otherwise.
+    effects the integrator carries), ``catalogue_size`` (the catalogue's size
+    parameter and the field nearest to it in meaning: the forms differ, so the
+    two are comparable only roughly; empty outside the catalogue).  Every field
+    must be finite and > 0 unless a subclass's ``_check`` says otherwise.
     """
 
     kind: ClassVar[str]
     catalogue_name: ClassVar[str]
+    catalogue_size: ClassVar[tuple] = ()
     slots: ClassVar[dict] = {}
     signed: ClassVar[tuple] = ()
 
@@ -150,6 +153,7 @@ class StribeckFriction(_Effect):
 
     kind: ClassVar[str] = "stribeck_friction"
     catalogue_name: ClassVar[str] = "seal_friction"
+    catalogue_size: ClassVar[tuple] = ("friction_force_N", "coulomb_force_N")
 
     def _check(self):
         _require(self.static_force_N >= self.coulomb_force_N, self.kind, "static_force_N",
@@ -171,6 +175,7 @@ class SlewLimitedFieldLag(_Effect):
 
     kind: ClassVar[str] = "slew_limited_field_lag"
     catalogue_name: ClassVar[str] = "field_lag"
+    catalogue_size: ClassVar[tuple] = ("time_constant_s", "time_constant_s")
     slots: ClassVar[dict] = {"time_constant_s": kernel.P_LAG_TIME, "slew_rate_N_per_s": kernel.P_LAG_SLEW}
 
 
@@ -189,6 +194,7 @@ class PolytropicAir(_Effect):
 
     kind: ClassVar[str] = "polytropic_air"
     catalogue_name: ClassVar[str] = "entrained_air"
+    catalogue_size: ClassVar[tuple] = ("gas_fraction", "gas_fraction")
     slots: ClassVar[dict] = {"gas_fraction": kernel.P_AIR_FRACTION, "polytropic_exponent": kernel.P_AIR_EXPONENT,
                              "bladder_pressure_Pa": kernel.P_AIR_PRESSURE, "area_m2": kernel.P_AIR_AREA,
                              "column_m3": kernel.P_AIR_COLUMN}
@@ -211,6 +217,7 @@ class TwoNodeThermal(_Effect):
 
     kind: ClassVar[str] = "two_node_thermal"
     catalogue_name: ClassVar[str] = "thermal_drift"
+    catalogue_size: ClassVar[tuple] = ("viscosity_temperature_coeff_per_K", "viscosity_temperature_coeff_per_K")
     slots: ClassVar[dict] = {"viscosity_temperature_coeff_per_K": kernel.P_THERMAL_COEFF,
                              "fluid_heat_capacity_J_per_K": kernel.P_FLUID_CAPACITY,
                              "housing_heat_capacity_J_per_K": kernel.P_HOUSING_CAPACITY,
@@ -227,6 +234,7 @@ class ExponentialYieldLoss(_Effect):
 
     kind: ClassVar[str] = "exponential_yield_loss"
     catalogue_name: ClassVar[str] = "flow_yield_loss"
+    catalogue_size: ClassVar[tuple] = ("yield_loss_fraction", "yield_loss_fraction")
     slots: ClassVar[dict] = {"yield_loss_fraction": kernel.P_LOSS_FRACTION, "transition_speed_m_s": kernel.P_LOSS_SPEED}
 
     def _check(self):
@@ -241,6 +249,7 @@ class ChannelDelay(_Effect):
 
     kind: ClassVar[str] = "channel_delay"
     catalogue_name: ClassVar[str] = "channel_skew"
+    catalogue_size: ClassVar[tuple] = ("delay_s", "delay_s")
     signed: ClassVar[tuple] = ("delay_s",)
 
     def _check(self):
@@ -301,7 +310,11 @@ EFFECT_PAIRS = (
 
 
 def _effect_record(effect):
-    return {"kind": effect.kind, "catalogue_name": effect.catalogue_name, "params": asdict(effect)}
+    record = {"kind": effect.kind, "catalogue_name": effect.catalogue_name, "params": asdict(effect)}
+    if effect.catalogue_size:
+        name, own = effect.catalogue_size
+        record["catalogue_size"] = {"parameter": name, "true_value": getattr(effect, own)}
+    return record
 
 
 @dataclass(frozen=True)

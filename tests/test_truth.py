@@ -209,13 +209,12 @@ def test_zero_field_loop_areas():
     area = _loop_area(maxwell, test)
     c, k = BASE.damping_N_s_m, BASE.stiffness_N_m
     expected = math.pi * X**2 * omega * c / (1 + (omega * c / k) ** 2)
-    assert abs(area / expected - 1) < 1e-4
-    gaps = []
+    assert abs(area / expected - 1) < 1e-9  # measured 6e-15 (Simpson over 100 kHz samples of an RK4 run at 1e-5 s)
     for stiffness in (1e7, 1e8):
         stiff = T.TruthModel(T.TrueBase(c, stiffness, 340.0, 1.5, 2.21))
-        gaps.append(abs(_loop_area(stiff, test, step=2e-6) / (math.pi * c * omega * X**2) - 1))
-    # approaches pi c omega X^2 as (omega c / k)^2: 4.7e-6 at 1e7 N/m, 100x less at 1e8 (to the quadrature's 1e-7)
-    assert gaps[0] < 1e-5 and gaps[1] < 3e-7 and gaps[1] < gaps[0] / 10
+        gap = _loop_area(stiff, test, step=2e-6) / (math.pi * c * omega * X**2) - 1
+        # approaches pi c omega X^2 from below as -(omega c / k)^2: measured -4.6717e-6 and -4.6717e-8
+        assert abs(gap + (omega * c / stiffness) ** 2) < 1e-3 * (omega * c / stiffness) ** 2
 
 
 def test_free_play_delays_the_piston_by_the_gap_crossing_time():

@@ -339,12 +339,14 @@ def test_written_set_reads_back(tmp_path):
     from hybridsim.fitting.recordings import read_recording_set
     from hybridsim.model.config import load_config
 
-    truth, path = T.write_truth_set(5, tmp_path / "set", effects="free_play", measure_visibility=False)
+    # seed 2 draws 1024 Hz with 6 decimals: the tightest case for the reader's 1 % sampling tolerance
+    truth, path = T.write_truth_set(2, tmp_path / "set", effects="free_play", measure_visibility=False)
+    assert truth["sample_hz"] == 1024.0
     config = load_config(tmp_path / "set" / "config.toml")
     recordings = read_recording_set(tmp_path / "set", config=config)
     assert [r.name for r in recordings] == sorted(truth["recordings"])
     assert path.exists() and path.parent == tmp_path and truth["expected_names"] == ["discovered"]
-    drawn = T.draw_set(5, effects="free_play", measure_visibility=False)
+    drawn = T.draw_set(2, effects="free_play", measure_visibility=False)
     by_name = {r.name: r for r in drawn.recordings}
     for recording in recordings:
         assert np.allclose(recording.t_s, by_name[recording.name].t_s, rtol=0, atol=1e-12)

@@ -1,0 +1,299 @@
+"""Fit a peer model to a recording set, with the seed model's split, weights and offsets.
+
+The objective is the calibration's: each fit recording's residual (after its start-up window)
+weighted by ``1 / (rms(F) sqrt(n))``, so every recording counts alike, and one load-cell zero
+offset per recording eliminated by projection (the mean residual), held-out recordings
+included.  The free parameters are positive and fitted in log space (trust-region
+reflective); a few starts derived from the data (a Coulomb + viscous regression per control
+level and a choice of pre-yield displacement) run briefly and the best one is finished.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hybridsim.errors import InputError, NumericalError
+from hybridsim.kernels import peers as kernel
+from hybridsim.peers.models import FILTER, PEERS
+
+#: Pre-yield displacements (z saturation, m) the starts try: ``gamma = beta = 1 / (2 z_max^2)``.
+START_PREYIELD_M = (2e-4, 6e-4, 2e-3)
+#: Spencer's low-speed damping c1 as a multiple of c0 at the starts.
+START_C1_RATIO = (5.0, 30.0)
+#: Evaluations a start may take before the best one is finished.
+START_NFEV = 12
+#: Bounds of each log parameter around its start: a factor of 1e4 either way.
+LOG_SPAN = math.log(1e4)
+#: Bounds of a linear parameter (beta), in units of its scale (the start's gamma).
+LINEAR_SPAN = 100.0
+_MESSAGES = {kernel.PEER_NONFINITE: "the state became non-finite",
+             kernel.PEER_TOO_STIFF: "the Bouc-Wen state is too stiff for the sub-step limit"}
+
+
+@dataclass(frozen=True)
+class PeerFit:
+    """A fitted peer model (the fields a report and ``diagnosis.json`` show).
+
+    Attributes
+    ----------
+    name : str
+    params, stderr : dict
+        Fitted values and standard errors by parameter name (units in the names).
+    nrmse : dict
+        Per recording, offsets included.
+    nrmse_fit, nrmse_holdout : float
+        Pooled over the fit and the held-out recordings.
+    aic, bic : float
+        From the fit recordings' unweighted residual, offsets counted as parameters.
+    nfev : int
+    holdout : list of str
+    force_offsets_N : dict
+    forces : dict
+        Model force per recording at its samples, offset included, N.
+    """
+
+    name: str
+    params: dict
+    stderr: dict
+    nrmse: dict
+    nrmse_fit: float
+    nrmse_holdout: float
+    aic: float
+    bic: float
+    nfev: int
+    holdout: list
+    force_offsets_N: dict = field(default_factory=dict)
+    forces: dict = field(default_factory=dict, repr=False)
+
+    def to_json(self):
+        """The ``peers.<name>`` entry of ``diagnosis.json``."""
+        return {"params": self.params, "stderr": self.stderr, "nrmse_fit": self.nrmse_fit,
+                "nrmse_holdout": self.nrmse_holdout, "nrmse": self.nrmse, "aic": self.aic, "bic": self.bic,
+                "nfev": self.nfev, "holdout": self.holdout, "force_offsets_N": self.force_offsets_N}
+
+
+@dataclass(frozen=True)
+class _Samples:
+    """One recording as the peer kernel reads it."""
+
+    name: str
+    t: np.ndarray
+    x: np.ndarray
+    v: np.ndarray
+    command: np.ndarray
+    force: np.ndarray
+    mask: np.ndarray
+
+
+def _samples(prepared):
+    recording = prepared.recording
+    motion = prepared.motion
+    as_array = lambda values: np.ascontiguousarray(values, dtype=np.float64)  # noqa: E731
+    return _Samples(prepared.name, as_array(recording.t_s), as_array(motion.x_m), as_array(motion.v_m_s),
+                    as_array(recording.control), as_array(recording.force_N), np.asarray(prepared.mask))
+
+
+def peer_forces(name, parameters, prepared):
+    """Model force (no offset) of peer ``name`` at each sample of a prepared recording, N.
+
+    ``parameters``: ``{parameter name: value}``; missing ones take the model's fixed values.
+    """
+    model = PEERS[name]
+    vector = _vector(model, parameters)
+    return _run(model, vector, _samples(prepared))
+
+
+def _vector(model, parameters):
+    vector = np.zeros(kernel.N_PEER_PARAMETERS)
+    for slot, value in model.fixed.items():
+        vector[slot] = value
+    by_name = {p.name: p for p in model.free + (FILTER,)}
+    for key, value in parameters.items():
+        if key not in by_name:
+            raise KeyError(f"{model.name} has no parameter {key!r}")
+        vector[by_name[key].slot] = value
+    return vector
+
+
+def _run(model, vector, samples):
+    force = np.empty(samples.t.size)
+    status, _ = kernel.run_peer(model.code, samples.t, samples.x, samples.v, samples.command, vector, force)
+    if status != kernel.PEER_SUCCESS:
+        raise NumericalError(f"{model.name} on {samples.name}: {_MESSAGES.get(status, status)}", status=int(status))
+    return force
+
+
+def _coulomb_viscous(samples):
+    """Least-squares ``F = f_c sign(v) + c v + offset`` on one recording: (f_c, c)."""
+    keep = samples.mask & (np.abs(samples.v) > 0.2 * np.max(np.abs(samples.v)))
+    basis = np.column_stack([np.sign(samples.v[keep]), samples.v[keep], np.ones(np.count_nonzero(keep))])
+    coefficients, *_ = np.linalg.lstsq(basis, samples.force[keep], rcond=None)
+    return float(coefficients[0]), float(coefficients[1])
+
+
+def _linear_in_control(levels, values, floor):
+    """Intercept and slope of ``values`` against the control levels, each at least ``floor``."""
+    levels = np.asarray(levels, dtype=float)
+    values = np.asarray(values, dtype=float)
+    if np.ptp(levels) > 0:
+        slope, intercept = np.polyfit(levels, values, 1)
+    else:
+        slope, intercept = 0.0, float(np.mean(values))
+    return max(float(intercept), floor), max(float(slope), floor)
+
+
+def _starts(model, fit_samples):
+    """Start vectors (name -> value) derived from the data."""
+    levels, coulomb, viscous = [], [], []
+    for s in fit_samples:
+        f_c, c = _coulomb_viscous(s)
+        levels.append(float(np.median(np.abs(s.command))))
+        coulomb.append(abs(f_c))
+        viscous.append(abs(c))
+    scale_force = max(float(np.mean(coulomb)), 1e-3)
+    scale_damping = max(float(np.mean(viscous)), 1e-3)
+    coulomb_a, coulomb_b = _linear_in_control(levels, coulomb, 1e-3 * scale_force)
+    viscous_a, viscous_b = _linear_in_control(levels, viscous, 1e-3 * scale_damping)
+    amplitude = max(float(np.max(np.abs(s.x - np.mean(s.x)))) for s in fit_samples)
+    starts = []
+    for preyield in START_PREYIELD_M:
+        base = {"alpha_a_N_m": coulomb_a / preyield, "alpha_b_N_m_per_unit": coulomb_b / preyield,
+                "c0_a_N_s_m": viscous_a, "c0_b_N_s_m_per_unit": viscous_b,
+                "k0_N_m": 0.02 * scale_force / amplitude,
+                "gamma_per_m2": 0.5 / preyield**2, "beta_per_m2": 0.5 / preyield**2}
+        if model.name == "bouc_wen":
+            starts.append(base)
+            continue
+        for ratio in START_C1_RATIO:
+            # at speed, F ~ c1 / (c0 + c1) (alpha z + c0 v): scale alpha and c0 up by that factor
+            factor = (1.0 + ratio) / ratio
+            starts.append({**base, "alpha_a_N_m": base["alpha_a_N_m"] * factor,
+                           "alpha_b_N_m_per_unit": base["alpha_b_N_m_per_unit"] * factor,
+                           "c0_a_N_s_m": viscous_a * factor, "c0_b_N_s_m_per_unit": viscous_b * factor,
+                           "c1_a_N_s_m": ratio * viscous_a, "c1_b_N_s_m_per_unit": ratio * viscous_b,
+                           "k1_N_m": base["k0_N_m"], "k0_N_m": 0.1 * base["k0_N_m"]})
+    return starts
+
+
+def fit_peer(prepared, name, *, holdout, filter_command=None, max_nfev=150):
+    """Fit peer ``name`` to prepared recordings; held-out ones are predicted, not fitted.
+
+    Parameters
+    ----------
+    prepared : sequence of PreparedRecording
+        As :func:`hybridsim.fitting` prepares them (motion smoothed, start-up window masked).
+    name : {"bouc_wen", "spencer"}
+    holdout : sequence of str
+        Recording names kept out of the fit.
+    filter_command : bool, optional
+        Fit the first-order command filter's rate ``eta``; default: when some recording's
+        control changes within it.
+    max_nfev : int
+        Evaluations of the final fit.
+
+    Returns
+    -------
+    PeerFit
+    """
+    from scipy.optimize import least_squares
+
+    if name not in PEERS:
+        raise InputError(f"unknown peer model {name!r} (known: {', '.join(PEERS)})", key="peers")
+    model = PEERS[name]
+    samples = [_samples(p) for p in prepared]
+    holdout = sorted(holdout)
+    fit_samples = [s for s in samples if s.name not in holdout]
+    if not fit_samples:
+        raise InputError("every recording is held out: nothing to fit", key="holdout")
+    if filter_command is None:
+        filter_command = any(np.ptp(s.command) > 0 for s in samples)
+    free = model.free + ((FILTER,) if filter_command else ())
+    weights = [1.0 / (math.sqrt(float(np.mean(s.force[s.mask] ** 2))) * math.sqrt(np.count_nonzero(s.mask)))
+               for s in fit_samples]
+
+    scales = {}
+
+    def vector_of(theta):
+        vector = _vector(model, {})
+        for parameter, value in zip(free, theta):
+            vector[parameter.slot] = math.exp(value) if parameter.positive else value * scales[parameter.name]
+        return vector
+
+    def residual(theta):
+        vector = vector_of(theta)
+        parts = []
+        for s, weight in zip(fit_samples, weights):
+            try:
+                force = _run(model, vector, s)
+            except NumericalError:
+                force = np.full(s.t.size, 1e6 * np.max(np.abs(s.force)))
+            part = (s.force - force)[s.mask]
+            parts.append(weight * (part - part.mean()))
+        return np.concatenate(parts)
+
+    starts = [{**start, FILTER.name: 1.0 / 0.005} for start in _starts(model, fit_samples)]
+    # a linear parameter is scaled by the largest positive parameter of its kind (beta by gamma)
+    for parameter in free:
+        if not parameter.positive:
+            scales[parameter.name] = max(abs(start["gamma_per_m2"]) for start in starts)
+    lower = np.array([-LOG_SPAN if p.positive else -LINEAR_SPAN for p in free])
+    upper = -lower
+
+    def solve(theta, centre, nfev):
+        return least_squares(residual, theta, bounds=(centre + lower, centre + upper), method="trf",
+                             x_scale="jac", max_nfev=nfev, diff_step=1e-6, ftol=1e-10, xtol=1e-10)
+
+    def theta_of(start):
+        return np.array([math.log(start[p.name]) if p.positive else start[p.name] / scales[p.name] for p in free])
+
+    centres = [np.where([p.positive for p in free], theta_of(start), 0.0) for start in starts]
+    trials = [solve(theta_of(start), centre, START_NFEV) for start, centre in zip(starts, centres)]
+    index = min(range(len(trials)), key=lambda i: trials[i].cost)
+    final = solve(trials[index].x, centres[index], max_nfev)
+    nfev = int(final.nfev + sum(trial.nfev for trial in trials))
+    return _result(model, free, final, samples, fit_samples, holdout, vector_of, nfev)
+
+
+def _result(model, free, solution, samples, fit_samples, holdout, vector_of, nfev):
+    vector = vector_of(solution.x)
+    params = {p.name: float(vector[p.slot]) for p in free}
+    jacobian = solution.jac
+    weighted = solution.fun
+    n_offsets = len(fit_samples)
+    count = len(free) + n_offsets
+    dof = max(weighted.size - count, 1)
+    try:
+        covariance = np.linalg.inv(jacobian.T @ jacobian) * float(weighted @ weighted) / dof
+        log_errors = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
+    except np.linalg.LinAlgError:
+        log_errors = np.full(len(free), np.nan)
+    stderr = {p.name: float(abs(params[p.name]) * error if p.positive else error * abs(params[p.name] / solution.x[i]))
+              for i, (p, error) in enumerate(zip(free, log_errors))}
+    nrmse, offsets, forces = {}, {}, {}
+    pooled = {"fit": [0.0, 0.0], "holdout": [0.0, 0.0]}
+    squared_fit, n_fit = 0.0, 0
+    for s in samples:
+        force = _run(model, vector, s)
+        measured = s.force[s.mask]
+        offsets[s.name] = float(np.mean(measured - force[s.mask]))
+        force = force + offsets[s.name]
+        forces[s.name] = force
+        error = measured - force[s.mask]
+        nrmse[s.name] = float(math.sqrt(np.mean(error**2) / np.mean(measured**2)))
+        bucket = pooled["holdout" if s.name in holdout else "fit"]
+        bucket[0] += float(error @ error)
+        bucket[1] += float(measured @ measured)
+        if s.name not in holdout:
+            squared_fit += float(error @ error)
+            n_fit += error.size
+    pooled_nrmse = {key: math.sqrt(a / b) if b > 0 else float("nan") for key, (a, b) in pooled.items()}
+    log_likelihood_term = n_fit * math.log(squared_fit / n_fit)
+    return PeerFit(
+        name=model.name, params=params, stderr=stderr, nrmse=nrmse, nrmse_fit=pooled_nrmse["fit"],
+        nrmse_holdout=pooled_nrmse["holdout"], aic=log_likelihood_term + 2 * count,
+        bic=log_likelihood_term + count * math.log(n_fit), nfev=nfev, holdout=list(holdout),
+        force_offsets_N=offsets, forces=forces,
+    )

@@ -17,9 +17,9 @@ import numpy as np
 
 from hybridsim.errors import InputError, NumericalError
 from hybridsim.kernels import peers as kernel
-from hybridsim.peers.models import FILTER, PEERS
+from hybridsim.peers.models import BETA_RATIO_BOUNDS, FILTER, PEERS
 
-#: Pre-yield displacements (z saturation, m) the starts try: ``gamma = beta = 1 / (2 z_max^2)``.
+#: Pre-yield displacements (z saturation, m) the starts try: ``gamma = beta = 1 / (2 z_max^2)`` (A = 1).
 START_PREYIELD_M = (2e-4, 6e-4, 2e-3)
 #: Spencer's low-speed damping c1 as a multiple of c0 at the starts.
 START_C1_RATIO = (5.0, 30.0)
@@ -27,8 +27,6 @@ START_C1_RATIO = (5.0, 30.0)
 START_NFEV = 12
 #: Bounds of each log parameter around its start: a factor of 1e4 either way.
 LOG_SPAN = math.log(1e4)
-#: Bounds of a linear parameter (beta), in units of its scale (the start's gamma).
-LINEAR_SPAN = 100.0
 _MESSAGES = {kernel.PEER_NONFINITE: "the state became non-finite",
              kernel.PEER_TOO_STIFF: "the Bouc-Wen state is too stiff for the sub-step limit"}
 
@@ -115,6 +113,8 @@ def _vector(model, parameters):
         if key not in by_name:
             raise KeyError(f"{model.name} has no parameter {key!r}")
         vector[by_name[key].slot] = value
+    # beta is fitted as a multiple of gamma
+    vector[kernel.P_BETA] *= vector[kernel.P_GAMMA]
     return vector
 
 
@@ -163,7 +163,7 @@ def _starts(model, fit_samples):
         base = {"alpha_a_N_m": coulomb_a / preyield, "alpha_b_N_m_per_unit": coulomb_b / preyield,
                 "c0_a_N_s_m": viscous_a, "c0_b_N_s_m_per_unit": viscous_b,
                 "k0_N_m": 0.02 * scale_force / amplitude,
-                "gamma_per_m2": 0.5 / preyield**2, "beta_per_m2": 0.5 / preyield**2}
+                "gamma_per_m2": 0.5 / preyield**2, "beta_over_gamma": 1.0}
         if model.name == "bouc_wen":
             starts.append(base)
             continue
@@ -214,13 +214,11 @@ def fit_peer(prepared, name, *, holdout, filter_command=None, max_nfev=150):
     weights = [1.0 / (math.sqrt(float(np.mean(s.force[s.mask] ** 2))) * math.sqrt(np.count_nonzero(s.mask)))
                for s in fit_samples]
 
-    scales = {}
-
     def vector_of(theta):
-        vector = _vector(model, {})
-        for parameter, value in zip(free, theta):
-            vector[parameter.slot] = math.exp(value) if parameter.positive else value * scales[parameter.name]
-        return vector
+        return _vector(model, values_of(theta))
+
+    def values_of(theta):
+        return {p.name: math.exp(value) if p.positive else float(value) for p, value in zip(free, theta)}
 
     def residual(theta):
         vector = vector_of(theta)
@@ -235,31 +233,27 @@ def fit_peer(prepared, name, *, holdout, filter_command=None, max_nfev=150):
         return np.concatenate(parts)
 
     starts = [{**start, FILTER.name: 1.0 / 0.005} for start in _starts(model, fit_samples)]
-    # a linear parameter is scaled by the largest positive parameter of its kind (beta by gamma)
-    for parameter in free:
-        if not parameter.positive:
-            scales[parameter.name] = max(abs(start["gamma_per_m2"]) for start in starts)
-    lower = np.array([-LOG_SPAN if p.positive else -LINEAR_SPAN for p in free])
-    upper = -lower
+    positive = np.array([p.positive for p in free])
 
     def solve(theta, centre, nfev):
-        return least_squares(residual, theta, bounds=(centre + lower, centre + upper), method="trf",
+        lower = np.where(positive, centre - LOG_SPAN, BETA_RATIO_BOUNDS[0])
+        upper = np.where(positive, centre + LOG_SPAN, BETA_RATIO_BOUNDS[1])
+        return least_squares(residual, theta, bounds=(lower, upper), method="trf",
                              x_scale="jac", max_nfev=nfev, diff_step=1e-6, ftol=1e-10, xtol=1e-10)
 
     def theta_of(start):
-        return np.array([math.log(start[p.name]) if p.positive else start[p.name] / scales[p.name] for p in free])
+        return np.array([math.log(start[p.name]) if p.positive else start[p.name] for p in free])
 
-    centres = [np.where([p.positive for p in free], theta_of(start), 0.0) for start in starts]
-    trials = [solve(theta_of(start), centre, START_NFEV) for start, centre in zip(starts, centres)]
+    trials = [solve(theta_of(start), theta_of(start), START_NFEV) for start in starts]
     index = min(range(len(trials)), key=lambda i: trials[i].cost)
-    final = solve(trials[index].x, centres[index], max_nfev)
+    final = solve(trials[index].x, theta_of(starts[index]), max_nfev)
     nfev = int(final.nfev + sum(trial.nfev for trial in trials))
-    return _result(model, free, final, samples, fit_samples, holdout, vector_of, nfev)
+    return _result(model, free, final, samples, fit_samples, holdout, vector_of, values_of, nfev)
 
 
-def _result(model, free, solution, samples, fit_samples, holdout, vector_of, nfev):
+def _result(model, free, solution, samples, fit_samples, holdout, vector_of, values_of, nfev):
     vector = vector_of(solution.x)
-    params = {p.name: float(vector[p.slot]) for p in free}
+    params = values_of(solution.x)
     jacobian = solution.jac
     weighted = solution.fun
     n_offsets = len(fit_samples)
@@ -270,8 +264,7 @@ def _result(model, free, solution, samples, fit_samples, holdout, vector_of, nfe
         log_errors = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
     except np.linalg.LinAlgError:
         log_errors = np.full(len(free), np.nan)
-    stderr = {p.name: float(abs(params[p.name]) * error if p.positive else error * abs(params[p.name] / solution.x[i]))
-              for i, (p, error) in enumerate(zip(free, log_errors))}
+    stderr = {p.name: float(abs(params[p.name]) * error if p.positive else error) for p, error in zip(free, log_errors)}
     nrmse, offsets, forces = {}, {}, {}
     pooled = {"fit": [0.0, 0.0], "holdout": [0.0, 0.0]}
     squared_fit, n_fit = 0.0, 0

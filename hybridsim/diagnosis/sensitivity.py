@@ -1,17 +1,95 @@
-"""Sensitivities of the simulated force to each candidate effect's size at zero size.
+"""Sensitivities of the simulated force to each candidate effect's size at zero size, and to base parameters.
 
 ``dF/d(size)`` at size 0, by a forward difference of the full simulation with the
 size at a small value (the size parameter's ``start``; linear in the size for every
 catalogue effect at that scale), the other parameters at their start values.  The
 diagnosis ranks candidates by how much of the baseline residual these directions
-explain (a score test).
+explain (a score test, :mod:`hybridsim.diagnosis.rank`).  Base-parameter
+directions, ``dF/d ln(value)`` (``dF/d(value)`` for the yield exponent), are what
+a refit would absorb; the ranking projects them out.
 """
 
 from __future__ import annotations
 
-import numpy as np
+from dataclasses import dataclass
 
 from hybridsim import effects as registry
+
+#: Relative step of a base-parameter direction (absolute for the yield exponent).
+BASE_STEP = 1e-4
+
+
+@dataclass(frozen=True)
+class Sensitivities:
+    """One recording's force and its directions, each shape (n_samples,).
+
+    Attributes
+    ----------
+    base_N : ndarray
+        Force of the base model, N.
+    effects : dict
+        ``{effect name: dF/d(size)}``, N per unit of size.
+    parameters : dict
+        ``{base parameter: dF/d ln(value)}`` (``dF/d(value)`` for the yield exponent), N.
+    """
+
+    base_N: object
+    effects: dict
+    parameters: dict
+
+
+def _base_step(damper, name):
+    """``(shifted damper, step)`` of base parameter ``name``: relative, absolute for the exponent."""
+    value = getattr(damper, name)
+    if name == "yield_exponent":
+        return damper.replace(**{name: value + BASE_STEP}), BASE_STEP
+    return damper.replace(**{name: value * (1 + BASE_STEP)}), BASE_STEP
+
+
+def sensitivities(prepared, damper, *, effects=(), parameters=(), active=None, sizes=None, base_force=None,
+                  context=None, threads=None):
+    """Sensitivities of one recording's force, every model in one batch per channel delay.
+
+    Parameters
+    ----------
+    prepared : PreparedRecording
+    damper : DamperParameters
+        The base model (e.g. the recalibrated baseline).
+    effects : sequence of str
+        Candidate names; each is added to ``active`` with its start values.
+    parameters : sequence of str
+        Base-parameter names (:class:`DamperParameters` fields).
+    active : dict, optional
+        Effects already in the base model, ``{name: {parameter: value}}``.
+    sizes : dict, optional
+        ``{name: size}`` used for an effect's difference (default: its size parameter's start).
+    base_force : ndarray, optional
+        The base model's force at the samples (simulated when omitted).
+
+    Returns
+    -------
+    Sensitivities
+    """
+    active = active or {}
+    sizes = sizes or {}
+    models = [] if base_force is not None else [(damper, active)]
+    steps = []
+    for name in parameters:
+        shifted, step = _base_step(damper, name)
+        models.append((shifted, active))
+        steps.append(step)
+    for name in effects:
+        effect = registry.get(name)
+        values = effect.defaults()
+        values[effect.size.name] = sizes.get(name, effect.size.start)
+        models.append((damper, {**active, name: values}))
+        steps.append(values[effect.size.name])
+    forces = prepared.simulate_forces(models, threads=threads, context=context)
+    base = forces[0] if base_force is None else base_force
+    directions = forces[len(models) - len(steps):]
+    quotients = [(force - base) / step for force, step in zip(directions, steps)]
+    return Sensitivities(base_N=base, parameters=dict(zip(parameters, quotients[:len(parameters)])),
+                         effects=dict(zip(effects, quotients[len(parameters):])))
 
 
 def effect_sensitivity(prepared, damper, name, *, context=None, base_force=None, step=None, threads=None):
@@ -33,26 +111,12 @@ def effect_sensitivity(prepared, damper, name, *, context=None, base_force=None,
     -------
     ndarray, shape (n_samples,)
     """
-    effect = registry.get(name)
-    step = effect.size.start if step is None else step
-    values = effect.defaults()
-    values[effect.size.name] = step
-    models = [(damper, {name: values})]
-    if base_force is None:
-        models.insert(0, damper)
-    forces = prepared.simulate_forces(models, threads=threads, context=context)
-    base = base_force if base_force is not None else forces[0]
-    return (forces[-1] - base) / step
+    sizes = {name: step} if step is not None else None
+    return sensitivities(prepared, damper, effects=[name], sizes=sizes, base_force=base_force, context=context,
+                         threads=threads).effects[name]
 
 
 def all_sensitivities(prepared, damper, *, context=None, base_force=None, threads=None):
     """``{name: sensitivity}`` for every catalogue effect (one batch per channel delay)."""
-    names = registry.names()
-    models = [damper]
-    for name in names:
-        effect = registry.get(name)
-        values = effect.defaults()
-        models.append((damper, {name: values}))
-    forces = prepared.simulate_forces(models, threads=threads, context=context)
-    base = forces[0] if base_force is None else base_force
-    return {name: (forces[i + 1] - base) / registry.get(name).size.start for i, name in enumerate(names)}
+    return sensitivities(prepared, damper, effects=registry.names(), base_force=base_force, context=context,
+                         threads=threads).effects

@@ -22,9 +22,9 @@ def _size_note(run):
 def run_proof(*, seeds=1, out="hybridsim-prove", progress=True):
     """Diagnose every effect and none for ``seeds`` seeds; print the confusion table; write ``prove.json``."""
     from hybridsim.model.config import load_config
-    from hybridsim.diagnosis.pipeline.pipeline import diagnose
+    from hybridsim.diagnosis import diagnose
     from hybridsim.fitting.recordings import read_recording_set
-    from hybridsim.synthetic.generator.generator import write_set
+    from hybridsim.synthetic.generator import write_set
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -48,7 +48,7 @@ def run_proof(*, seeds=1, out="hybridsim-prove", progress=True):
                    "elapsed_s": result.elapsed_s}
             if concealed != "none" and concealed in named:
                 size = registry.get(concealed).size.name
-                fitted = result.final.params.get(f"effects.{concealed}.{size}")
+                fitted = result.final.effects[concealed][size]
                 run["fitted_size"] = fitted
                 run["true_size"] = truth["effect_params"][size]
                 run["size_error"] = fitted / run["true_size"] - 1.0

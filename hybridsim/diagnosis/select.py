@@ -1,0 +1,162 @@
+"""Test and select: refit the best-ranked candidates, accept on decisive evidence, drop what became redundant.
+
+A candidate is accepted only if the information criterion improves decisively
+-- BIC on the *effective* sample size, since residuals of smoothed or coloured
+data are correlated -- **and** the hold-out error improves.  Greedy forward
+rounds, then a backward step (docs/design.md, diagnosis, step 4).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hybridsim.diagnosis.progress import say
+from hybridsim.fitting.calibration import fit_recordings
+
+#: Decisive evidence (Kass and Raftery): an effective-sample BIC lower by at least this.
+DECISIVE_DELTA_BIC = 10.0
+#: The hold-out NRMSE must fall by at least this fraction.
+HOLDOUT_GAIN = 0.02
+#: Candidates refitted per round.
+SHORTLIST = 3
+
+
+def effective_bic(fit, prepared, *, n_eff=None):
+    """BIC on the effective sample size: ``N_eff ln(SSR/N) + p ln N_eff``.
+
+    ``N_eff = N (1 - rho) / (1 + rho)`` with ``rho`` the lag-1 autocorrelation of
+    the fit residual (an AR(1) view of its correlation).  Models compared with
+    each other must share one ``n_eff`` (pass the current model's).
+
+    Returns
+    -------
+    bic, n_eff, rho : float
+    """
+    rho_values, weights = [], []
+    for p in prepared:
+        if p.name in fit.holdout:
+            continue
+        r = p.residual_N(fit.forces[p.name])
+        r = r - r.mean()
+        rho_values.append(float(np.sum(r[1:] * r[:-1]) / np.sum(r * r)))
+        weights.append(r.size)
+    rho = float(np.clip(np.average(rho_values, weights=weights), 0.0, 0.999))
+    n = fit.n_samples
+    if n_eff is None:
+        n_eff = max(n * (1.0 - rho) / (1.0 + rho), len(fit.free) + 2.0)
+    return n_eff * math.log(fit.ssr / n) + fit.n_varying * math.log(n_eff), n_eff, rho
+
+
+def holdout_gain(fit, reference):
+    """Relative fall of the hold-out NRMSE from ``reference`` to ``fit`` (0 when the reference's is 0)."""
+    return 1.0 - fit.nrmse_holdout / reference.nrmse_holdout if reference.nrmse_holdout > 0 else 0.0
+
+
+def decisive(delta_bic, gain):
+    """The acceptance rule: a decisive effective-sample BIC gain **and** a better hold-out error."""
+    return bool(delta_bic < -DECISIVE_DELTA_BIC and gain >= HOLDOUT_GAIN)
+
+
+@dataclass(frozen=True)
+class Refit:
+    """Refits of one prepared set against one config and hold-out, each started from a given base model."""
+
+    prepared: list
+    config: object
+    holdout: list
+
+    def __call__(self, effects, start):
+        return fit_recordings(self.prepared, self.config, start=start, effects=effects, holdout=self.holdout)
+
+
+class Selection:
+    """The state of the search: the current model, the accepted effects, every candidate tried.
+
+    Parameters
+    ----------
+    refit : Refit
+    baseline : FitResult
+        The recalibrated seed model: where the search starts.
+    progress : bool
+    """
+
+    def __init__(self, refit, baseline, *, progress=False):
+        self.refit = refit
+        self.prepared = refit.prepared
+        self.progress = progress
+        self.current = baseline
+        self.current_bic, self.n_eff, _ = effective_bic(baseline, self.prepared)
+        self.accepted = {}
+        self.candidates = []
+        self.tried = set()
+
+    def forward(self, ranking, round_number, *, shortlist=SHORTLIST):
+        """Refit the shortlist with all parameters free; accept the passing one of lowest BIC.
+
+        Returns
+        -------
+        bool
+            Whether an effect was accepted (the next round compares against it).
+        """
+        best = None
+        for name, score in ranking[:shortlist]:
+            self.tried.add(name)
+            say(self.progress, f"round {round_number}: refitting with {name} (all parameters free)")
+            fit = self.refit({**self.accepted, name: {}}, self.current.damper)
+            bic, n_eff, rho = effective_bic(fit, self.prepared, n_eff=self.n_eff)
+            delta = bic - self.current_bic
+            gain = holdout_gain(fit, self.current)
+            passed = decisive(delta, gain)
+            self.candidates.append({"name": name, "round": round_number, "score": score, "params": dict(fit.effects[name]),
+                                    "stderr": dict(fit.effect_stderr.get(name, {})), "nrmse_fit": fit.nrmse_fit,
+                                    "nrmse_holdout": fit.nrmse_holdout, "delta_bic": delta, "effective_samples": n_eff,
+                                    "residual_correlation": rho, "holdout_gain": gain, "accepted": False,
+                                    "passed": passed})
+            say(self.progress, f"  {name}: NRMSE fit {fit.nrmse_fit:.4f}, hold-out {fit.nrmse_holdout:.4f} "
+                               f"({gain:+.1%}), effective-sample dBIC {delta:.1f} -> {'passes' if passed else 'rejected'}")
+            if passed and (best is None or bic < best[1]):
+                best = (name, bic, fit, len(self.candidates) - 1)
+        if best is None:
+            return False
+        name, _, self.current, index = best
+        self.candidates[index]["accepted"] = True
+        self.current_bic, self.n_eff, _ = effective_bic(self.current, self.prepared)
+        self.accepted[name] = dict(self.current.effects[name])
+        say(self.progress, f"accepted {name}")
+        return True
+
+    def backward(self):
+        """Drop an accepted effect the others make redundant.
+
+        A first effect can be accepted as a proxy for the true one (a thermal drift's
+        falling damping also looks like a loss of yield at speed); once the true one
+        has joined, the proxy no longer earns its place.  Each effect, first accepted
+        first, must still pass the acceptance test against the model without it.
+        """
+        for name in list(self.accepted):
+            if len(self.accepted) < 2:
+                break
+            others = {k: v for k, v in self.accepted.items() if k != name}
+            say(self.progress, f"backward step: refitting without {name} ({', '.join(others)} kept)")
+            reduced = self.refit(others, self.current.damper)
+            reduced_bic, n_eff, _ = effective_bic(reduced, self.prepared)
+            full_bic, _, _ = effective_bic(self.current, self.prepared, n_eff=n_eff)
+            delta = full_bic - reduced_bic
+            gain = holdout_gain(self.current, reduced)
+            keep = decisive(delta, gain)
+            say(self.progress, f"  with {name} against without: dBIC {delta:.1f}, hold-out {gain:+.1%} "
+                               f"-> {'kept' if keep else 'dropped'}")
+            if not keep:
+                self._drop(name, f"redundant once {', '.join(others)} joined (dBIC {delta:.1f}, hold-out {gain:+.1%})")
+                self.current = reduced
+                self.accepted = {k: dict(reduced.effects[k]) for k in others}
+
+    def _drop(self, name, reason):
+        """Mark effect ``name``'s accepted candidate entry as dropped, for ``reason``."""
+        for candidate in self.candidates:
+            if candidate["name"] == name and candidate["accepted"]:
+                candidate["accepted"] = False
+                candidate["dropped"] = reason

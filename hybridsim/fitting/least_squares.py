@@ -1,0 +1,72 @@
+"""The bounded least-squares driver (SciPy ``trf``) and the standard errors from its Jacobian."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Tolerances of the trust-region reflective method (relative change of cost, step and gradient).
+TOLERANCE = 1e-8
+
+
+@dataclass(frozen=True)
+class Solution:
+    """Where the optimiser stopped.
+
+    Attributes
+    ----------
+    vector : ndarray, shape (n_varying,)
+        Optimiser units.
+    residual : ndarray, shape (n_used_samples,)
+    jacobian : ndarray, shape (n_used_samples, n_varying)
+    nfev : int
+        Residual evaluations the optimiser asked for.
+    """
+
+    vector: np.ndarray
+    residual: np.ndarray
+    jacobian: np.ndarray
+    nfev: int
+
+    @property
+    def ssr(self):
+        """Sum of squared (weighted) residuals."""
+        return float(self.residual @ self.residual)
+
+    def stderr(self, n_parameters):
+        """Standard errors of the vector (optimiser units) from ``(J^T J)^-1 SSR / (N - p)``.
+
+        ``n_parameters`` counts every fitted parameter, the eliminated load-cell offsets included.
+        NaN where ``J^T J`` is singular.
+        """
+        dof = max(self.residual.size - n_parameters, 1)
+        try:
+            covariance = np.linalg.inv(self.jacobian.T @ self.jacobian) * self.ssr / dof
+            return np.sqrt(np.clip(np.diag(covariance), 0, None))
+        except np.linalg.LinAlgError:
+            return np.full(self.vector.size, np.nan)
+
+
+def solve(objective, start, bounds, *, max_nfev):
+    """Minimise ``|objective.residual|^2`` from ``start`` within ``bounds`` (trf, Jacobian scaling).
+
+    Parameters
+    ----------
+    objective : Objective
+    start : ndarray, shape (n_varying,)
+    bounds : tuple of ndarray
+        ``(lower, upper)``, optimiser units.
+    max_nfev : int
+
+    Returns
+    -------
+    Solution
+        With the residual and Jacobian at the solution.
+    """
+    from scipy.optimize import least_squares
+
+    found = least_squares(objective.residual, start, jac=objective.jacobian, bounds=bounds, method="trf",
+                          x_scale="jac", max_nfev=max_nfev, xtol=TOLERANCE, ftol=TOLERANCE, gtol=TOLERANCE)
+    residual, jacobian = objective.evaluate(found.x, with_jacobian=True)
+    return Solution(vector=found.x, residual=residual, jacobian=jacobian, nfev=int(found.nfev))

@@ -1,0 +1,145 @@
+"""The calibration's objective: weighted force residuals over the fit recordings and their Jacobian.
+
+Each recording's residual ``(F_model - F_meas) w`` is weighted by
+``w = 1 / (rms(F_meas) sqrt(n))`` so every recording counts as one.  With
+load-cell offsets on, each recording's mean residual is projected out (variable
+projection: the offset is eliminated, so it costs no iterations).  The Jacobian
+is by forward differences, every column of a recording simulated in the same
+parallel batch as the point itself.
+
+A point whose valve force falls with speed (a dynamic-Hedstrom loss too large)
+has no unique inverse damper function and is outside the model: it is never
+simulated, and its residual is :data:`WALL_FACTOR` times the start's, a wall the
+trust region backs away from (docs/design.md, fitting).
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+from hybridsim.effects import assemble
+from hybridsim.errors import InputError
+from hybridsim.fitting.parameters import model_of
+from hybridsim.model.valve import damper_function_is_increasing
+
+#: Residual scale of a point outside the model (a valve force that falls with speed), relative to the start.
+WALL_FACTOR = 10.0
+
+
+class Objective:
+    """Residual and Jacobian of a parameter set's model over the fit recordings.
+
+    Parameters
+    ----------
+    fit_set : list of PreparedRecording
+    parameters : Parameters
+        The set at the start; the optimiser's vector moves its varying members.
+    damper : DamperParameters
+        The base fields the set does not hold.
+    start : ndarray, shape (n_varying,)
+        The start in optimiser units: the finite-difference steps are taken there,
+        and the wall's residual is scaled by its residual.
+    context : EffectContext
+    control_peak : float
+        Largest ``|control|`` of the set: where the valve's monotonicity is checked.
+    force_offsets : bool
+        Project each recording's mean residual out (a fitted load-cell offset).
+    threads : int, optional
+    progress : bool
+        Report each evaluation on stderr.
+
+    Attributes
+    ----------
+    nfev : int
+        Evaluations that simulated (the wall costs none).
+    steps : ndarray, shape (n_varying,)
+        Finite-difference steps, optimiser units.
+    start_residual : ndarray
+    """
+
+    def __init__(self, fit_set, parameters, damper, start, *, context, control_peak, force_offsets=True, threads=None,
+                 progress=False):
+        self.fit_set = list(fit_set)
+        self.parameters = parameters
+        self.damper = damper
+        self.context = context
+        self.control_peak = control_peak
+        self.force_offsets = force_offsets
+        self.threads = threads
+        self.progress = progress
+        self.weights = [p.residual_weight for p in self.fit_set]
+        self.steps = parameters.steps(start)
+        self.nfev = 0
+        self._last = (None, None, None)
+        if not self.inside(start):
+            raise InputError("the start makes the damper force fall with velocity (dynamic-Hedstrom loss too large): "
+                             "the inverse damper function is not unique", key="start")
+        self.start_residual = self.residual(start)
+
+    def model(self, vector):
+        """``(damper, effects)`` at ``vector`` (optimiser units)."""
+        return model_of(self.parameters.with_vector(vector), self.damper)
+
+    def inside(self, vector):
+        """Whether the model at ``vector`` has a strictly increasing valve function (a unique inverse)."""
+        damper, effects = self.model(vector)
+        applied = assemble(effects, damper, self.context).damper
+        return damper_function_is_increasing(applied, self.control_peak)
+
+    def residual(self, vector):
+        """Weighted residual at ``vector``, shape (n_used_samples,)."""
+        return self.evaluate(vector, with_jacobian=False)[0]
+
+    def jacobian(self, vector):
+        """Its Jacobian, shape (n_used_samples, n_varying) (None at a point beyond the wall)."""
+        return self.evaluate(vector, with_jacobian=True)[1]
+
+    def evaluate(self, vector, *, with_jacobian):
+        """``(residual, jacobian or None)`` at ``vector``; the last point simulated is remembered."""
+        key = vector.tobytes()
+        if key == self._last[0] and (not with_jacobian or self._last[2] is not None):
+            return self._last[1], self._last[2]
+        if not self.inside(vector):
+            return WALL_FACTOR * self.start_residual, None
+        models = [self.model(vector)]
+        signs = []
+        if with_jacobian:
+            for j in range(vector.size):
+                sign, shifted = self._difference_point(vector, j)
+                signs.append(sign)
+                models.append(self.model(shifted))
+        residual_parts, jacobian_parts = [], []
+        for p, weight in zip(self.fit_set, self.weights):
+            forces = p.simulate_forces(models, threads=self.threads, context=self.context)
+            part = (forces[0][p.mask] - p.measured_N) * weight
+            residual_parts.append(self._project(part))
+            if with_jacobian:
+                columns = np.column_stack([(forces[j + 1][p.mask] - forces[0][p.mask]) * weight / (signs[j] * self.steps[j] or 1.0)
+                                           for j in range(vector.size)])
+                jacobian_parts.append(self._project(columns))
+        self.nfev += 1
+        residual = np.concatenate(residual_parts)
+        jacobian = np.vstack(jacobian_parts) if with_jacobian else None
+        self._last = (key, residual, jacobian)
+        if self.progress:
+            print(f"\rfit: evaluation {self.nfev}, cost {0.5 * residual @ residual:.6g}   ", end="", file=sys.stderr, flush=True)
+        return residual, jacobian
+
+    def _difference_point(self, vector, j):
+        """``(sign, point)`` of column ``j``'s difference: forward, else backward, else none (sign 0).
+
+        One-sided differences step away from the wall when the forward point is beyond it; a
+        zero column (no information) if both are, so the wall is never simulated.
+        """
+        shifted = vector.copy()
+        for sign in (1.0, -1.0, 0.0):
+            shifted[j] = vector[j] + sign * self.steps[j]
+            if sign == 0.0 or self.inside(shifted):
+                break
+        return sign, shifted
+
+    def _project(self, part):
+        """``part`` with its mean (per column) removed when the load-cell offsets are fitted."""
+        return part - part.mean(axis=0) if self.force_offsets else part

@@ -6,14 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hybridsim.fitting.calibration import (
-    default_holdout,
-    fit_recordings,
-    prepare_recording,
-    stiffness_from_flow_reversal,
-    viscosity_from_zero_field,
-    yield_by_error,
-)
+from hybridsim.fitting.calibration import fit_recordings
+from hybridsim.fitting.preparation import default_holdout, prepare_recording
+from hybridsim.fitting.updating import stiffness_from_flow_reversal, viscosity_from_zero_field, yield_by_error
 from hybridsim.app.cli import main
 from hybridsim.model.config import load_config, nominal_config
 from hybridsim.synthetic.generator import synthetic_recording

@@ -7,7 +7,7 @@ import pytest
 from hybridsim import effects
 from hybridsim.app.cli import main
 from hybridsim.model.config import load_config
-from hybridsim.diagnosis.pipeline import diagnose
+from hybridsim.diagnosis import diagnose
 from hybridsim.fitting.recordings import read_recording_set
 from hybridsim.synthetic.generator import write_set
 
@@ -28,6 +28,7 @@ def friction_diagnosis(friction_set):
 def test_diagnose_command_writes_the_contract(friction_set, friction_diagnosis, tmp_path, monkeypatch):
     # the command's own work (reading the set and config, the report, the exit status) on the
     # diagnosis computed once for this module -- the diagnosis itself is tested below
+    import hybridsim.diagnosis
     import hybridsim.diagnosis.pipeline
 
     seen = {}
@@ -36,7 +37,9 @@ def test_diagnose_command_writes_the_contract(friction_set, friction_diagnosis, 
         seen["recordings"] = sorted(r.name for r in recordings)
         return friction_diagnosis
 
-    monkeypatch.setattr(hybridsim.diagnosis.pipeline, "diagnose", diagnose_once)
+    # the public name and the module that defines it (whichever the command imports)
+    for module in (hybridsim.diagnosis, hybridsim.diagnosis.pipeline):
+        monkeypatch.setattr(module, "diagnose", diagnose_once)
     out = tmp_path / "diag"
     assert main(["diagnose", str(friction_set), "--config", str(friction_set / "config.toml"), "--out", str(out)]) == 0
     assert seen["recordings"] == sorted(p.name for p in friction_set.glob("*.csv"))
@@ -66,10 +69,10 @@ def test_concealed_seal_friction_is_named_and_the_holdout_improves(friction_set,
     assert fitted == pytest.approx(truth["effect_params"]["friction_force_N"], rel=0.25)
     # a Coulomb force is a square wave in sign(v): its residual spreads over the whole cycle, so no
     # regime need stand out -- but the baseline residual is structured and the diagnosed model removes it
-    from hybridsim.diagnosis.pipeline import _structure_ratio
+    from hybridsim.diagnosis.locate import structure_ratio
 
     assert result.location["structure"]["structured"]
-    assert _structure_ratio(result.final, result.prepared) < 0.8 * result.location["structure"]["rms_to_white_floor"]
+    assert structure_ratio(result.final, result.prepared) < 0.8 * result.location["structure"]["rms_to_white_floor"]
 
 
 def test_nothing_concealed_nothing_named(tmp_path):

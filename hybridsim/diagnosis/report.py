@@ -26,8 +26,8 @@ class Diagnosis:
     missing_physics : list of str
         The effects accepted, in order.
     verdict : str
-    prepared : list of PreparedRecording
     elapsed_s : float
+    prepared : list of PreparedRecording
     """
 
     baseline: object
@@ -37,8 +37,8 @@ class Diagnosis:
     candidates: list
     missing_physics: list
     verdict: str
-    prepared: list = field(repr=False, default_factory=list)
     elapsed_s: float = 0.0
+    prepared: list = field(repr=False, default_factory=list)
 
     def to_json(self):
         """The ``diagnosis.json`` mapping."""

@@ -25,9 +25,10 @@ def scan_start(objective, start, bounds, *, say=None):
     Parameters
     ----------
     objective : Objective
+        Its parameter set says which parameters are scanned and which belong to the base model.
     start : ndarray, shape (n_varying,)
-    bounds : tuple of ndarray
-        ``(lower, upper)``, optimiser units.
+    bounds : (ndarray, ndarray)
+        Lower and upper bounds in optimiser units; a scan value outside is moved onto them.
     say : callable, optional
         Progress reporter, ``say(text)``.
 

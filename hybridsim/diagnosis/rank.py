@@ -14,6 +14,7 @@ import numpy as np
 from hybridsim import effects as registry
 from hybridsim.diagnosis.progress import say
 from hybridsim.diagnosis.sensitivity import sensitivities
+from hybridsim.fitting.objective import centred
 
 
 def rank(fit, prepared, *, context=None, active=None, exclude=(), progress=False):
@@ -39,17 +40,17 @@ def rank(fit, prepared, *, context=None, active=None, exclude=(), progress=False
     names = [n for n in registry.names() if n not in active and n not in exclude]
     free = list(fit.free)
     # the per-recording force offsets are fitted too: project the constants out with the base directions
-    centred = (lambda part: part - part.mean(axis=0)) if fit.force_offsets_N else (lambda part: part)
+    offsets = bool(fit.force_offsets_N)
     residual_parts, base_parts, candidate_parts = [], [], {n: [] for n in names}
     for p in prepared:
         if p.name in fit.holdout:
             continue
         weight = p.residual_weight
         found = sensitivities(p, fit.damper, effects=names, parameters=free, active=active, context=context)
-        residual_parts.append(centred(p.residual_N(found.base_N) * weight))
-        base_parts.append(centred(np.column_stack([found.parameters[name][p.mask] * weight for name in free])))
+        residual_parts.append(centred(p.residual_N(found.base_N) * weight, offsets))
+        base_parts.append(centred(np.column_stack([found.parameters[name][p.mask] * weight for name in free]), offsets))
         for name in names:
-            candidate_parts[name].append(centred(found.effects[name][p.mask] * weight))
+            candidate_parts[name].append(centred(found.effects[name][p.mask] * weight, offsets))
     basis, _ = np.linalg.qr(np.vstack(base_parts))
     residual = np.concatenate(residual_parts)
     residual = residual - basis @ (basis.T @ residual)

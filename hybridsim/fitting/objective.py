@@ -28,6 +28,11 @@ from hybridsim.model.valve import damper_function_is_increasing
 WALL_FACTOR = 10.0
 
 
+def centred(part, offsets):
+    """``part`` less its mean (per column) when load-cell offsets are fitted: a refit absorbs a constant."""
+    return part - part.mean(axis=0) if offsets else part
+
+
 class Objective:
     """Residual and Jacobian of a parameter set's model over the fit recordings.
 
@@ -114,11 +119,11 @@ class Objective:
         for p, weight in zip(self.fit_set, self.weights):
             forces = p.simulate_forces(models, threads=self.threads, context=self.context)
             part = (forces[0][p.mask] - p.measured_N) * weight
-            residual_parts.append(self._project(part))
+            residual_parts.append(centred(part, self.force_offsets))
             if with_jacobian:
                 columns = np.column_stack([(forces[j + 1][p.mask] - forces[0][p.mask]) * weight / (signs[j] * self.steps[j] or 1.0)
                                            for j in range(vector.size)])
-                jacobian_parts.append(self._project(columns))
+                jacobian_parts.append(centred(columns, self.force_offsets))
         self.nfev += 1
         residual = np.concatenate(residual_parts)
         jacobian = np.vstack(jacobian_parts) if with_jacobian else None
@@ -139,7 +144,3 @@ class Objective:
             if sign == 0.0 or self.inside(shifted):
                 break
         return sign, shifted
-
-    def _project(self, part):
-        """``part`` with its mean (per column) removed when the load-cell offsets are fitted."""
-        return part - part.mean(axis=0) if self.force_offsets else part

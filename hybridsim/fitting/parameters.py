@@ -21,6 +21,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from hybridsim import effects as registry
 from hybridsim.errors import InputError
 
 #: The base-model (lumped) parameters a fit can free, and their config keys in a lumped config.
@@ -210,8 +211,6 @@ def model_parameters(damper, free, active):
     -------
     Parameters
     """
-    from hybridsim import effects as registry
-
     parameters = [base_parameter(damper, name) for name in free]
     for name, values in active.items():
         parameters += effect_parameters(registry.get(name), values)

@@ -15,10 +15,6 @@ from dataclasses import dataclass
 
 from hybridsim import effects as registry
 
-#: Relative step of a base-parameter direction (absolute for the yield exponent).
-BASE_STEP = 1e-4
-
-
 @dataclass(frozen=True)
 class Sensitivities:
     """One recording's force and its directions, each shape (n_samples,).
@@ -38,12 +34,14 @@ class Sensitivities:
     parameters: dict
 
 
-def _base_step(damper, name):
-    """``(shifted damper, step)`` of base parameter ``name``: relative, absolute for the exponent."""
+#: Relative step of a base-parameter direction (absolute for the yield exponent).
+BASE_STEP = 1e-4
+
+
+def _shifted(damper, name):
+    """``damper`` with base parameter ``name`` moved by :data:`BASE_STEP`: relatively, absolutely for the exponent."""
     value = getattr(damper, name)
-    if name == "yield_exponent":
-        return damper.replace(**{name: value + BASE_STEP}), BASE_STEP
-    return damper.replace(**{name: value * (1 + BASE_STEP)}), BASE_STEP
+    return damper.replace(**{name: value + BASE_STEP if name == "yield_exponent" else value * (1 + BASE_STEP)})
 
 
 def sensitivities(prepared, damper, *, effects=(), parameters=(), active=None, sizes=None, base_force=None,
@@ -75,9 +73,8 @@ def sensitivities(prepared, damper, *, effects=(), parameters=(), active=None, s
     models = [] if base_force is not None else [(damper, active)]
     steps = []
     for name in parameters:
-        shifted, step = _base_step(damper, name)
-        models.append((shifted, active))
-        steps.append(step)
+        models.append((_shifted(damper, name), active))
+        steps.append(BASE_STEP)
     for name in effects:
         effect = registry.get(name)
         values = effect.defaults()

@@ -33,8 +33,11 @@ class PreparedRecording:
     Attributes
     ----------
     recording : Recording
+        The rig test as read.
     motion : SampledMotion
+        Its displacement with the derived velocity and acceleration.
     schedule : FieldSchedule
+        Its control input.
     dt_s : float
         Simulation step, s (an integer fraction of the sample interval).
     mask : ndarray of bool, shape (n_samples,)

@@ -44,8 +44,8 @@ class Objective:
     damper : DamperParameters
         The base fields the set does not hold.
     start : ndarray, shape (n_varying,)
-        The start in optimiser units: the finite-difference steps are taken there,
-        and the wall's residual is scaled by its residual.
+        The start in optimiser units: the finite-difference step sizes are set from it,
+        and the wall's residual is a multiple of its residual.
     context : EffectContext
     control_peak : float
         Largest ``|control|`` of the set: where the valve's monotonicity is checked.
@@ -62,6 +62,11 @@ class Objective:
     steps : ndarray, shape (n_varying,)
         Finite-difference steps, optimiser units.
     start_residual : ndarray
+
+    Raises
+    ------
+    InputError
+        The start's valve force falls with speed (outside the model).
     """
 
     def __init__(self, fit_set, parameters, damper, start, *, context, control_peak, force_offsets=True, threads=None,

@@ -8,7 +8,7 @@ The rules:
   ``numpy``, ``numba`` and ``math``;
 - the layers are ordered, bottom first::
 
-      kernels <- model <- effects <- simulation <- fitting <- diagnosis <- synthetic <- app
+      kernels <- model <- effects <- simulation <- fitting <- peers <- diagnosis <- synthetic <- app
 
   and a module imports only from its own layer or a lower one.  ``errors``,
   ``progress`` and ``plots`` are shared leaves: ``errors`` and ``progress``
@@ -39,7 +39,7 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = ROOT / "hybridsim"
 
 #: bottom first; a module may import its own layer and the layers before it
-LAYERS = ("kernels", "model", "effects", "simulation", "fitting", "diagnosis", "synthetic", "app")
+LAYERS = ("kernels", "model", "effects", "simulation", "fitting", "peers", "diagnosis", "synthetic", "app")
 #: shared leaves: they import nothing of the package, and anything but the kernels may import them
 LEAVES = ("errors", "progress")
 #: what a kernel module may import from outside the package

@@ -82,3 +82,42 @@ def test_nothing_concealed_nothing_named(tmp_path):
     result = diagnose(read_recording_set(folder, config=config), config)
     assert result.missing_physics == []
     assert "no candidate explains" in result.verdict or result.verdict == "no missing physics found"
+
+
+def test_peers_are_fitted_with_the_same_split_and_reported_beside(friction_diagnosis, tmp_path):
+    # the report's peer section and the diagnosis.json "peers" key, on a Bouc-Wen fitted to the same
+    # prepared recordings with the baseline's hold-out split
+    from dataclasses import replace
+
+    from hybridsim.diagnosis import write_report
+    from hybridsim.peers import fit_peer
+
+    peer = fit_peer(friction_diagnosis.prepared, "bouc_wen", holdout=friction_diagnosis.baseline.holdout)
+    assert peer.holdout == friction_diagnosis.baseline.holdout
+    assert set(peer.nrmse) == {p.name for p in friction_diagnosis.prepared}
+    assert 0.0 < peer.nrmse_fit < 1.0 and 0.0 < peer.nrmse_holdout < 1.0
+    json_path, report_path = write_report(replace(friction_diagnosis, peers={"bouc_wen": peer}), tmp_path / "out")
+    data = json.loads(json_path.read_text())
+    assert data["peers"]["bouc_wen"]["nrmse_holdout"] == pytest.approx(peer.nrmse_holdout)
+    assert set(data["peers"]["bouc_wen"]["params"]) == set(peer.params)
+    report = report_path.read_text()
+    assert "## Beside the models engineers fit today" in report
+    assert f"| bouc_wen | {len(peer.params)} | {peer.nrmse_fit:.4f} | {peer.nrmse_holdout:.4f} |" in report
+
+
+def test_the_diagnose_command_fits_both_peers_by_default_and_refuses_unknown_ones(friction_set, friction_diagnosis,
+                                                                                  tmp_path, monkeypatch):
+    import hybridsim.diagnosis.pipeline
+
+    seen = {}
+
+    def diagnose_once(recordings, config, **options):
+        seen.update(options)
+        return friction_diagnosis
+
+    monkeypatch.setattr(hybridsim.diagnosis.pipeline, "diagnose", diagnose_once)
+    arguments = ["diagnose", str(friction_set), "--config", str(friction_set / "config.toml"), "--out", str(tmp_path)]
+    assert main(arguments) == 0
+    assert seen["peers"] == ["bouc_wen", "spencer"]
+    assert main(arguments + ["--peers", "none"]) == 0 and seen["peers"] == []
+    assert main(arguments + ["--peers", "bouc_wen,wiener"]) == 2

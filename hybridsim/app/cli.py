@@ -362,7 +362,7 @@ def _command_diagnose(args):
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     args.stage(f"diagnosis of {args.directory}")
-    result = diagnose(recordings, config, progress=True)
+    result = diagnose(recordings, config, progress=True, peers=_peer_names(args.peers))
     args.stage(f"writing the report to {out}")
     json_path, report_path = write_report(result, out)
     print(result.verdict)
@@ -370,6 +370,17 @@ def _command_diagnose(args):
           f"hold-out {result.baseline.nrmse_holdout:.4f} -> {result.final.nrmse_holdout:.4f} ({result.elapsed_s:.0f} s)")
     print(f"wrote {json_path}, {report_path} and figures in {out / 'figures'}")
     return 0
+
+
+def _peer_names(text):
+    """``--peers``: comma-separated peer model names, or ``none``."""
+    from hybridsim.peers import PEERS
+
+    names = [] if text.strip() == "none" else [name.strip() for name in text.split(",") if name.strip()]
+    for name in names:
+        if name not in PEERS:
+            raise InputError(f"unknown peer model {name!r} (known: {', '.join(PEERS)}, or none)", key="--peers")
+    return names
 
 
 def _command_prove(args):
@@ -420,6 +431,9 @@ def build_parser():
     diag.add_argument("directory", help="folder of recordings (.csv or .mat)")
     diag.add_argument("--config", help="nominal config (default: the nominal rig preset)")
     diag.add_argument("--out", required=True, help="output folder: diagnosis.json, report.md, figures/")
+    diag.add_argument("--peers", default="bouc_wen,spencer",
+                      help="phenomenological models fitted beside with the same split: comma-separated names from "
+                           "bouc_wen, spencer, or 'none' (default: both)")
     diag.set_defaults(handler=_command_diagnose)
     prove = sub.add_parser("prove", help="diagnose synthetic sets with each effect (and none) concealed: the confusion table")
     prove.add_argument("--seeds", type=int, default=1, help="sets per effect (default 1)")

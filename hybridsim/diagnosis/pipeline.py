@@ -10,6 +10,7 @@ here; the baseline and every refit use the same prepared list.
    (:mod:`hybridsim.diagnosis.rank`).
 4. **Test and select** -- refits, the acceptance rule, a backward step
    (:mod:`hybridsim.diagnosis.select`).  Greedy: the search repeats once for a second effect.
+   Optionally the peers (Bouc-Wen, Spencer) are fitted beside, with the same split (:mod:`hybridsim.peers`).
 5. **Report** -- ``diagnosis.json``, ``report.md`` and figures (:mod:`hybridsim.diagnosis.report`).
 """
 
@@ -25,6 +26,7 @@ from hybridsim.diagnosis.select import SHORTLIST, Refit, Selection
 from hybridsim.effects import EffectContext
 from hybridsim.fitting.calibration import fit_recordings
 from hybridsim.fitting.preparation import prepare_all
+from hybridsim.peers import fit_peer
 
 
 def verdict_of(missing, final_ratio, location):
@@ -41,7 +43,7 @@ def verdict_of(missing, final_ratio, location):
     return "no missing physics found"
 
 
-def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=2):
+def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=2, peers=()):
     """Run the whole diagnosis on a recording set (see the module docstring).
 
     Parameters
@@ -55,6 +57,9 @@ def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=
         Candidates refitted per round.
     rounds : int
         Most effects added.
+    peers : sequence of str
+        Phenomenological models to fit beside, with the same split
+        (:data:`hybridsim.peers.PEERS`: ``"bouc_wen"``, ``"spencer"``); none by default.
 
     Returns
     -------
@@ -80,9 +85,15 @@ def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=
     missing = list(selection.accepted)
     verdict = verdict_of(missing, structure_ratio(selection.current, prepared), location)
     say(progress, verdict)
+    fitted_peers = {}
+    for name in peers:
+        say(progress, f"peer {name}: fitting with the same hold-out split")
+        fitted_peers[name] = fit_peer(prepared, name, holdout=baseline.holdout)
+        say(progress, f"peer {name}: NRMSE fit {fitted_peers[name].nrmse_fit:.4f}, "
+                      f"hold-out {fitted_peers[name].nrmse_holdout:.4f}")
     return Diagnosis(baseline=baseline, final=selection.current, location=location, rankings=rankings,
                      candidates=selection.candidates, missing_physics=missing, verdict=verdict, prepared=prepared,
-                     elapsed_s=time.perf_counter() - started)
+                     elapsed_s=time.perf_counter() - started, peers=fitted_peers)
 
 
 __all__ = ["Diagnosis", "diagnose", "verdict_of", "write_report"]

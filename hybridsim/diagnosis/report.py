@@ -28,6 +28,8 @@ class Diagnosis:
     verdict : str
     elapsed_s : float
     prepared : list of PreparedRecording
+    peers : dict
+        ``{name: PeerFit}``, the phenomenological models fitted beside (may be empty).
     """
 
     baseline: object
@@ -39,6 +41,7 @@ class Diagnosis:
     verdict: str
     elapsed_s: float = 0.0
     prepared: list = field(repr=False, default_factory=list)
+    peers: dict = field(default_factory=dict)
 
     def to_json(self):
         """The ``diagnosis.json`` mapping."""
@@ -54,6 +57,7 @@ class Diagnosis:
             "final": self.final.summary(),
             "holdout": self.baseline.holdout,
             "elapsed_s": self.elapsed_s,
+            "peers": {name: fit.to_json() for name, fit in self.peers.items()},
         }
 
 
@@ -108,6 +112,62 @@ def _missing_lines(missing, final):
     return lines
 
 
+#: A peer "does better" on a recording where its NRMSE is below the diagnosed model's by this factor.
+PEER_BETTER = 0.9
+
+
+def _regime_errors(prepared, masks, forces):
+    """Squared error per regime of one recording, ``masks`` from :func:`locate.regimes_of`."""
+    error = prepared.recording.force_N - forces
+    return {regime: float(error[mask & prepared.mask] @ error[mask & prepared.mask]) for regime, mask in masks.items()}
+
+
+def _peer_lines(diagnosis):
+    """The peers beside the seed and the diagnosed model, and where a peer does better."""
+    from hybridsim.diagnosis.locate import regimes_of
+
+    if not diagnosis.peers:
+        return []
+    base, final = diagnosis.baseline, diagnosis.final
+    lines = ["## Beside the models engineers fit today", "",
+             "Bouc-Wen and Spencer's modified Bouc-Wen (with its first-order command filter where the control "
+             "switches), their field parameters linear in the control, fitted to the same recordings with the same "
+             "hold-out split and load-cell offsets.", "",
+             "| model | parameters (offsets aside) | NRMSE fit | NRMSE hold-out |", "|---|---|---|---|",
+             f"| recalibrated seed model | {base.n_varying} | {base.nrmse_fit:.4f} | {base.nrmse_holdout:.4f} |",
+             f"| diagnosed model | {final.n_varying} | {final.nrmse_fit:.4f} | {final.nrmse_holdout:.4f} |"]
+    for name, fit in diagnosis.peers.items():
+        lines.append(f"| {name} | {len(fit.params)} | {fit.nrmse_fit:.4f} | {fit.nrmse_holdout:.4f} |")
+    masks_by_recording = {}
+    for name, fit in diagnosis.peers.items():
+        better = sorted((p.name for p in diagnosis.prepared if fit.nrmse[p.name] < PEER_BETTER * final.nrmse[p.name]),
+                        key=lambda n: fit.nrmse[n] / final.nrmse[n])
+        lines += [""]
+        if not better:
+            lines.append(f"{name} does not do better than the diagnosed model on any recording "
+                         f"(by {1 - PEER_BETTER:.0%} of its NRMSE or more).")
+            continue
+        regime_final, regime_peer = {}, {}
+        for p in diagnosis.prepared:
+            if p.name not in masks_by_recording:
+                masks_by_recording[p.name] = regimes_of(p, final.damper)
+            masks = masks_by_recording[p.name]
+            for regime, value in _regime_errors(p, masks, final.forces[p.name]).items():
+                regime_final[regime] = regime_final.get(regime, 0.0) + value
+            for regime, value in _regime_errors(p, masks, fit.forces[p.name]).items():
+                regime_peer[regime] = regime_peer.get(regime, 0.0) + value
+        regimes = sorted((r for r in regime_final if regime_peer[r] < PEER_BETTER * regime_final[r]),
+                         key=lambda r: regime_peer[r] / max(regime_final[r], 1e-300))
+        shown = ", ".join(f"{n} ({fit.nrmse[n]:.3f} against {final.nrmse[n]:.3f})" for n in better[:6])
+        lines.append(f"{name} does better on {len(better)} of {len(diagnosis.prepared)} recordings: {shown}"
+                     + (" ..." if len(better) > 6 else "") + ".")
+        if regimes:
+            lines.append("By regime (the diagnosed model's states), its squared error is lower in: "
+                         + ", ".join(f"{r} ({regime_peer[r] / regime_final[r]:.0%} of the diagnosed model's)"
+                                     for r in regimes) + ".")
+    return lines
+
+
 def write_report(diagnosis: Diagnosis, out):
     """``diagnosis.json``, ``report.md`` and figures into ``out``; returns the two file paths."""
     out = Path(out)
@@ -125,5 +185,8 @@ def write_report(diagnosis: Diagnosis, out):
               f"| final model | {final.nrmse_fit:.4f} | {final.nrmse_holdout:.4f} |", "",
               f"Hold-out recordings (not used in any fit): {', '.join(base.holdout) or 'none'}.", "",
               "Figures: `figures/before_worst.png`, `figures/after_worst.png`, `figures/residual_map.png`.", ""]
+    peer_lines = _peer_lines(diagnosis)
+    if peer_lines:
+        lines += peer_lines + [""]
     (out / "report.md").write_text("\n".join(lines), encoding="utf-8")
     return out / "diagnosis.json", out / "report.md"

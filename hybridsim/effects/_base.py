@@ -1,12 +1,21 @@
-"""Shared pieces of the effect catalogue: parameters, effects, and the kernel's extension array."""
+"""Shared pieces of the effect catalogue: parameters, effects, the registry and the assembly.
+
+An effect reaches the model by one *route*: ``"kernel"`` (numbers in the
+technique-1 kernel's extension slots, read by one of its hooks -- see
+:mod:`hybridsim.kernels.hooks` and ``docs/design.md``, "Kernel hooks"),
+``"valve"`` (fields of the damper parameters: the valve modification), or
+``"channel"`` (a measurement-channel transform the simulation layer applies).
+Every effect says *declaratively* what it feeds: :func:`assemble` is the one
+function that turns active effects into what a simulation runs, for all routes.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from hybridsim.kernels.extended import N_EXT
+from hybridsim.kernels import layout
 
 
 @dataclass(frozen=True)
@@ -61,32 +70,58 @@ class EffectContext:
         return cls()
 
 
+#: The source of a slot's value: a parameter name, ``"context.<attribute>"``, or a number.
+_CONTEXT = "context."
+
+
 @dataclass(frozen=True)
 class Effect:
-    """A candidate physical extension of the seed model.
+    """A candidate physical extension of the seed model: its parameters, route, slots, defaults and docs.
 
     Attributes
     ----------
     name : str
-        Fixed vocabulary (DESIGN.md section 6).
+        Fixed vocabulary (``docs/design.md``, effect catalogue).
     physics : str
         One paragraph: what is physically going on.
     signature : str
         Where its residual shows in a recording.
     parameters : tuple of Parameter
         The first is the effect's *size*: zero switches the effect off.
+    route : {"kernel", "valve", "channel"}
+        How the effect reaches the model (module docstring).
+    slots : dict
+        Kernel route: ``{"hook.field": source}`` -- the slots it fills (names from
+        :data:`hybridsim.kernels.layout.SLOT`; the registry resolves them to indices).
+        A source is a parameter name, ``"context.<attribute>"`` of :class:`EffectContext`,
+        or a number (a constant of the effect's model).
+    valve : dict
+        Valve route: ``{damper field: parameter name}`` replaced on the damper parameters.
+    channel_delay : str
+        Channel route: the parameter holding the force channel's delay, s.
+    generator : dict
+        Sizes ``hybridsim synth`` conceals (:mod:`hybridsim.synthetic.generator`).
     """
 
     name: str
     physics: str
     signature: str
     parameters: tuple
-    apply: object  # apply(values: dict, ext: ndarray, damper, context) -> damper
+    route: str
+    slots: dict = field(default_factory=dict)
+    valve: dict = field(default_factory=dict)
+    channel_delay: str = ""
+    generator: dict = field(default_factory=dict)
 
     @property
     def size(self):
         """The size parameter (zero: the seed model)."""
         return self.parameters[0]
+
+    @property
+    def hooks(self):
+        """The kernel hooks it feeds (the part before the dot of its slot names)."""
+        return tuple(sorted({slot.split(".")[0] for slot in self.slots}))
 
     def defaults(self):
         """Start values of all parameters."""
@@ -100,6 +135,19 @@ class Effect:
             raise KeyError(f"{self.name} has no parameter {sorted(unknown)[0]!r} (known: {', '.join(sorted(known))})")
         return {**self.defaults(), **values}
 
+    def slot_values(self, values, context):
+        """``{slot index: value}`` for complete parameter ``values``."""
+        resolved = {}
+        for slot, source in self.slots.items():
+            if isinstance(source, str) and source.startswith(_CONTEXT):
+                value = getattr(context, source[len(_CONTEXT):])
+            elif isinstance(source, str):
+                value = values[source]
+            else:
+                value = source
+            resolved[layout.SLOT[slot]] = float(value)
+        return resolved
+
 
 @dataclass(frozen=True)
 class Assembly:
@@ -107,7 +155,7 @@ class Assembly:
 
     Attributes
     ----------
-    slots : ndarray, shape (N_EXT,)
+    slots : ndarray, shape (layout.N_SLOTS,)
         The technique-1 kernel's extension slots.
     damper : DamperParameters
         The base model with the valve modifications applied.
@@ -121,42 +169,73 @@ class Assembly:
     channel_delay_s: float = 0.0
 
 
+#: name -> Effect, in catalogue order (filled by :func:`register`).
+REGISTRY = {}
+_ROUTES = ("kernel", "valve", "channel")
+
+
+def register(effect):
+    """Add ``effect`` to the registry after checking its route and slot names; returns it.
+
+    Raises
+    ------
+    ValueError
+        For a taken name, an unknown route or slot, or a slot another effect owns
+        (only :data:`hybridsim.kernels.layout.ADDITIVE_SLOTS` may be shared).
+    """
+    if effect.name in REGISTRY:
+        raise ValueError(f"an effect called {effect.name!r} is registered already")
+    if effect.route not in _ROUTES:
+        raise ValueError(f"{effect.name}: unknown route {effect.route!r} (known: {', '.join(_ROUTES)})")
+    for slot in effect.slots:
+        if slot not in layout.SLOT:
+            raise ValueError(f"{effect.name}: no kernel slot {slot!r} (known: {', '.join(layout.SLOT)})")
+        owner = next((other.name for other in REGISTRY.values() if slot in other.slots), None)
+        if owner is not None and slot not in layout.ADDITIVE_SLOTS:
+            raise ValueError(f"{effect.name}: slot {slot!r} belongs to {owner}")
+    REGISTRY[effect.name] = effect
+    return effect
+
+
+def names():
+    """The registered vocabulary, in catalogue order."""
+    return list(REGISTRY)
+
+
+def get(name):
+    """The :class:`Effect` called ``name`` (KeyError names the vocabulary)."""
+    try:
+        return REGISTRY[name]
+    except KeyError:
+        raise KeyError(f"unknown effect {name!r} (known: {', '.join(REGISTRY)})") from None
+
+
 def assemble(active, damper, context=None):
-    """Put the effects ``{name: {parameter: value}}`` onto ``damper``: an :class:`Assembly`."""
-    slots, applied, delay = extension_array(active or {}, damper, context)
-    return Assembly(slots=slots, damper=applied, channel_delay_s=float(delay))
+    """Put the effects ``{name: {parameter: value}}`` onto ``damper``: an :class:`Assembly`.
+
+    Missing parameters take their start values.  Kernel-route effects fill their
+    slots (additive slots sum), valve-route effects replace damper fields, and
+    channel-route delays add up.
+    """
+    context = context or EffectContext()
+    slots = np.zeros(layout.N_SLOTS)
+    changes = {}
+    delay = 0.0
+    for name, values in (active or {}).items():
+        effect = get(name)
+        values = effect.complete(values)
+        for index, value in effect.slot_values(values, context).items():
+            slots[index] += value
+        for damper_field, parameter in effect.valve.items():
+            changes[damper_field] = values[parameter]
+        if effect.channel_delay:
+            delay += float(values[effect.channel_delay])
+    if changes:
+        damper = damper.replace(**changes)
+    return Assembly(slots=slots, damper=damper, channel_delay_s=delay)
 
 
 def extension_array(active, damper, context=None):
-    """Kernel inputs for a set of active effects.
-
-    Parameters
-    ----------
-    active : dict
-        ``{effect name: {parameter: value}}``.
-    damper : DamperParameters
-        The base model (``flow_yield_loss`` acts through it).
-    context : EffectContext, optional
-
-    Returns
-    -------
-    ext : ndarray, shape (N_EXT,)
-    damper : DamperParameters
-        With the dynamic-Hedstrom fields set when ``flow_yield_loss`` is active.
-    delay_s : float
-        Force-channel delay (``channel_skew``), applied by the Python layer.
-    """
-    from hybridsim.effects import REGISTRY
-
-    context = context or EffectContext()
-    ext = np.zeros(N_EXT)
-    delay = 0.0
-    for name, values in active.items():
-        effect = REGISTRY[name]
-        values = effect.complete(values)
-        result = effect.apply(values, ext, damper, context)
-        if name == "channel_skew":
-            delay = result
-        else:
-            damper = result
-    return ext, damper, delay
+    """``(slots, damper, delay_s)`` of :func:`assemble` (kept for callers of the tuple form)."""
+    assembly = assemble(active, damper, context)
+    return assembly.slots, assembly.damper, assembly.channel_delay_s

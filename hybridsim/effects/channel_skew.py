@@ -3,10 +3,6 @@
 from hybridsim.effects._base import Effect, Parameter
 
 
-def _apply(values, ext, damper, context):
-    return values["delay_s"]
-
-
 EFFECT = Effect(
     name="channel_skew",
     physics=(
@@ -21,5 +17,7 @@ EFFECT = Effect(
         Parameter("delay_s", "s", -0.02, 0.02, 1e-4, "delay of the force channel behind the displacement channel",
                   scan=tuple(i * 2.5e-4 for i in range(-40, 41))),
     ),
-    apply=_apply,
+    route="channel",
+    channel_delay="delay_s",
+    generator={"delay_s": 1.5e-3},
 )

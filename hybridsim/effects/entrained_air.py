@@ -1,18 +1,8 @@
 """entrained_air: gas in the fluid columns -- a pressure-dependent bulk modulus, a stiffening spring."""
 
-from hybridsim.kernels.extended import EXT_GAS_AREA, EXT_GAS_COLUMN, EXT_GAS_FRACTION, EXT_GAS_POLYTROPIC, EXT_GAS_PRESSURE
 from hybridsim.effects._base import Effect, Parameter
 
 POLYTROPIC_INDEX = 1.4  # adiabatic: the compression of a stroke is fast against heat exchange
-
-
-def _apply(values, ext, damper, context):
-    ext[EXT_GAS_FRACTION] = values["gas_fraction"]
-    ext[EXT_GAS_PRESSURE] = context.bladder_pressure_Pa
-    ext[EXT_GAS_AREA] = context.area_m2
-    ext[EXT_GAS_COLUMN] = context.column_m3
-    ext[EXT_GAS_POLYTROPIC] = POLYTROPIC_INDEX
-    return damper
 
 
 EFFECT = Effect(
@@ -29,5 +19,13 @@ EFFECT = Effect(
         Parameter("gas_fraction", "1", 0.0, 0.05, 1e-4, "gas volume fraction at the bladder pressure",
                   scan=(2e-5, 5e-5, 1e-4, 2e-4, 5e-4, 1e-3, 2e-3)),
     ),
-    apply=_apply,
+    route="kernel",
+    slots={
+        "spring.gas_fraction": "gas_fraction",
+        "spring.gas_pressure_Pa": "context.bladder_pressure_Pa",
+        "spring.area_m2": "context.area_m2",
+        "spring.column_m3": "context.column_m3",
+        "spring.polytropic_index": POLYTROPIC_INDEX,
+    },
+    generator={"gas_fraction": 2e-4},
 )

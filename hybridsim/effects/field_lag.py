@@ -1,12 +1,6 @@
 """field_lag: the yield stress follows the commanded field through a first-order lag."""
 
-from hybridsim.kernels.extended import EXT_FIELD_LAG
 from hybridsim.effects._base import Effect, Parameter
-
-
-def _apply(values, ext, damper, context):
-    ext[EXT_FIELD_LAG] = values["time_constant_s"]
-    return damper
 
 
 EFFECT = Effect(
@@ -22,5 +16,7 @@ EFFECT = Effect(
         Parameter("time_constant_s", "s", 0.0, 0.2, 1e-3, "first-order time constant of the yield stress",
                   scan=(5e-4, 1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2)),
     ),
-    apply=_apply,
+    route="kernel",
+    slots={"slow.field_lag_s": "time_constant_s"},
+    generator={"time_constant_s": 4e-3},
 )

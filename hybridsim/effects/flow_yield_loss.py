@@ -3,11 +3,6 @@
 from hybridsim.effects._base import Effect, Parameter
 
 
-def _apply(values, ext, damper, context):
-    return damper.replace(hedstrom_loss=values["yield_loss_fraction"],
-                          hedstrom_transition_speed_m_s=values["transition_speed_m_s"])
-
-
 EFFECT = Effect(
     name="flow_yield_loss",
     physics=(
@@ -22,5 +17,9 @@ EFFECT = Effect(
                   scan=(0.02, 0.05, 0.1, 0.2, 0.3, 0.5)),
         Parameter("transition_speed_m_s", "m/s", 1e-3, 10.0, 0.05, "piston speed u_c at the transition Reynolds number"),
     ),
-    apply=_apply,
+    route="valve",
+    valve={"hedstrom_loss": "yield_loss_fraction", "hedstrom_transition_speed_m_s": "transition_speed_m_s"},
+    # u_c high enough that chi stays increasing (a unique inverse) for every drawn base at 4 kV/mm:
+    # at 0.05 m/s a loss above ~0.2 makes the force fall with speed, which simulate() refuses
+    generator={"yield_loss_fraction": 0.25, "transition_speed_m_s": 0.15},
 )

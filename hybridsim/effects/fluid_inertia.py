@@ -1,12 +1,6 @@
 """fluid_inertia: the fluid in the valve has mass -- an extra degree of freedom and true stick-slip."""
 
-from hybridsim.kernels.extended import EXT_FLUID_MASS
 from hybridsim.effects._base import Effect, Parameter
-
-
-def _apply(values, ext, damper, context):
-    ext[EXT_FLUID_MASS] = values["fluid_mass_kg"]
-    return damper
 
 
 EFFECT = Effect(
@@ -25,5 +19,7 @@ EFFECT = Effect(
         Parameter("fluid_mass_kg", "kg", 1e-3, 20.0, 0.05, "fluid mass between spring and valve, referred to the piston",
                   scan=(0.05, 0.2, 0.5, 1.0, 2.0, 4.0, 8.0)),
     ),
-    apply=_apply,
+    route="kernel",
+    slots={"inertia.fluid_mass_kg": "fluid_mass_kg"},
+    generator={"fluid_mass_kg": 2.0},
 )

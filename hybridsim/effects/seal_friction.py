@@ -1,13 +1,6 @@
 """seal_friction: Coulomb friction of seals and bellows in parallel with the damper."""
 
-from hybridsim.kernels.extended import EXT_SEAL_FORCE, EXT_SEAL_SPEED
 from hybridsim.effects._base import Effect, Parameter
-
-
-def _apply(values, ext, damper, context):
-    ext[EXT_SEAL_FORCE] = values["friction_force_N"]
-    ext[EXT_SEAL_SPEED] = values["regularising_speed_m_s"]
-    return damper
 
 
 EFFECT = Effect(
@@ -24,5 +17,7 @@ EFFECT = Effect(
                   scan=(5.0, 20.0, 50.0, 100.0, 200.0, 500.0)),
         Parameter("regularising_speed_m_s", "m/s", 1e-4, 1e-1, 2e-3, "speed over which the friction force builds up", fit=False),
     ),
-    apply=_apply,
+    route="kernel",
+    slots={"parallel.coulomb_force_N": "friction_force_N", "parallel.coulomb_speed_m_s": "regularising_speed_m_s"},
+    generator={"friction_force_N": 60.0},
 )

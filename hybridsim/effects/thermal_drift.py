@@ -1,14 +1,6 @@
 """thermal_drift: the fluid warms with the dissipated energy and its viscosity falls."""
 
-from hybridsim.kernels.extended import EXT_COOLING, EXT_HEAT_CAPACITY, EXT_THERMAL_COEFF
 from hybridsim.effects._base import Effect, Parameter
-
-
-def _apply(values, ext, damper, context):
-    ext[EXT_THERMAL_COEFF] = values["viscosity_temperature_coeff_per_K"]
-    ext[EXT_HEAT_CAPACITY] = values["heat_capacity_J_per_K"]
-    ext[EXT_COOLING] = values["cooling_conductance_W_per_K"]
-    return damper
 
 
 EFFECT = Effect(
@@ -27,5 +19,11 @@ EFFECT = Effect(
         Parameter("heat_capacity_J_per_K", "J/K", 10.0, 1e6, 200.0, "heat capacity of the fluid in and near the valve that warms", fit=False),
         Parameter("cooling_conductance_W_per_K", "W/K", 0.0, 1e4, 2.0, "heat conductance to the cooling bath", fit=False),
     ),
-    apply=_apply,
+    route="kernel",
+    slots={
+        "slow.thermal_coeff_per_K": "viscosity_temperature_coeff_per_K",
+        "slow.heat_capacity_J_per_K": "heat_capacity_J_per_K",
+        "slow.cooling_W_per_K": "cooling_conductance_W_per_K",
+    },
+    generator={"viscosity_temperature_coeff_per_K": 0.08},
 )

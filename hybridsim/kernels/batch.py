@@ -1,8 +1,7 @@
 """Batch runs: many parameter sets through technique 1 in one numba call, parallel over cores.
 
-Each set runs the serial kernel :func:`~hybridsim.kernels.extended.run_extended`
-(which, with no extension active, is the seed kernel itself), so a set's result
-is bit-identical to a single run.  Scratch arrays
+Each set runs the serial kernel :func:`~hybridsim.kernels.lock.run_lock_logic`
+with its own extension slots, so a set's result is bit-identical to a single run.  Scratch arrays
 are allocated once per set, never inside the step loop.
 """
 
@@ -11,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from hybridsim.kernels.extended import run_extended
-from hybridsim.kernels.lock import N_EVENT, N_OUT, N_SUMMARY, OUT_FORCE
+from hybridsim.kernels import layout
+from hybridsim.kernels.lock import run_lock_logic
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -20,15 +19,15 @@ def run_lock_batch(
     t_start, dt, motion_code, params, tt, xx, vv, aa,
     stop_t, stop_code, stop_yield_force, yield_force_initial,
     damping, stiffness, mass, hedstrom_loss, transition_speed,
-    x1_initial, max_switches_per_step, n_samples, ext,
+    x1_initial, max_switches_per_step, n_samples, slots,
     force_out, target_force, squared_error, summaries, status, steps,
 ):  # fmt: skip
     """Run ``n_sets = damping.shape[0]`` parameter sets.
 
     Per-set arrays: ``stop_yield_force[n_sets, n_stops]``, ``yield_force_initial``,
     ``damping``, ``stiffness``, ``mass``, ``hedstrom_loss``, ``transition_speed``
-    (each ``[n_sets]``) and the extension sizes ``ext[n_sets, N_EXT]`` (zeros: the
-    seed model, run by the seed kernel itself).  Outputs: ``force_out[n_sets, n_samples]`` when its
+    (each ``[n_sets]``) and the extension slots ``slots[n_sets, layout.N_SLOTS]`` (zeros: the
+    seed model).  Outputs: ``force_out[n_sets, n_samples]`` when its
     second dimension is ``n_samples`` (else no traces), ``squared_error[n_sets]``
     (sum over samples of ``(F - target)^2``, when ``target_force`` has
     ``n_samples`` entries), ``summaries[n_sets, N_SUMMARY]``, ``status``, ``steps``.
@@ -37,26 +36,26 @@ def run_lock_batch(
     keep_traces = force_out.shape[1] == n_samples
     compare = target_force.shape[0] == n_samples
     for i in prange(n_sets):
-        out = np.zeros((n_samples, N_OUT))
-        events = np.zeros((1, N_EVENT))
-        summary = np.zeros(N_SUMMARY)
-        code, _, n_steps, _ = run_extended(
+        out = np.zeros((n_samples, layout.N_OUT))
+        events = np.zeros((1, layout.N_EVENT))
+        summary = np.zeros(layout.N_SUMMARY)
+        code, _, n_steps, _ = run_lock_logic(
             t_start, dt, motion_code, params, tt, xx, vv, aa,
             stop_t, stop_code, stop_yield_force[i], yield_force_initial[i],
             damping[i], stiffness[i], mass[i], hedstrom_loss[i], transition_speed[i],
-            x1_initial, max_switches_per_step, 1, ext[i],
+            x1_initial, max_switches_per_step, 1, slots[i],
             out, events, summary,
         )  # fmt: skip
         status[i] = code
         steps[i] = n_steps
-        for j in range(N_SUMMARY):
+        for j in range(layout.N_SUMMARY):
             summaries[i, j] = summary[j]
         if keep_traces:
             for j in range(n_samples):
-                force_out[i, j] = out[j, OUT_FORCE]
+                force_out[i, j] = out[j, layout.OUT_FORCE]
         if compare:
             total = 0.0
             for j in range(n_samples):
-                difference = out[j, OUT_FORCE] - target_force[j]
+                difference = out[j, layout.OUT_FORCE] - target_force[j]
                 total += difference * difference
             squared_error[i] = total

@@ -22,49 +22,19 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from hybridsim.kernels.jit import inline_kernel, kernel
 
-from hybridsim.kernels.lock import (
-    REGULAR_TOLERANCE,
-    STOP_SNAP,
-    CAUSE_FIELD_STEP,
-    CAUSE_FLOW_REVERSAL,
-    CAUSE_UNLOCK,
-    EVENT_LOCATION_FAILED,
-    NONFINITE,
-    OUT_A,
-    OUT_DISSIPATION,
-    OUT_FORCE,
-    OUT_MODE,
-    OUT_T,
-    OUT_V,
-    OUT_V1,
-    OUT_WORK,
-    OUT_X,
-    OUT_X1,
-    OUT_YIELD_FORCE,
-    STOP_FIELD,
-    STOP_SAMPLE,
-    STOP_WINDOW_END,
-    STOP_WINDOW_START,
-    SUCCESS,
-    SUM_DISSIPATION_END,
-    SUM_DISSIPATION_START,
-    SUM_PEAK_FORCE,
-    SUM_WORK_END,
-    SUM_WORK_START,
-    _log_event,
-    next_step_end,
-    record_sample,
-)
+from hybridsim.kernels import layout, roots
+from hybridsim.kernels.layout import EVENT_LOCATION_FAILED, NONFINITE, SUCCESS
 from hybridsim.kernels.motion import MOTION_SINE, RESYNC_STEPS, motion_state, sine_state
+from hybridsim.kernels.steps import REGULAR_TOLERANCE, STOP_SNAP, log_event, next_step_end, record_sample, record_window
 from hybridsim.kernels.valve import damper_velocity_exact, damper_velocity_newton, spring_force
 
 INVERSE_EXACT = 0
 INVERSE_TABLE = 1
 INVERSE_NEWTON = 2
-
-SUM_TABLE_EXTRAPOLATIONS = 4
 
 
 @inline_kernel
@@ -123,51 +93,22 @@ def _mode_of(spring, yield_force):
     return 0
 
 
-@inline_kernel
-def _hermite(tau, h, y0, y1, m0, m1):
-    u = tau / h
-    u2 = u * u
-    u3 = u2 * u
-    return (2 * u3 - 3 * u2 + 1) * y0 + (u3 - 2 * u2 + u) * h * m0 + (-2 * u3 + 3 * u2) * y1 + (u3 - u2) * h * m1
-
-
-@inline_kernel
-def _band_residual(t, t0, h, direction, corner, x1a, x1b, v1a, v1b, motion_code, params, tt, xx, vv, aa):
-    x, _, _ = motion_state(t, motion_code, params, tt, xx, vv, aa)
-    return direction * (x - _hermite(t - t0, h, x1a, x1b, v1a, v1b)) - corner
-
-
 @kernel
-def _locate_band(a, b, t0, h, direction, corner, x1a, x1b, v1a, v1b, motion_code, params, tt, xx, vv, aa):
-    """Time in [a, b] where the interpolated extension crosses ``direction * corner``."""
-    fa = _band_residual(a, t0, h, direction, corner, x1a, x1b, v1a, v1b, motion_code, params, tt, xx, vv, aa)
-    fb = _band_residual(b, t0, h, direction, corner, x1a, x1b, v1a, v1b, motion_code, params, tt, xx, vv, aa)
+def _locate_band(a, b, t0, h, direction, corner, x1a, x1b, v1a, v1b, args, slots, motion_code, params, tt, xx, vv, aa):
+    """Time in [a, b] where the step's interpolated extension crosses ``direction * corner``."""
+    args[0], args[1], args[2], args[3] = direction, t0, h, corner
+    args[4], args[5], args[6], args[7] = x1a, x1b, v1a, v1b
+    kind = roots.ROOT_HERMITE_BAND
+    fa = roots.residual(kind, a, args, motion_code, params, tt, xx, vv, aa, slots)
+    fb = roots.residual(kind, b, args, motion_code, params, tt, xx, vv, aa, slots)
     if fa == 0.0:
         return a
     if fb == 0.0 or (fa > 0.0) == (fb > 0.0):
         # no sign change on the interpolant (the crossing lies within its error): take the end
         return b
-    side = 0
-    for _ in range(200):
-        if b - a <= 4e-16 * max(abs(a), abs(b), 1e-300):
-            return 0.5 * (a + b)
-        t = (a * fb - b * fa) / (fb - fa)
-        if not (a < t < b):
-            t = 0.5 * (a + b)
-        f = _band_residual(t, t0, h, direction, corner, x1a, x1b, v1a, v1b, motion_code, params, tt, xx, vv, aa)
-        if f == 0.0:
-            return t
-        if (f > 0.0) == (fa > 0.0):
-            a, fa = t, f
-            if side == -1:
-                fb *= 0.5
-            side = -1
-        else:
-            b, fb = t, f
-            if side == 1:
-                fa *= 0.5
-            side = 1
-    return math.nan
+    t, iterations = roots.illinois(kind, a, b, fa, fb, args, motion_code, params, tt, xx, vv, aa, slots,
+                                   4e-16, 0.0, 200, 200, roots.ANSWER_MIDPOINT)
+    return t if iterations >= 0 else math.nan
 
 
 @inline_kernel
@@ -210,7 +151,7 @@ def run_inverse(
 ):
     """Integrate ``x1' = chi^-1(kappa(x - x1))`` by RK4 from ``t_start`` to ``stop_t[-1]``.
 
-    Arguments as :func:`hybridsim.kernels.lock.run_lock_logic`, plus
+    Arguments as :func:`hybridsim.kernels.lock.run_lock_logic` (without ``slots``), plus
     ``stop_control``/``control_initial`` (control values, for the table), the
     chi^-1 route ``inverse_code`` and the table (``control_step``,
     ``force_step``, ``table[n_control, n_force]``; a dummy when unused).
@@ -245,25 +186,22 @@ def run_inverse(
     sin_phase = math.sin(params[1] * t + params[2]) if is_sine else 0.0
     cos_phase = math.cos(params[1] * t + params[2]) if is_sine else 1.0
     rotations = 0
+    args = np.empty(roots.N_ARGS)
+    slots = np.zeros(layout.N_SLOTS)  # technique 2 has no hooks; the root finder's signature carries them
 
     while True:
         while next_stop < n_stops and stop_t[next_stop] <= t + snap:
             code = stop_code[next_stop]
-            if code & STOP_FIELD:
+            if code & layout.STOP_FIELD:
                 fy = stop_yield_force[next_stop]
                 control = stop_control[next_stop]
                 x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
                 new_mode = _mode_of(spring_force(x - x1, fy, k), fy)
                 if new_mode != mode:
-                    n_events = _log_event(n_events, t, x1, mode, new_mode, CAUSE_FIELD_STEP, events)
+                    n_events = log_event(n_events, t, x1, mode, new_mode, layout.CAUSE_FIELD_STEP, events)
                     mode = new_mode
-            if code & STOP_WINDOW_START:
-                summary[SUM_WORK_START] = work
-                summary[SUM_DISSIPATION_START] = dissipation
-            if code & STOP_WINDOW_END:
-                summary[SUM_WORK_END] = work
-                summary[SUM_DISSIPATION_END] = dissipation
-            if code & STOP_SAMPLE:
+            record_window(code, summary, work, dissipation)
+            if code & layout.STOP_SAMPLE:
                 x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
                 spring = spring_force(x - x1, fy, k)
                 v1, _ = inverse_damper(spring, fy, control, damping, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table)
@@ -313,16 +251,16 @@ def run_inverse(
             corner = 0.5 * fy / k
             t_from = t
             if mode != 0:
-                t_event = _locate_band(t, t_end, t, h, mode, corner, x1, x1_new, r1, v1_end, motion_code, params, tt, xx, vv, aa)
+                t_event = _locate_band(t, t_end, t, h, mode, corner, x1, x1_new, r1, v1_end, args, slots, motion_code, params, tt, xx, vv, aa)
                 if not (t_event == t_event):
                     return EVENT_LOCATION_FAILED, n_events, n_steps, t
-                n_events = _log_event(n_events, t_event, _hermite(t_event - t, h, x1, x1_new, r1, v1_end), mode, 0, CAUSE_FLOW_REVERSAL, events)
+                n_events = log_event(n_events, t_event, roots.hermite(t_event - t, h, x1, x1_new, r1, v1_end), mode, 0, layout.CAUSE_FLOW_REVERSAL, events)
                 t_from = t_event
             if new_mode != 0:
-                t_event = _locate_band(t_from, t_end, t, h, new_mode, corner, x1, x1_new, r1, v1_end, motion_code, params, tt, xx, vv, aa)
+                t_event = _locate_band(t_from, t_end, t, h, new_mode, corner, x1, x1_new, r1, v1_end, args, slots, motion_code, params, tt, xx, vv, aa)
                 if not (t_event == t_event):
                     return EVENT_LOCATION_FAILED, n_events, n_steps, t
-                n_events = _log_event(n_events, t_event, _hermite(t_event - t, h, x1, x1_new, r1, v1_end), 0, new_mode, CAUSE_UNLOCK, events)
+                n_events = log_event(n_events, t_event, roots.hermite(t_event - t, h, x1, x1_new, r1, v1_end), 0, new_mode, layout.CAUSE_UNLOCK, events)
             mode = new_mode
         x1 = x1_new
         t = t_end
@@ -332,6 +270,6 @@ def run_inverse(
         if not (x1 == x1 and abs(x1) < 1e30 and work == work):
             return NONFINITE, n_events, n_steps, t
 
-    summary[SUM_TABLE_EXTRAPOLATIONS] = extrapolations
-    summary[SUM_PEAK_FORCE] = peak
+    summary[layout.SUM_TABLE_EXTRAPOLATIONS] = extrapolations
+    summary[layout.SUM_PEAK_FORCE] = peak
     return SUCCESS, n_events, n_steps, t

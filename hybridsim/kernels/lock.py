@@ -25,109 +25,56 @@ force, loop area and event times converge at second order (tests fit it).
 Loop area: ``W = integral F dx`` and the damper's dissipation
 ``D = integral chi(v1) v1 dt`` are accumulated per substep by the trapezoidal
 rule, the same order as the integrator, and stored at the loop-area window.
+
+The candidate physics enter this one loop through the hooks of
+:mod:`hybridsim.kernels.hooks` (``docs/design.md``, "Kernel hooks"): parallel
+piston forces add to the force and the work of every piece; the slow states
+(lagged yield force, fluid temperature) are stepped at step start; a gas-laden
+spring, a changing yield force or damping, or a fluid mass switch the flow step
+to the *general path* -- a bracketed solve in the force magnitude (or, with a
+fluid mass, in the fluid velocity, with stick and slip located inside the step),
+events on the extension, the motion evaluated directly -- while the stops, lock
+and unlock, flow reversal, event log and work stay the same code.  With every
+slot zero the loop is the seed model to the last bit.  Events in steps where the
+yield force or the damping changes use the step-start values (first order in the
+event time where a lag or heating is active).
 """
 
 from __future__ import annotations
 
 import math
 
-from hybridsim.kernels.jit import inline_kernel, kernel
+import numpy as np
 
+from hybridsim.kernels import layout, roots
+from hybridsim.kernels.hooks import (
+    hook_flags,
+    inertia_residual,
+    parallel_force,
+    slow_states_at_step_start,
+    spring,
+    spring_extension,
+    temperature_after_step,
+)
+from hybridsim.kernels.jit import kernel
+from hybridsim.kernels.layout import CHATTERING, EVENT_LOCATION_FAILED, LOCKED, NONFINITE, SOLVE_FAILED, SUCCESS
 from hybridsim.kernels.motion import MOTION_SINE, motion_state, sine_advance, sine_state
-from hybridsim.kernels.valve import damper_force, damper_force_slope, spring_force
-
-# output channels (columns of ``out``)
-OUT_T = 0
-OUT_X = 1
-OUT_V = 2
-OUT_A = 3
-OUT_X1 = 4
-OUT_V1 = 5
-OUT_FORCE = 6
-OUT_YIELD_FORCE = 7
-OUT_MODE = 8
-OUT_WORK = 9
-OUT_DISSIPATION = 10
-N_OUT = 11
-
-# stop codes (bit mask)
-STOP_SAMPLE = 1
-STOP_FIELD = 2
-STOP_WINDOW_START = 4
-STOP_WINDOW_END = 8
-
-# summary slots
-SUM_WORK_START = 0
-SUM_WORK_END = 1
-SUM_DISSIPATION_START = 2
-SUM_DISSIPATION_END = 3
-SUM_NEWTON_ITERATIONS = 4
-SUM_FLOW_SOLVES = 5
-SUM_PEAK_FORCE = 6
-N_SUMMARY = 7
-
-# statuses (see hybridsim.simulation.status)
-SUCCESS = 0
-CHATTERING = 1
-NONFINITE = 2
-SOLVE_FAILED = 3
-EVENT_LOCATION_FAILED = 4
-
-LOCKED = 0
-CAUSE_UNLOCK = 0
-CAUSE_FLOW_REVERSAL = 1
-CAUSE_FIELD_STEP = 2
-
-EVENT_UNLOCK = 0
-EVENT_REVERSAL = 1
-
-# event log columns
-EVENT_T = 0
-EVENT_X1 = 1
-EVENT_FROM = 2
-EVENT_TO = 3
-EVENT_CAUSE = 4
-N_EVENT = 5
+from hybridsim.kernels.steps import (
+    REGULAR_TOLERANCE,
+    STOP_SNAP,
+    log_event,
+    next_step_end,
+    record_sample,
+    record_window,
+)
+from hybridsim.kernels.valve import damper_force, damper_force_slope, damper_speed_newton
 
 MAX_NEWTON = 60
-#: A stop within this fraction of a step of a grid point ends that step (which grows or shrinks by
-#: as much) instead of leaving a sliver: a recording's clock, its interval estimated from the time
-#: column, drifts from the grid by ~1e-12 s over seconds, and a sliver step h << dt makes the flow
-#: update v = (driving - G) / K1 with K1 = k h / 2 lose all precision -- jitter of 1e-4 N that
-#: swamps finite-difference Jacobians.  Steps stay exact (they end on the stop); nothing is snapped.
-STOP_SNAP = 1e-6
-#: A step whose length is within this fraction of dt is a regular (full) step.
-REGULAR_TOLERANCE = 1e-9
 MAX_BISECTIONS = 200
-
-
-@kernel
-def flow_velocity_for_force(magnitude, yield_force, damping, hedstrom_loss, transition_speed):
-    """Speed ``v >= 0`` with ``chi(v) = magnitude``, by bracketed Newton on the forward function.
-
-    Used only where the algebraic state restarts (start, field switches).
-    """
-    if magnitude <= yield_force:
-        return 0.0
-    if yield_force <= 0.0:
-        return magnitude / damping
-    low = 0.0
-    high = magnitude / damping
-    v = 0.5 * high
-    for _ in range(MAX_BISECTIONS):
-        residual = damper_force(v, yield_force, damping, hedstrom_loss, transition_speed) - magnitude
-        if residual > 0.0:
-            high = v
-        else:
-            low = v
-        slope = damper_force_slope(v, yield_force, damping, hedstrom_loss, transition_speed)
-        v_next = v - residual / slope if slope > 0.0 else 0.5 * (low + high)
-        if not (low < v_next < high):
-            v_next = 0.5 * (low + high)
-        if abs(v_next - v) <= 2e-16 * v_next or high - low <= 2e-16 * high:
-            return v_next
-        v = v_next
-    return v
+#: Iterations of the general path's bracketed solves.
+MAX_ITER = 200
+#: A fluid speed below this (m/s) at a step end counts as stopped (the residual's jump at v = 0).
+STOPPED_SPEED = 1e-14
 
 
 @kernel
@@ -234,128 +181,154 @@ def solve_flow_step(driving, stiffness_half_step, inverse_k1, beta, yield_force,
     return 0.0, 0.0, 0.0, -1
 
 
-@inline_kernel
-def _event_residual(kind, t, t0, direction, x1, v1, stiffness, yield_force, motion_code, params, tt, xx, vv, aa):
-    """Signed distance to an event, N: zero where ``|kappa| = F_y`` on the substep.
 
-    EVENT_UNLOCK: ``s 2k (x - x1) - F_y`` (negative while locked).
-    EVENT_REVERSAL: ``s K0(t) - F_y`` for a trapezoidal substep from ``t0``
-    ending at zero velocity (positive while flowing).
-    """
-    x, _, _ = motion_state(t, motion_code, params, tt, xx, vv, aa)
-    if kind == EVENT_UNLOCK:
-        return direction * 2.0 * stiffness * (x - x1) - yield_force
-    return direction * stiffness * (x - x1 - 0.5 * (t - t0) * v1) - 0.5 * yield_force
+@kernel
+def flow_velocity_for_force(magnitude, yield_force, damping, hedstrom_loss, transition_speed):
+    """Speed ``v >= 0`` with ``chi(v) = magnitude`` (where the algebraic state restarts: start, field switches)."""
+    if magnitude <= yield_force:
+        return 0.0
+    if yield_force <= 0.0:
+        return magnitude / damping
+    return damper_speed_newton(magnitude, yield_force, damping, hedstrom_loss, transition_speed, 0.5 * (magnitude / damping))
 
 
 @kernel
-def locate_event(kind, a, b, fa, fb, t0, direction, x1, v1, stiffness, yield_force, motion_code, params, tt, xx, vv, aa):
-    """Root of :func:`_event_residual` in ``[a, b]`` with ``fa``, ``fb`` of opposite signs.
+def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffness, loss, speed_c, slots, args,
+                       motion_code, params, tt, xx, vv, aa):  # fmt: skip
+    """Force magnitude ``G`` and end speed of a trapezoidal flow step with a general spring (the spring hook).
 
-    Illinois (modified regula falsi), falling back to bisection.  Returns the
-    bracket end on the far side of the event (``b``-side sign), so the new
-    mode starts consistently, or NaN when it fails.
+    The extension ``d(G)`` is explicit, so ``x1`` and the end speed ``u(G)`` follow from
+    the trapezoidal rule; the residual ``chi(u(G)) - G`` decreases in ``G`` on the bracket
+    ``[F_y, G_hi]`` with ``u(G_hi) <= 0``.  Returns (G, u, iterations), or (nan, nan, -1)
+    when the step has no flowing solution (``u(F_y) <= 0``: flow reversal inside the
+    step), or iterations -2 when the solve failed.
     """
-    side = 0
-    for _ in range(MAX_BISECTIONS):
-        if b - a <= 4e-16 * max(abs(a), abs(b), 1e-300):
-            return b
-        if fa != fb:
-            t = (a * fb - b * fa) / (fb - fa)
-        else:
-            t = 0.5 * (a + b)
-        if not (a < t < b):
-            t = 0.5 * (a + b)
-        f = _event_residual(kind, t, t0, direction, x1, v1, stiffness, yield_force, motion_code, params, tt, xx, vv, aa)
-        if f == 0.0:
-            return t
-        if (f > 0.0) == (fa > 0.0):
-            a = t
-            fa = f
-            if side == -1:
-                fb *= 0.5
-            side = -1
-        else:
-            b = t
-            fb = f
-            if side == 1:
-                fa *= 0.5
-            side = 1
-    return math.nan
+    u_low = roots.flow_speed(yield_force, direction, x_end, x1, v1, h, yield_force, stiffness, slots)
+    if u_low <= 0.0:
+        return math.nan, math.nan, -1
+    f_low = damper_force(u_low, yield_force, damping, loss, speed_c) - yield_force  # > 0
+    # G_hi: where the speed falls to zero (chi(0+) = F_y < G_hi): expand until u < 0
+    high = yield_force + max(yield_force, 1.0)
+    for _ in range(MAX_ITER):
+        if roots.flow_speed(high, direction, x_end, x1, v1, h, yield_force, stiffness, slots) <= 0.0:
+            break
+        high = yield_force + 2.0 * (high - yield_force)
+    f_high = -(high - yield_force)  # chi(u <= 0) treated as F_y: residual <= F_y - high < 0
+    args[0], args[1], args[2], args[3], args[4] = direction, x_end, x1, v1, h
+    args[5], args[6], args[7], args[8], args[9] = yield_force, damping, stiffness, loss, speed_c
+    g, iterations = roots.illinois(roots.ROOT_FLOW_FORCE, yield_force, high, f_low, f_high, args, motion_code, params,
+                                   tt, xx, vv, aa, slots, 2e-15, 0.0, MAX_ITER, 60, roots.ANSWER_LAST)
+    if iterations < 0:
+        return math.nan, math.nan, -2
+    u = roots.flow_speed(g, direction, x_end, x1, v1, h, yield_force, stiffness, slots)
+    return g, max(u, 0.0), iterations
 
 
-@inline_kernel
-def _log_event(n_events, t, x1, mode_from, mode_to, cause, events):
-    """Append (t, x1, from, to, cause) as a row of ``events``; rows past its length are counted only."""
-    if n_events < events.shape[0]:
-        events[n_events, EVENT_T] = t
-        events[n_events, EVENT_X1] = x1
-        events[n_events, EVENT_FROM] = mode_from
-        events[n_events, EVENT_TO] = mode_to
-        events[n_events, EVENT_CAUSE] = cause
-    return n_events + 1
+@kernel
+def solve_inertia_step(v1, force_a, chi_a, x_end, x1, h, fluid_mass, yield_force, damping, stiffness, loss, speed_c,
+                       slots, args, motion_code, params, tt, xx, vv, aa):  # fmt: skip
+    """End velocity of a slipping trapezoidal step with fluid inertia, and the iterations.
 
-
-@inline_kernel
-def next_step_end(t_start, dt, grid_index, target, snap):
-    """End of the next step -- the next grid point, or the next stop if it comes first -- and the grid index.
-
-    Grid points are ``t_start + i dt`` (multiplied, not accumulated, so they do not drift); a
-    stop within ``snap`` of a grid point is that grid point.
+    The residual increases with the velocity; the bracket grows from ``v1`` until it
+    holds the root.  The residual jumps at ``v = 0`` (chi changes sign), so an
+    absolute floor of STOPPED_SPEED lets the bracket close there; a bracket that
+    does not close in 400 evaluations ends at its midpoint (then a non-finite state
+    is caught by the caller).
     """
-    grid_next = t_start + (grid_index + 1) * dt
-    if target <= grid_next + snap:
-        if target >= grid_next - snap:
-            return target, grid_index + 1
-        return target, grid_index
-    return grid_next, grid_index + 1
+    args[0], args[1], args[2], args[3], args[4], args[5] = v1, force_a, chi_a, x_end, x1, h
+    args[6], args[7], args[8], args[9], args[10], args[11] = fluid_mass, yield_force, damping, stiffness, loss, speed_c
+    kind = roots.ROOT_INERTIA_VELOCITY
+    scale = abs(v1) + 0.5 * h * (abs(force_a) + abs(chi_a) + yield_force) / fluid_mass + 1e-9
+    low = v1 - scale
+    high = v1 + scale
+    f_low = roots.residual(kind, low, args, motion_code, params, tt, xx, vv, aa, slots)
+    for _ in range(60):
+        if f_low < 0.0:
+            break
+        low -= 2.0 * scale
+        scale *= 2.0
+        f_low = roots.residual(kind, low, args, motion_code, params, tt, xx, vv, aa, slots)
+    f_high = roots.residual(kind, high, args, motion_code, params, tt, xx, vv, aa, slots)
+    for _ in range(60):
+        if f_high > 0.0:
+            break
+        high += 2.0 * scale
+        scale *= 2.0
+        f_high = roots.residual(kind, high, args, motion_code, params, tt, xx, vv, aa, slots)
+    v, iterations = roots.illinois(kind, low, high, f_low, f_high, args, motion_code, params, tt, xx, vv, aa, slots,
+                                   4e-16, STOPPED_SPEED, 2 * MAX_ITER, 60, roots.ANSWER_LAST)
+    return v, iterations if iterations >= 0 else 2 * MAX_ITER
 
 
-@inline_kernel
-def record_sample(out, n_samples, t, x, v, a, x1, v1, force, yield_force, mode, work, dissipation):
-    """Write one output row (the OUT_* channels) if ``out`` has room; return the new sample count."""
-    if n_samples < out.shape[0]:
-        out[n_samples, OUT_T] = t
-        out[n_samples, OUT_X] = x
-        out[n_samples, OUT_V] = v
-        out[n_samples, OUT_A] = a
-        out[n_samples, OUT_X1] = x1
-        out[n_samples, OUT_V1] = v1
-        out[n_samples, OUT_FORCE] = force
-        out[n_samples, OUT_YIELD_FORCE] = yield_force
-        out[n_samples, OUT_MODE] = mode
-        out[n_samples, OUT_WORK] = work
-        out[n_samples, OUT_DISSIPATION] = dissipation
-    return n_samples + 1
+@kernel
+def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, v_b, a_b,
+                  yield_force, damping, stiffness, mass, loss, speed_c, fluid_mass, locate_events, parallel_on,
+                  slots, args, motion_code, params, tt, xx, vv, aa):  # fmt: skip
+    """One piece of a step with fluid inertia (the inertia hook): slip to the step end, or to a stick.
+
+    The trapezoidal residual R(v) increases with v, so the piece can end still
+    slipping in direction s exactly when s R(s 0+) < 0; where that quantity crosses
+    zero inside the piece the fluid sticks (a simple root, unlike the fluid velocity
+    itself, which touches zero tangentially as it follows chi^-1).
+
+    Returns
+    -------
+    (iterations, t_piece, x1, v1, new mode, spring_a, force_a, parallel_a, x_a, v_a, a_a,
+    work increment, dissipation increment, stuck) -- iterations < 0 when the solve failed;
+    ``stuck`` 1 when the piece ended at a stick (an event, logged by the caller).
+    """
+    h = t_end - t_piece
+    chi_a = damper_force(v1, yield_force, damping, loss, speed_c) if v1 != 0.0 else mode * yield_force
+    q_end = mode * inertia_residual(mode * 1e-300, v1, spring_a, chi_a, x_b, x1, h, fluid_mass, yield_force, damping,
+                                    stiffness, loss, speed_c, slots)
+    # from rest with the spring still above yield at the piece end, the fluid keeps slipping
+    # (a rounding-level q_end >= 0 on a sliver of a step after an unlock is no stop)
+    resting_push = v1 == 0.0 and mode * spring(x_b - x1, yield_force, stiffness, slots) > yield_force
+    if q_end < 0.0 or resting_push:
+        v_end, iterations = solve_inertia_step(v1, spring_a, chi_a, x_b, x1, h, fluid_mass, yield_force, damping,
+                                               stiffness, loss, speed_c, slots, args, motion_code, params, tt, xx, vv, aa)
+        if mode * v_end < 0.0:
+            v_end = 0.0  # the residual's jump at v = 0: the root sits at the jump itself
+        x1_b = x1 + 0.5 * h * (v1 + v_end)
+        spring_b = spring(x_b - x1_b, yield_force, stiffness, slots)
+        force_b = spring_b + mass * a_b
+        parallel_b = parallel_force(v_b, slots) if parallel_on else 0.0
+        chi_b = damper_force(v_end, yield_force, damping, loss, speed_c)
+        work = 0.5 * ((force_a + parallel_a) * v_a + (force_b + parallel_b) * v_b) * h
+        dissipation = 0.5 * (chi_a * v1 + chi_b * v_end) * h
+        return iterations, t_end, x1_b, v_end, mode, spring_b, force_b, parallel_b, x_b, v_b, a_b, work, dissipation, 0
+    t_event = t_end
+    if locate_events != 0:
+        # s R at the piece start with end velocity s 0+; from rest it starts at 0- (the spring force
+        # is above yield there, so R is negative just after the piece start)
+        q_low = -fluid_mass * abs(v1) if v1 != 0.0 else -1e-300
+        args[0], args[1], args[2], args[3], args[4], args[5] = mode, t_piece, v1, spring_a, chi_a, x1
+        args[6], args[7], args[8], args[9], args[10], args[11] = fluid_mass, yield_force, damping, stiffness, loss, speed_c
+        t_event, _ = roots.illinois(roots.ROOT_INERTIA_STICK, t_piece, t_end, q_low, q_end, args, motion_code, params,
+                                    tt, xx, vv, aa, slots, 4e-16, 0.0, MAX_ITER, MAX_ITER, roots.ANSWER_FAR_END)
+    h = t_event - t_piece
+    x_e, v_e, a_e = motion_state(t_event, motion_code, params, tt, xx, vv, aa)
+    x1 = x1 + 0.5 * h * v1
+    spring_e = spring(x_e - x1, yield_force, stiffness, slots)
+    force_e = spring_e + mass * a_e
+    parallel_e = parallel_force(v_e, slots) if parallel_on else 0.0
+    work = 0.5 * ((force_a + parallel_a) * v_a + (force_e + parallel_e) * v_e) * h
+    dissipation = 0.5 * chi_a * v1 * h
+    new_mode = LOCKED
+    if abs(spring_e) > yield_force:
+        new_mode = 1 if spring_e > 0.0 else -1
+    return 0, t_event, x1, 0.0, new_mode, spring_e, force_e, parallel_e, x_e, v_e, a_e, work, dissipation, 1
 
 
 @kernel
 def run_lock_logic(
-    t_start,
-    dt,
-    motion_code,
-    params,
-    tt,
-    xx,
-    vv,
-    aa,
-    stop_t,
-    stop_code,
-    stop_yield_force,
-    yield_force_initial,
-    damping,
-    stiffness,
-    mass,
-    hedstrom_loss,
-    transition_speed,
-    x1_initial,
-    max_switches_per_step,
-    locate_events,
-    out,
-    events,
-    summary,
-):
-    """Integrate the seed model with lock logic from ``t_start`` to ``stop_t[-1]``.
+    t_start, dt, motion_code, params, tt, xx, vv, aa,
+    stop_t, stop_code, stop_yield_force, yield_force_initial,
+    damping, stiffness, mass, hedstrom_loss, transition_speed,
+    x1_initial, max_switches_per_step, locate_events, slots,
+    out, events, summary,
+):  # fmt: skip
+    """Integrate the model with lock logic from ``t_start`` to ``stop_t[-1]``: the one step loop.
 
     Parameters
     ----------
@@ -367,13 +340,13 @@ def run_lock_logic(
         Sorted times the integrator lands on exactly (samples, field switches,
         loop-area window, end), s; the last is the end time.
     stop_code : int64[n_stops]
-        Bit mask of STOP_* per stop.
+        Bit mask of ``layout.STOP_*`` per stop.
     stop_yield_force : float64[n_stops]
-        Yield force from a STOP_FIELD stop on, N.
+        Commanded yield force from a STOP_FIELD stop on, N.
     yield_force_initial, damping, stiffness, mass : float
         ``F_y`` at the start (N), ``c`` (N s/m), ``k`` (N/m), ``m`` (kg).
     hedstrom_loss, transition_speed : float
-        Dynamic-Hedstrom ``d`` and ``u_c`` (m/s); ``d = 0`` ideal.
+        Dynamic-Hedstrom ``d`` and ``u_c`` (m/s); ``d = 0`` ideal (the valve hook).
     x1_initial : float
         Damper displacement at the start, m.
     max_switches_per_step : int
@@ -381,13 +354,14 @@ def run_lock_logic(
     locate_events : int
         1 to locate unlock and flow reversal inside the step (the product);
         0 to switch only at step ends (for convergence studies only).
+    slots : float64[layout.N_SLOTS]
+        The effect hooks' blocks (:mod:`hybridsim.kernels.hooks`); zeros: the seed model.
     out : float64[n_samples, N_OUT]
         Filled at the STOP_SAMPLE stops, in order.
     events : float64[capacity, N_EVENT]
-        Event log, one row per mode change (columns EVENT_*); rows past the
-        capacity are counted, not written.
+        Event log, one row per mode change; rows past the capacity are counted, not written.
     summary : float64[N_SUMMARY]
-        Work/dissipation at the window ends, Newton statistics, peak force.
+        Work/dissipation at the window ends, flow-solve iterations, peak force, temperature rise.
 
     Returns
     -------
@@ -400,30 +374,40 @@ def run_lock_logic(
     """
     k = stiffness
     fy = yield_force_initial
+    fy_command = yield_force_initial
+    c = damping
+    theta = 0.0
+    parallel_on, slow_on, gas_on, fluid_mass = hook_flags(slots)
+    inertia = fluid_mass > 0.0
+    # the general path: a state-dependent spring, damping or yield force, or a fluid mass -- the flow
+    # step is solved in the force (or the velocity), events on the extension, motion evaluated directly
+    general = slow_on or gas_on or inertia
+    args = np.empty(roots.N_ARGS)
     x1 = x1_initial
     t = t_start
     x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
-    force_spring = spring_force(x - x1, fy, k)
-    if abs(force_spring) > fy or (fy <= 0.0 and force_spring != 0.0):
-        mode = 1 if force_spring > 0.0 else -1
-        v1 = mode * flow_velocity_for_force(abs(force_spring), fy, damping, hedstrom_loss, transition_speed)
-    else:
-        mode = LOCKED
-        v1 = 0.0
+    spring_a = spring(x - x1, fy, k, slots)
+    v1 = 0.0
+    mode = LOCKED
+    if abs(spring_a) > fy or (fy <= 0.0 and spring_a != 0.0):
+        mode = 1 if spring_a > 0.0 else -1
+        if not inertia:  # the algebraic velocity starts consistent with the force
+            v1 = mode * flow_velocity_for_force(abs(spring_a), fy, c, hedstrom_loss, transition_speed)
     excess_guess = 0.0
     # the last three flow solutions (y = |F| / F_y - 1) of full steps: a quadratic predictor
     history = 0
     y_1 = 0.0
     y_2 = 0.0
     y_3 = 0.0
-    is_sine = motion_code == MOTION_SINE
-    cos_step = math.cos(params[1] * dt) if is_sine else 1.0
-    sin_step = math.sin(params[1] * dt) if is_sine else 0.0
-    sin_phase = math.sin(params[1] * t + params[2]) if is_sine else 0.0
-    cos_phase = math.cos(params[1] * t + params[2]) if is_sine else 1.0
+    rotate = motion_code == MOTION_SINE and not general
+    cos_step = math.cos(params[1] * dt) if rotate else 1.0
+    sin_step = math.sin(params[1] * dt) if rotate else 0.0
+    sin_phase = math.sin(params[1] * t + params[2]) if rotate else 0.0
+    cos_phase = math.cos(params[1] * t + params[2]) if rotate else 1.0
     rotations = 0
     x_a, v_a, a_a = x, v, a
-    force_a = spring_force(x_a - x1, fy, k) + mass * a_a
+    force_a = spring_a + mass * a_a
+    parallel_a = parallel_force(v_a, slots) if parallel_on else 0.0
     k1_full = 0.5 * k * dt
     inverse_k1_full = 1.0 / k1_full
     beta_full = damping * inverse_k1_full
@@ -443,47 +427,43 @@ def run_lock_logic(
     regular_tolerance = REGULAR_TOLERANCE * dt
 
     while True:
-        # ---- everything that happens at this instant: field switch first (right-continuous), then records
+        # ---- everything at this instant: field switch first (right-continuous), then records
         while next_stop < n_stops and stop_t[next_stop] <= t + snap:
             code = stop_code[next_stop]
-            if code & STOP_FIELD:
-                fy_new = stop_yield_force[next_stop]
+            if code & layout.STOP_FIELD:
+                fy_command = stop_yield_force[next_stop]
+            if code & layout.STOP_FIELD and not slots[layout.SLOW_FIELD_LAG] > 0.0:
+                # the algebraic state is re-solved under the new yield force (a lag moves it at step start)
                 x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
-                force_spring = spring_force(x - x1, fy_new, k)
+                spring_now = spring(x - x1, fy_command, k, slots)
                 if mode == LOCKED:
-                    if abs(force_spring) > fy_new:
-                        new_mode = 1 if force_spring > 0.0 else -1
-                        v1 = new_mode * flow_velocity_for_force(
-                            abs(force_spring), fy_new, damping, hedstrom_loss, transition_speed
-                        )
-                        n_events = _log_event(n_events, t, x1, mode, new_mode, CAUSE_FIELD_STEP, events)
+                    if abs(spring_now) > fy_command:
+                        new_mode = 1 if spring_now > 0.0 else -1
+                        n_events = log_event(n_events, t, x1, mode, new_mode, layout.CAUSE_FIELD_STEP, events)
                         mode = new_mode
+                        if not inertia:
+                            v1 = mode * flow_velocity_for_force(abs(spring_now), fy_command, c, hedstrom_loss, transition_speed)
                         excess_guess = 0.0
                         history = 0
-                else:
-                    if mode * force_spring > fy_new:
-                        v1 = mode * flow_velocity_for_force(
-                            mode * force_spring, fy_new, damping, hedstrom_loss, transition_speed
-                        )
+                elif not inertia:  # only a fluid mass keeps the velocity continuous through a field step
+                    if mode * spring_now > fy_command:
+                        v1 = mode * flow_velocity_for_force(mode * spring_now, fy_command, c, hedstrom_loss, transition_speed)
                         excess_guess = 0.0
                         history = 0
                     else:
-                        n_events = _log_event(n_events, t, x1, mode, LOCKED, CAUSE_FIELD_STEP, events)
+                        n_events = log_event(n_events, t, x1, mode, LOCKED, layout.CAUSE_FIELD_STEP, events)
                         mode = LOCKED
                         v1 = 0.0
-                fy = fy_new
+                fy = fy_command
                 inverse_fy = 1.0 / fy if fy > 0.0 else 0.0
-                force_a = spring_force(x - x1, fy, k) + mass * a
-            if code & STOP_WINDOW_START:
-                summary[SUM_WORK_START] = work
-                summary[SUM_DISSIPATION_START] = dissipation
-            if code & STOP_WINDOW_END:
-                summary[SUM_WORK_END] = work
-                summary[SUM_DISSIPATION_END] = dissipation
-            if code & STOP_SAMPLE:
+                force_a = spring(x - x1, fy, k, slots) + mass * a
+            record_window(code, summary, work, dissipation)
+            if code & layout.STOP_SAMPLE:
                 x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
-                force_spring = spring_force(x - x1, fy, k)
-                n_samples = record_sample(out, n_samples, t, x, v, a, x1, v1, force_spring + mass * a, fy, mode, work, dissipation)
+                force_now = spring(x - x1, fy, k, slots) + mass * a
+                if parallel_on:
+                    force_now += parallel_force(v, slots)
+                n_samples = record_sample(out, n_samples, t, x, v, a, x1, v1, force_now, fy, mode, work, dissipation)
             next_stop += 1
         if next_stop >= n_stops:
             break
@@ -492,20 +472,29 @@ def run_lock_logic(
         t_end, grid_index = next_step_end(t_start, dt, grid_index, stop_t[next_stop], snap)
         n_steps += 1
         full_step = abs(t_end - t - dt) <= regular_tolerance
-
-        # ---- one step, possibly cut into pieces by events
-        switches = 0
-        t_piece = t
-        if is_sine:
+        if rotate:
             sin_phase, cos_phase, rotations = sine_advance(
                 sin_phase, cos_phase, t_end, rotations, full_step, cos_step, sin_step, params
             )
             x_b, v_b, a_b = sine_state(sin_phase, cos_phase, params)
         else:
             x_b, v_b, a_b = motion_state(t_end, motion_code, params, tt, xx, vv, aa)
+        if general:
+            # ---- slow states at step start; the force follows the (new) yield force and damping
+            fy, c = slow_states_at_step_start(t_end - t, fy, fy_command, damping, theta, slots)
+            spring_a = spring(x_a - x1, fy, k, slots)
+            force_a = spring_a + mass * a_a
+            if slow_on and mode != LOCKED and not inertia:
+                # a stale algebraic velocity is an O(dt) error per step (a jump as the lag goes to zero)
+                v1 = mode * flow_velocity_for_force(mode * spring_a, fy, c, hedstrom_loss, transition_speed)
+        dissipation_before = dissipation
+
+        # ---- one step, possibly cut into pieces by events
+        switches = 0
+        t_piece = t
         while t_piece < t_end:
             if mode == LOCKED:
-                corner = 0.5 * fy / k
+                corner = spring_extension(fy, fy, k, slots)
                 d_end = x_b - x1
                 t_event = t_end
                 direction = 0
@@ -515,127 +504,157 @@ def run_lock_logic(
                         direction = 1 if d_end > 0.0 else -1
                 elif abs(d_end) > corner:
                     direction = 1 if d_end > 0.0 else -1
-                    if locate_events == 0:
-                        # switch at the step end: the whole step is taken locked
-                        force_b = spring_force(x_b - x1, fy, k) + mass * a_b
-                        work += 0.5 * (force_a * v_a + force_b * v_b) * (t_end - t_piece)
-                        t_piece = t_end
-                        force_a = force_b
-                        x_a, v_a, a_a = x_b, v_b, a_b
-                        n_events = _log_event(n_events, t_piece, x1, LOCKED, direction, CAUSE_UNLOCK, events)
-                        mode = direction
-                        v1 = 0.0
-                        excess_guess = 0.0
-                        history = 0
-                        break
-                    f_low = _event_residual(EVENT_UNLOCK, t_piece, t_piece, direction, x1, 0.0, k, fy, motion_code, params, tt, xx, vv, aa)
-                    if f_low >= 0.0:
-                        t_event = t_piece
+                    if locate_events != 0:
+                        kind = roots.ROOT_BAND if general else roots.ROOT_UNLOCK
+                        if general:
+                            args[0], args[1], args[2], args[3], args[4] = direction, t_piece, x1, 0.0, corner
+                        else:
+                            args[0], args[1], args[2], args[3] = direction, x1, k, fy
+                        f_low = roots.residual(kind, t_piece, args, motion_code, params, tt, xx, vv, aa, slots)
+                        if f_low >= 0.0:
+                            t_event = t_piece
+                        else:
+                            f_high = roots.position_residual(kind, x_b, t_end, args)
+                            t_event = roots.locate_time(kind, t_piece, t_end, f_low, f_high, args, motion_code, params,
+                                                        tt, xx, vv, aa, slots)
+                            if not (t_event == t_event):
+                                return EVENT_LOCATION_FAILED, n_events, n_steps, t_piece
+                if t_event > t_piece:
+                    # locked up to the event (or through the rest of the step): x1 frozen
+                    if t_event == t_end:
+                        x_e, v_e, a_e = x_b, v_b, a_b
                     else:
-                        f_high = direction * 2.0 * k * d_end - fy
-                        t_event = locate_event(EVENT_UNLOCK, t_piece, t_end, f_low, f_high, t_piece, direction, x1, 0.0, k, fy, motion_code, params, tt, xx, vv, aa)
-                        if not (t_event == t_event):
-                            return EVENT_LOCATION_FAILED, n_events, n_steps, t_piece
-                if direction == 0:
-                    # locked through the rest of the step
-                    force_b = spring_force(x_b - x1, fy, k) + mass * a_b
-                    work += 0.5 * (force_a * v_a + force_b * v_b) * (t_end - t_piece)
-                    t_piece = t_end
-                    force_a = force_b
-                    x_a, v_a, a_a = x_b, v_b, a_b
-                else:
-                    if t_event > t_piece:
                         x_e, v_e, a_e = motion_state(t_event, motion_code, params, tt, xx, vv, aa)
-                        force_e = spring_force(x_e - x1, fy, k) + mass * a_e
-                        work += 0.5 * (force_a * v_a + force_e * v_e) * (t_event - t_piece)
-                        t_piece = t_event
-                        x_a, v_a, a_a, force_a = x_e, v_e, a_e, force_e
-                    n_events = _log_event(n_events, t_piece, x1, LOCKED, direction, CAUSE_UNLOCK, events)
+                    force_e = spring(x_e - x1, fy, k, slots) + mass * a_e
+                    parallel_e = parallel_force(v_e, slots) if parallel_on else 0.0
+                    work += 0.5 * ((force_a + parallel_a) * v_a + (force_e + parallel_e) * v_e) * (t_event - t_piece)
+                    t_piece = t_event
+                    x_a, v_a, a_a, force_a, parallel_a = x_e, v_e, a_e, force_e, parallel_e
+                if direction != 0:
+                    n_events = log_event(n_events, t_piece, x1, LOCKED, direction, layout.CAUSE_UNLOCK, events)
                     mode = direction
                     v1 = 0.0
                     excess_guess = 0.0
                     history = 0
                     switches += 1
+            elif inertia:
+                (iterations, t_piece, x1, v1, new_mode, spring_a, force_a, parallel_a, x_a, v_a, a_a, work_piece,
+                 dissipation_piece, stuck) = inertia_piece(
+                    mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, v_b, a_b, fy, c, k,
+                    mass, hedstrom_loss, transition_speed, fluid_mass, locate_events, parallel_on, slots, args,
+                    motion_code, params, tt, xx, vv, aa)  # fmt: skip
+                work += work_piece
+                dissipation += dissipation_piece
+                newton_total += iterations
+                flow_solves += 1 - stuck
+                if stuck:
+                    if new_mode != mode:
+                        n_events = log_event(n_events, t_piece, x1, mode, new_mode, layout.CAUSE_FLOW_REVERSAL, events)
+                    mode = new_mode
+                    switches += 1
             else:
                 h = t_end - t_piece
-                regular = full_step and t_piece == t
-                # a whole step, possibly stretched onto a stop: it continues the predictor's sequence
-                sequential = t_piece == t and abs(h - dt) <= snap
-                if regular:
-                    k1, inverse_k1, beta = k1_full, inverse_k1_full, beta_full
-                else:
-                    k1 = 0.5 * k * h
-                    inverse_k1 = 1.0 / k1
-                    beta = damping * inverse_k1
-                driving = mode * (k * (x_b - x1 - 0.5 * h * v1)) + 0.5 * fy
-                if driving > fy:
-                    if sequential and history >= 3:
-                        excess_guess = 3.0 * (y_1 - y_2) + y_3
-                    elif sequential and history == 2:
-                        excess_guess = 2.0 * y_1 - y_2
-                    magnitude, speed, excess_guess, iterations = solve_flow_step(
-                        driving, k1, inverse_k1, beta, fy, inverse_fy, damping, hedstrom_loss, transition_speed, excess_guess
-                    )
-                    if sequential:
-                        y_3, y_2, y_1 = y_2, y_1, excess_guess
-                        history += 1
-                    else:
-                        history = 0
-                    if iterations < 0:
+                driving = 0.0
+                magnitude = speed = 0.0
+                iterations = 0
+                if general:
+                    magnitude, speed, iterations = solve_flow_general(
+                        mode, x_b, x1, v1, h, fy, c, k, hedstrom_loss, transition_speed, slots, args,
+                        motion_code, params, tt, xx, vv, aa)  # fmt: skip
+                    if iterations == -2:
                         return SOLVE_FAILED, n_events, n_steps, t_piece
+                    flowing = iterations > 0
+                else:
+                    regular = full_step and t_piece == t
+                    # a whole step, possibly stretched onto a stop: it continues the predictor's sequence
+                    sequential = t_piece == t and abs(h - dt) <= snap
+                    if regular:
+                        k1, inverse_k1, beta = k1_full, inverse_k1_full, beta_full
+                    else:
+                        k1 = 0.5 * k * h
+                        inverse_k1 = 1.0 / k1
+                        beta = damping * inverse_k1
+                    driving = mode * (k * (x_b - x1 - 0.5 * h * v1)) + 0.5 * fy
+                    flowing = driving > fy
+                    if flowing:
+                        if sequential and history >= 3:
+                            excess_guess = 3.0 * (y_1 - y_2) + y_3
+                        elif sequential and history == 2:
+                            excess_guess = 2.0 * y_1 - y_2
+                        magnitude, speed, excess_guess, iterations = solve_flow_step(
+                            driving, k1, inverse_k1, beta, fy, inverse_fy, damping, hedstrom_loss, transition_speed,
+                            excess_guess)  # fmt: skip
+                        if sequential:
+                            y_3, y_2, y_1 = y_2, y_1, excess_guess
+                            history += 1
+                        else:
+                            history = 0
+                        if iterations < 0:
+                            return SOLVE_FAILED, n_events, n_steps, t_piece
+                spring_start = spring_a if general else force_a - mass * a_a
+                if flowing:
                     newton_total += iterations
                     flow_solves += 1
                     v1_b = mode * speed
                     x1_b = x1 + 0.5 * h * (v1 + v1_b)
-                    force_spring_b = mode * magnitude
-                    force_b = force_spring_b + mass * a_b
-                    work += 0.5 * (force_a * v_a + force_b * v_b) * h
-                    dissipation += 0.5 * ((force_a - mass * a_a) * v1 + force_spring_b * v1_b) * h
+                    spring_b = mode * magnitude
+                    force_b = spring_b + mass * a_b
+                    parallel_b = parallel_force(v_b, slots) if parallel_on else 0.0
+                    work += 0.5 * ((force_a + parallel_a) * v_a + (force_b + parallel_b) * v_b) * h
+                    dissipation += 0.5 * (spring_start * v1 + spring_b * v1_b) * h
                     x1 = x1_b
                     v1 = v1_b
                     t_piece = t_end
-                    force_a = force_b
-                    x_a, v_a, a_a = x_b, v_b, a_b
+                    x_a, v_a, a_a, force_a, spring_a, parallel_a = x_b, v_b, a_b, force_b, spring_b, parallel_b
                 else:
-                    # flow reversal inside this piece
-                    f_low = _event_residual(EVENT_REVERSAL, t_piece, t_piece, mode, x1, v1, k, fy, motion_code, params, tt, xx, vv, aa)
-                    f_high = driving - fy
-                    if locate_events == 0:
-                        t_event = t_end
-                    elif f_low <= 0.0:
-                        t_event = t_piece
-                    else:
-                        t_event = locate_event(EVENT_REVERSAL, t_piece, t_end, f_low, f_high, t_piece, mode, x1, v1, k, fy, motion_code, params, tt, xx, vv, aa)
-                        if not (t_event == t_event):
-                            return EVENT_LOCATION_FAILED, n_events, n_steps, t_piece
+                    # ---- flow reversal inside this piece: the damper locks there
+                    t_event = t_end
+                    if locate_events != 0:
+                        kind = roots.ROOT_BAND if general else roots.ROOT_REVERSAL
+                        if general:
+                            args[0], args[1], args[2], args[3], args[4] = mode, t_piece, x1, v1, spring_extension(fy, fy, k, slots)
+                        else:
+                            args[0], args[1], args[2], args[3], args[4], args[5] = mode, t_piece, x1, v1, k, fy
+                        f_low = roots.residual(kind, t_piece, args, motion_code, params, tt, xx, vv, aa, slots)
+                        if f_low <= 0.0:
+                            t_event = t_piece
+                        else:
+                            f_high = roots.position_residual(kind, x_b, t_end, args) if general else driving - fy
+                            t_event = roots.locate_time(kind, t_piece, t_end, f_low, f_high, args, motion_code, params,
+                                                        tt, xx, vv, aa, slots)
+                            if not (t_event == t_event):
+                                return EVENT_LOCATION_FAILED, n_events, n_steps, t_piece
                     h = t_event - t_piece
                     x_e, v_e, a_e = motion_state(t_event, motion_code, params, tt, xx, vv, aa)
-                    x1_e = x1 + 0.5 * h * v1
-                    force_spring_e = mode * fy
-                    force_e = force_spring_e + mass * a_e
-                    work += 0.5 * (force_a * v_a + force_e * v_e) * h
-                    dissipation += 0.5 * (force_a - mass * a_a) * v1 * h
-                    x1 = x1_e
+                    x1 = x1 + 0.5 * h * v1
+                    spring_e = spring(x_e - x1, fy, k, slots)
+                    # the seed path's work takes the lock force s F_y itself (equal to spring_e up to rounding)
+                    force_e = (spring_e if general else mode * fy) + mass * a_e
+                    parallel_e = parallel_force(v_e, slots) if parallel_on else 0.0
+                    work += 0.5 * ((force_a + parallel_a) * v_a + (force_e + parallel_e) * v_e) * h
+                    dissipation += 0.5 * spring_start * v1 * h
                     v1 = 0.0
                     t_piece = t_event
-                    x_a, v_a, a_a = x_e, v_e, a_e
-                    # the spring force at lock, from the state (equals s F_y up to rounding)
-                    force_a = spring_force(x_a - x1, fy, k) + mass * a_a
-                    n_events = _log_event(n_events, t_piece, x1, mode, LOCKED, CAUSE_FLOW_REVERSAL, events)
+                    x_a, v_a, a_a, spring_a, parallel_a = x_e, v_e, a_e, spring_e, parallel_e
+                    force_a = spring_e + mass * a_e
+                    n_events = log_event(n_events, t_piece, x1, mode, LOCKED, layout.CAUSE_FLOW_REVERSAL, events)
                     mode = LOCKED
                     history = 0
                     switches += 1
             if switches > max_switches_per_step:
-                summary[SUM_NEWTON_ITERATIONS] = newton_total
-                summary[SUM_FLOW_SOLVES] = flow_solves
+                summary[layout.SUM_NEWTON_ITERATIONS] = newton_total
+                summary[layout.SUM_FLOW_SOLVES] = flow_solves
                 return CHATTERING, n_events, n_steps, t_piece
+        if general:
+            theta = temperature_after_step(theta, dissipation - dissipation_before, t_end - t, slots)
         t = t_end
-        if abs(force_a) > peak:
-            peak = abs(force_a)
+        if abs(force_a + parallel_a) > peak:
+            peak = abs(force_a + parallel_a)
         if not (x1 == x1 and v1 == v1 and abs(x1) < 1e30 and abs(v1) < 1e30 and force_a == force_a):
             return NONFINITE, n_events, n_steps, t
 
-    summary[SUM_NEWTON_ITERATIONS] = newton_total
-    summary[SUM_FLOW_SOLVES] = flow_solves
-    summary[SUM_PEAK_FORCE] = peak
+    summary[layout.SUM_NEWTON_ITERATIONS] = newton_total
+    summary[layout.SUM_FLOW_SOLVES] = flow_solves
+    summary[layout.SUM_PEAK_FORCE] = peak
+    summary[layout.SUM_TEMPERATURE_RISE] = theta
     return SUCCESS, n_events, n_steps, t

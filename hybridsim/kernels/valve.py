@@ -147,21 +147,18 @@ def damper_force_slope(speed, yield_force, damping, hedstrom_loss, transition_sp
 
 
 @kernel
-def damper_velocity_newton(force, yield_force, damping, hedstrom_loss, transition_speed):
-    """Inverse damper function with the dynamic-Hedstrom correction, m/s.
+def damper_speed_newton(magnitude, yield_force, damping, hedstrom_loss, transition_speed, guess):
+    """Speed ``u > 0`` with ``chi(u) = magnitude > F_y``: bracketed Newton on the forward function.
 
-    No closed form exists once ``d > 0``: a bracketed Newton iteration on the
-    forward function, falling back to bisection whenever Newton leaves the
-    bracket.  Requires chi to be increasing (the Python layer checks that).
+    The one Newton on the damper function (the inverse with the dynamic-Hedstrom
+    correction, and the velocity where the algebraic state restarts).  The bracket
+    is ``(0, magnitude / c)`` since ``chi(u) >= c u``; Newton falls back to
+    bisection whenever it leaves the bracket, starting from ``guess`` (m/s) when
+    that lies inside.  Requires chi to be increasing (the Python layer checks that).
     """
-    magnitude = abs(force)
-    if magnitude <= yield_force:
-        return 0.0
-    if hedstrom_loss <= 0.0:
-        return damper_velocity_exact(force, yield_force, damping)
     low = 0.0
-    high = magnitude / damping  # chi(u) >= c u, so the root lies below |F| / c
-    u = damper_velocity_exact(magnitude, yield_force, damping)
+    high = magnitude / damping
+    u = guess
     if not (low < u < high):
         u = 0.5 * high
     for _ in range(200):
@@ -175,9 +172,25 @@ def damper_velocity_newton(force, yield_force, damping, hedstrom_loss, transitio
         if not (low < u_next < high):
             u_next = 0.5 * (low + high)
         if abs(u_next - u) <= 2e-16 * u_next or high - low <= 2e-16 * high:
-            return math.copysign(u_next, force)
+            return u_next
         u = u_next
-    return math.copysign(u, force)
+    return u
+
+
+@kernel
+def damper_velocity_newton(force, yield_force, damping, hedstrom_loss, transition_speed):
+    """Inverse damper function with the dynamic-Hedstrom correction, m/s.
+
+    No closed form exists once ``d > 0``: :func:`damper_speed_newton` from the
+    Buckingham-Reiner speed of the ideal valve.
+    """
+    magnitude = abs(force)
+    if magnitude <= yield_force:
+        return 0.0
+    if hedstrom_loss <= 0.0:
+        return damper_velocity_exact(force, yield_force, damping)
+    guess = damper_velocity_exact(magnitude, yield_force, damping)
+    return math.copysign(damper_speed_newton(magnitude, yield_force, damping, hedstrom_loss, transition_speed, guess), force)
 
 
 @kernel

@@ -18,20 +18,14 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from hybridsim.simulation import status as codes
+from hybridsim.effects import assemble
+from hybridsim.errors import InputError, NumericalError
+from hybridsim.kernels import layout
 from hybridsim.kernels.batch import run_lock_batch
-from hybridsim.kernels.lock import (
-    N_SUMMARY,
-    SUM_DISSIPATION_END,
-    SUM_DISSIPATION_START,
-    SUM_PEAK_FORCE,
-    SUM_WORK_END,
-    SUM_WORK_START,
-)
 from hybridsim.model.config import RigConfig
-from hybridsim.errors import InputError
 from hybridsim.model.params import DamperParameters
-from hybridsim.simulation.methods import _check_unique_inverse, prepare
+from hybridsim.simulation import status as codes
+from hybridsim.simulation.job import SAMPLE_TOLERANCE, check_unique_inverse, prepare, schedule_of, skewed_times
 
 
 @dataclass(frozen=True)
@@ -85,8 +79,8 @@ def simulate_batch(dampers, motion, field=0.0, *, duration_s=None, t_start_s=0.0
         A measured force at the sample times: the batch returns each set's NRMSE against it.
     threads : int, optional
         Numba threads (default: all cores).
-    extensions : ndarray, shape (n_sets, N_EXT), optional
-        Extension sizes per set (see :mod:`hybridsim.kernels.extended`); zeros by default.
+    extensions : ndarray, shape (n_sets, layout.N_SLOTS), optional
+        Extension slots per set (``Assembly.slots`` of :func:`hybridsim.effects.assemble`); zeros by default.
 
     Other parameters are those of :func:`hybridsim.simulate`.
     """
@@ -116,16 +110,14 @@ def simulate_batch(dampers, motion, field=0.0, *, duration_s=None, t_start_s=0.0
     else:
         target = np.zeros(0)
     squared = np.zeros(n_sets)
-    summaries = np.zeros((n_sets, N_SUMMARY))
+    summaries = np.zeros((n_sets, layout.N_SUMMARY))
     status = np.zeros(n_sets, dtype=np.int64)
     steps = np.zeros(n_sets, dtype=np.int64)
-    from hybridsim.kernels.extended import N_EXT
-
     if extensions is None:
-        extensions = np.zeros((n_sets, N_EXT))
+        extensions = np.zeros((n_sets, layout.N_SLOTS))
     extensions = np.ascontiguousarray(extensions, dtype=np.float64)
-    if extensions.shape != (n_sets, N_EXT):
-        raise InputError(f"extensions must have shape ({n_sets}, {N_EXT}), got {extensions.shape}", key="extensions")
+    if extensions.shape != (n_sets, layout.N_SLOTS):
+        raise InputError(f"extensions must have shape ({n_sets}, {layout.N_SLOTS}), got {extensions.shape}", key="extensions")
     previous = numba.get_num_threads()
     if threads is not None:
         numba.set_num_threads(int(threads))
@@ -143,9 +135,9 @@ def simulate_batch(dampers, motion, field=0.0, *, duration_s=None, t_start_s=0.0
     if target.size:
         nrmse = np.sqrt(squared / n_samples) / np.sqrt(np.mean(target**2))
     return BatchResult(
-        loop_area_J=summaries[:, SUM_WORK_END] - summaries[:, SUM_WORK_START],
-        dissipated_J=summaries[:, SUM_DISSIPATION_END] - summaries[:, SUM_DISSIPATION_START],
-        peak_force_N=summaries[:, SUM_PEAK_FORCE].copy(),
+        loop_area_J=summaries[:, layout.SUM_WORK_END] - summaries[:, layout.SUM_WORK_START],
+        dissipated_J=summaries[:, layout.SUM_DISSIPATION_END] - summaries[:, layout.SUM_DISSIPATION_START],
+        peak_force_N=summaries[:, layout.SUM_PEAK_FORCE].copy(),
         status=status,
         steps=steps,
         nrmse=nrmse,
@@ -184,10 +176,6 @@ def forces_at_sample_times(models, motion, schedule, *, sample_times_s, dt_s, x1
     NumericalError
         A model's kernel returned a non-zero status (its message names it).
     """
-    from hybridsim.effects import assemble
-    from hybridsim.errors import NumericalError
-    from hybridsim.simulation.methods import skewed_times
-
     sample_times = np.asarray(sample_times_s, dtype=float)
     assemblies = []
     for model in models:
@@ -197,7 +185,7 @@ def forces_at_sample_times(models, motion, schedule, *, sample_times_s, dt_s, x1
     t0, t1 = sample_times[0], sample_times[-1]
     for delay in sorted({a.channel_delay_s for a in assemblies}):
         rows = [i for i, a in enumerate(assemblies) if a.channel_delay_s == delay]
-        times, index = skewed_times(sample_times, delay, t0, t1) if delay else (sample_times, None)
+        times, index = skewed_times(sample_times, delay, t0, t1, SAMPLE_TOLERANCE * dt_s) if delay else (sample_times, None)
         result = simulate_batch(
             [assemblies[i].damper for i in rows], motion, schedule, duration_s=t1 - t0, t_start_s=t0, dt_s=dt_s,
             sample_times_s=times, x1_initial_m=x1_initial_m, traces=True, threads=threads,
@@ -220,7 +208,7 @@ def _check_damper_like(job, damper):
         value = getattr(damper, name)
         if not (math.isfinite(value) and value > 0):
             raise InputError(f"{name} must be > 0 in every set, got {value}", key=name)
-    _check_unique_inverse(damper, job.schedule.max_abs_value)
+    check_unique_inverse(damper, job.schedule.max_abs_value)
 
 
 # --- sweeps ---------------------------------------------------------------------------------------
@@ -279,14 +267,12 @@ def sweep(config, motion, field, sets, *, executor=None, chunk_size=None, progre
     options
         Passed to :func:`simulate_batch` (``duration_s``, ``dt_s``, ``traces`` ...).
     """
-    from hybridsim.simulation.methods import _schedule_of
-
-    control_peak = _schedule_of(field).max_abs_value
+    control_peak = schedule_of(field).max_abs_value
     dampers = []
     for index, overrides in enumerate(sets):
         damper = apply_overrides(config, overrides).damper()
         try:  # here, not in a worker, so the error can name the set
-            _check_unique_inverse(damper, control_peak)
+            check_unique_inverse(damper, control_peak)
         except InputError as error:
             key = next((k for k in overrides if k.split(".")[-1] in ("dyn_hedstrom_loss", "dyn_hedstrom_re")), error.key)
             raise InputError(f"set {index} {dict(overrides)}: {error.reason}", key=key) from None

@@ -21,9 +21,11 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from hybridsim.kernels import layout
 from hybridsim.kernels import valve as valve
+from hybridsim.kernels.motion import motion_state
 from hybridsim.simulation import status as codes
-from hybridsim.kernels.lock import STOP_FIELD
+from hybridsim.simulation.result import Event, wrap
 
 
 def _sign(value):
@@ -31,15 +33,13 @@ def _sign(value):
 
 
 def run_reference(job, *, rtol=1e-11, method="DOP853"):
-    """Integrate a prepared job (:func:`hybridsim.simulation.methods.prepare`) with SciPy.
+    """Integrate a prepared job (:func:`hybridsim.simulation.job.prepare`) with SciPy.
 
     Returns
     -------
     SimulationResult
         ``method="reference"``; ``steps`` counts SciPy's accepted steps.
     """
-    from hybridsim.simulation.methods import Event, _wrap
-
     damper = job.damper
     k = damper.stiffness_N_m
     c = damper.damping_N_s_m
@@ -59,8 +59,6 @@ def run_reference(job, *, rtol=1e-11, method="DOP853"):
             s_, c_ = math.sin(omega * t + phase0), math.cos(omega * t + phase0)
             return offset + amplitude * s_, amplitude * omega * c_, -amplitude * omega * omega * s_
     else:
-        from hybridsim.kernels.motion import motion_state
-
         arguments = motion.kernel_arguments()
 
         def motion_at(t):
@@ -72,7 +70,7 @@ def run_reference(job, *, rtol=1e-11, method="DOP853"):
         return valve.damper_velocity_exact(force, fy, c)
 
     # field segments: [start, switch_1, ..., end]
-    field_stops = job.stop_code & STOP_FIELD != 0
+    field_stops = job.stop_code & layout.STOP_FIELD != 0
     seg_times = np.concatenate([[job.t_start], job.stop_t[field_stops], [job.t_end]])
     seg_fy = np.concatenate([[job.yield_force_initial], job.stop_yield_force[field_stops]])
 
@@ -91,6 +89,10 @@ def run_reference(job, *, rtol=1e-11, method="DOP853"):
         if mode is not None and new_mode != mode:
             events.append(Event(a_seg, mode, new_mode, "field_step", float(y[0])))
         mode = new_mode
+        if a_seg >= b_seg:
+            # a switch at the end time itself: the last instant has the new value (right-continuous)
+            pieces.append((a_seg, b_seg, lambda _, state=y.copy(): state, mode, fy))
+            continue
         t = a_seg
         guard = 0
         while t < b_seg:
@@ -170,7 +172,7 @@ def run_reference(job, *, rtol=1e-11, method="DOP853"):
                 return piece
         return pieces[-1]
 
-    out = np.zeros((job.sample_times.size, 11))  # the kernels' OUT_* channel layout
+    out = np.zeros((job.sample_times.size, layout.N_OUT))
     for i, ts in enumerate(job.sample_times):
         t0, t1, dense, mode_i, fy = piece_at(ts)
         state = dense(min(max(ts, t0), t1))
@@ -186,6 +188,6 @@ def run_reference(job, *, rtol=1e-11, method="DOP853"):
     # at the very end use the last state (exact end of the last piece)
     if abs(job.window[1] - job.t_end) < 1e-12:
         w1 = y
-    return _wrap(job, "reference", out, events, codes.SUCCESS, codes.MESSAGES[codes.SUCCESS],
+    return wrap(job, "reference", out, events, codes.SUCCESS, codes.MESSAGES[codes.SUCCESS],
                  float(w1[1] - w0[1]), float(w1[2] - w0[2]), n_steps, elapsed,
-                 float(np.max(np.abs(out[:, 6]))), float("nan"), list(job.warnings))
+                 float(np.max(np.abs(out[:, layout.OUT_FORCE]))), float("nan"), list(job.warnings))

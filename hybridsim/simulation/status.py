@@ -1,15 +1,25 @@
-"""Integer status codes the kernels return, and their messages (kernels never raise).
+"""Messages for the integer status codes the kernels return, and the names of modes and causes.
 
 Like SciPy's ``MESSAGES`` tables: a kernel returns a code, the Python layer maps
-it to a message and decides whether it is an error.
+it to a message and decides whether it is an error.  The codes themselves are
+defined once, in :mod:`hybridsim.kernels.layout`.
 """
 
-SUCCESS = 0
-CHATTERING = 1
-NONFINITE = 2
-SOLVE_FAILED = 3
-EVENT_LOCATION_FAILED = 4
-EVENT_LOG_FULL = 5
+from hybridsim.kernels.layout import (  # noqa: F401  (re-exported: callers name the codes here)
+    CAUSE_FIELD_STEP,
+    CAUSE_FLOW_REVERSAL,
+    CAUSE_START,
+    CAUSE_UNLOCK,
+    CHATTERING,
+    EVENT_LOCATION_FAILED,
+    EVENT_LOG_FULL,
+    FLOW_BACKWARD,
+    FLOW_FORWARD,
+    LOCKED,
+    NONFINITE,
+    SOLVE_FAILED,
+    SUCCESS,
+)
 
 MESSAGES = {
     SUCCESS: "the integration reached the end time",
@@ -22,16 +32,9 @@ MESSAGES = {
 }
 
 #: Damper modes (also the ``mode`` column of ``simulate --csv``).
-FLOW_BACKWARD = -1
-LOCKED = 0
-FLOW_FORWARD = 1
 MODE_NAMES = {FLOW_BACKWARD: "flow_backward", LOCKED: "locked", FLOW_FORWARD: "flow_forward"}
 
 #: Causes of a mode change, as logged by the kernels.
-CAUSE_UNLOCK = 0
-CAUSE_FLOW_REVERSAL = 1
-CAUSE_FIELD_STEP = 2
-CAUSE_START = 3
 CAUSE_NAMES = {
     CAUSE_UNLOCK: "unlock",
     CAUSE_FLOW_REVERSAL: "flow_reversal",

@@ -12,6 +12,8 @@ import numpy as np
 
 from hybridsim.model.inputs import SineMotion
 from hybridsim.fitting.recordings import Recording, count_cycles
+from hybridsim.effects import get as get_effect
+from hybridsim.effects import names as effect_names
 from hybridsim.simulation.methods import simulate
 
 
@@ -53,19 +55,10 @@ def synthetic_recording(damper, *, frequency_Hz, amplitude_m, field, duration_s,
 
 # --- recording sets with a concealed effect (hybridsim synth) -----------------------------------
 
-#: Concealed sizes by effect (varied +-20 % with the seed): chosen so that the recalibrated seed
-#: model still fits within a few times the noise floor -- plausible overall, wrong in its details.
-CONCEALED = {
-    "fluid_inertia": {"fluid_mass_kg": 2.0},
-    "seal_friction": {"friction_force_N": 60.0},
-    "entrained_air": {"gas_fraction": 2e-4},
-    "thermal_drift": {"viscosity_temperature_coeff_per_K": 0.08},
-    "field_lag": {"time_constant_s": 4e-3},
-    # u_c high enough that chi stays increasing (a unique inverse) for every drawn base at 4 kV/mm:
-    # at 0.05 m/s a loss above ~0.2 makes the force fall with speed, which simulate() refuses
-    "flow_yield_loss": {"yield_loss_fraction": 0.25, "transition_speed_m_s": 0.15},
-    "channel_skew": {"delay_s": 1.5e-3},
-}
+#: Concealed sizes by effect (varied +-20 % with the seed), each effect's own ``generator`` defaults:
+#: chosen so that the recalibrated seed model still fits within a few times the noise floor --
+#: plausible overall, wrong in its details.
+CONCEALED = {name: dict(get_effect(name).generator) for name in effect_names()}
 
 FREQUENCIES_HZ = (1.0, 2.0, 3.0)
 FIELDS_KV_MM = (0.0, 2.0, 4.0)
@@ -106,7 +99,7 @@ def make_set(effect, seed, *, nominal=None):
     effects = {}
     if effect != "none":
         scale = float(rng.uniform(0.8, 1.2))
-        values = dict(CONCEALED[effect])
+        values = dict(get(effect).generator)
         size_name = get(effect).size.name
         values[size_name] = values[size_name] * scale
         effects = {effect: get(effect).complete(values)}

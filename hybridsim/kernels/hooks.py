@@ -1,0 +1,168 @@
+"""The effect hooks of the lock-logic step loop (numba): the physics an extension array switches on.
+
+Each hook reads its block of ``slots`` (offsets in :mod:`hybridsim.kernels.layout`);
+a block of zeros is the seed model, and the step loop
+(:func:`hybridsim.kernels.lock.run_lock_logic`) asks :func:`hook_flags` once
+which hooks are on.  The hooks (``docs/design.md``, "Kernel hooks"):
+
+* **parallel** -- piston forces in parallel with the fluid path, on the prescribed
+  piston velocity: ``F_p = preload + c_p v + F_c v / sqrt(v^2 + v_r^2)``
+  (:func:`parallel_force`); added to the output force and to the work in the loop.
+* **slow** -- slow states stepped at step start: the yield force following the
+  command through ``tau F_y' = F_y,cmd - F_y`` (exact exponential per step), and a
+  fluid temperature rise ``C theta' = P - G theta`` with ``c = c0 exp(-b theta)``
+  (:func:`slow_states_at_step_start`, :func:`temperature_after_step`).
+* **spring** -- the fluid column with entrained gas: each column's compliance is
+  the liquid's plus a polytropic gas's at the column pressure ``p0 + f / A``,
+  ``d_col(f) = f (1 - phi) / k + phi V_c / (n A) ln(1 + f / (A p0))``; the bilinear
+  structure of seed eq. 6 stays (:func:`spring_extension`, :func:`spring`).
+* **inertia** -- the fluid mass ``m_f`` between spring and valve,
+  ``m_f v' = kappa(x - x1) - chi(v)``: its trapezoidal residual is
+  :func:`inertia_residual` (the step solve is in the lock kernel).
+* The valve modification (dynamic Hedstrom) needs no slots: it is a field of the
+  damper parameters.  The measurement-channel transform is applied in Python.
+"""
+
+from __future__ import annotations
+
+import math
+
+from hybridsim.kernels import layout
+from hybridsim.kernels.jit import inline_kernel, kernel
+from hybridsim.kernels.valve import damper_force, spring_force
+
+MAX_ITER = 200
+
+
+@inline_kernel
+def hook_flags(slots):
+    """(parallel on, slow states on, gas spring on, fluid mass kg) of an extension array."""
+    parallel = (slots[layout.PARALLEL_COULOMB_FORCE] > 0.0 or slots[layout.PARALLEL_VISCOUS] != 0.0
+                or slots[layout.PARALLEL_PRELOAD] != 0.0)
+    slow = slots[layout.SLOW_FIELD_LAG] > 0.0 or slots[layout.SLOW_THERMAL_COEFF] > 0.0
+    return parallel, slow, slots[layout.SPRING_GAS_FRACTION] > 0.0, slots[layout.INERTIA_FLUID_MASS]
+
+
+# --- parallel piston forces ---------------------------------------------------------------------
+
+
+@inline_kernel
+def parallel_force(v, slots):
+    """Force in parallel with the fluid path at piston velocity ``v`` (m/s), N."""
+    force = slots[layout.PARALLEL_PRELOAD] + slots[layout.PARALLEL_VISCOUS] * v
+    coulomb = slots[layout.PARALLEL_COULOMB_FORCE]
+    if coulomb > 0.0:
+        speed = slots[layout.PARALLEL_COULOMB_SPEED]
+        force += coulomb * v / math.sqrt(v * v + speed * speed)
+    return force
+
+
+# --- slow states ----------------------------------------------------------------------------------
+
+
+@inline_kernel
+def slow_states_at_step_start(h, yield_force, yield_command, damping_reference, theta, slots):
+    """Yield force (N) and damping (N s/m) for a step of length ``h`` (s) from the slow states."""
+    lag = slots[layout.SLOW_FIELD_LAG]
+    if lag > 0.0:
+        yield_force = yield_command + (yield_force - yield_command) * math.exp(-h / lag)
+    coefficient = slots[layout.SLOW_THERMAL_COEFF]
+    damping = damping_reference
+    if coefficient > 0.0:
+        damping = damping_reference * math.exp(-coefficient * theta)
+    return yield_force, damping
+
+
+@inline_kernel
+def temperature_after_step(theta, heat, h, slots):
+    """Temperature rise (K) after a step of ``h`` s that dissipated ``heat`` J into the fluid."""
+    if slots[layout.SLOW_THERMAL_COEFF] <= 0.0:
+        return theta
+    return theta + (heat - slots[layout.SLOW_COOLING] * theta * h) / slots[layout.SLOW_HEAT_CAPACITY]
+
+
+# --- the spring, with or without entrained gas ------------------------------------------------------
+
+
+@inline_kernel
+def column_extension(f, stiffness, slots):
+    """Extension (m) of one fluid column carrying force ``f >= 0``."""
+    phi = slots[layout.SPRING_GAS_FRACTION]
+    if phi <= 0.0:
+        return f / stiffness
+    area = slots[layout.SPRING_AREA]
+    return f * (1.0 - phi) / stiffness + phi * slots[layout.SPRING_COLUMN] / (slots[layout.SPRING_POLYTROPIC] * area) * math.log1p(
+        f / (area * slots[layout.SPRING_GAS_PRESSURE])
+    )
+
+
+@inline_kernel
+def column_compliance(f, stiffness, slots):
+    """d(extension)/d(force) of one column, m/N."""
+    phi = slots[layout.SPRING_GAS_FRACTION]
+    if phi <= 0.0:
+        return 1.0 / stiffness
+    area = slots[layout.SPRING_AREA]
+    return (1.0 - phi) / stiffness + phi * slots[layout.SPRING_COLUMN] / (slots[layout.SPRING_POLYTROPIC] * area) / (
+        area * slots[layout.SPRING_GAS_PRESSURE] + f
+    )
+
+
+@inline_kernel
+def spring_extension(magnitude, yield_force, stiffness, slots):
+    """|d| at spring force magnitude ``magnitude`` (the bilinear structure of eq. 6)."""
+    if magnitude <= yield_force:
+        return column_extension(0.5 * magnitude, stiffness, slots)
+    return column_extension(magnitude - 0.5 * yield_force, stiffness, slots)
+
+
+@inline_kernel
+def spring_compliance(magnitude, yield_force, stiffness, slots):
+    """d|d| / d|F| at spring force magnitude ``magnitude``, m/N."""
+    if magnitude <= yield_force:
+        return 0.5 * column_compliance(0.5 * magnitude, stiffness, slots)
+    return column_compliance(magnitude - 0.5 * yield_force, stiffness, slots)
+
+
+@kernel
+def gas_spring_force(extension, yield_force, stiffness, slots):
+    """kappa(d) with entrained gas: :func:`spring_extension` inverted by bracketed Newton, N."""
+    magnitude_d = abs(extension)
+    if magnitude_d == 0.0:
+        return 0.0
+    low = 0.0
+    high = 2.0 * stiffness * magnitude_d + yield_force  # the gas only softens: the liquid bound is above
+    g = min(high, 2.0 * stiffness * magnitude_d / (1.0 + 4.0 * slots[layout.SPRING_GAS_FRACTION]))
+    for _ in range(MAX_ITER):
+        r = spring_extension(g, yield_force, stiffness, slots) - magnitude_d
+        if r > 0.0:
+            high = g
+        else:
+            low = g
+        step = r / spring_compliance(g, yield_force, stiffness, slots)
+        g_next = g - step
+        if not (low < g_next < high):
+            g_next = 0.5 * (low + high)
+        if abs(g_next - g) <= 1e-15 * g_next or high - low <= 1e-15 * high:
+            return math.copysign(g_next, extension)
+        g = g_next
+    return math.copysign(g, extension)
+
+
+@inline_kernel
+def spring(extension, yield_force, stiffness, slots):
+    """kappa(d), N: seed eq. 6, or the gas-laden column when the spring hook is on."""
+    if slots[layout.SPRING_GAS_FRACTION] <= 0.0:
+        return spring_force(extension, yield_force, stiffness)
+    return gas_spring_force(extension, yield_force, stiffness, slots)
+
+
+# --- fluid inertia --------------------------------------------------------------------------------
+
+
+@inline_kernel
+def inertia_residual(v, v1, force_a, chi_a, x_end, x1, h, fluid_mass, yield_force, damping, stiffness, loss, speed_c, slots):
+    """Trapezoidal residual of ``m_f v' = kappa - chi(v)`` for end velocity ``v``, N s."""
+    x1_end = x1 + 0.5 * h * (v1 + v)
+    spring_end = spring(x_end - x1_end, yield_force, stiffness, slots)
+    return fluid_mass * (v - v1) - 0.5 * h * (force_a - chi_a + spring_end - damper_force(v, yield_force, damping, loss, speed_c))

@@ -1,0 +1,121 @@
+"""The one home of the kernels' array layouts, status codes, modes and causes.
+
+Everything a kernel writes into an array, or returns as an integer, is named
+here; the Python layer reads the arrays through these names
+(``from hybridsim.kernels import layout``, then ``layout.OUT_FORCE``).  Messages
+for the status codes live in :mod:`hybridsim.simulation.status`.
+
+The extension array ``slots`` (float64[N_SLOTS]) of the lock-logic kernel is a
+fixed sequence of *hook blocks* (see ``docs/design.md``, "Kernel hooks"): one
+block per hook of the step loop, each a tuple of named fields.  The offsets
+below are computed from :data:`SLOT_BLOCKS`, so a new field is one name in one
+tuple; effects never write an index by hand -- the effect registry resolves
+their ``"hook.field"`` names through :data:`SLOT`.
+"""
+
+from __future__ import annotations
+
+# ---- output channels (columns of ``out[n_samples, N_OUT]``)
+OUT_T = 0
+OUT_X = 1
+OUT_V = 2
+OUT_A = 3
+OUT_X1 = 4
+OUT_V1 = 5
+OUT_FORCE = 6
+OUT_YIELD_FORCE = 7
+OUT_MODE = 8
+OUT_WORK = 9
+OUT_DISSIPATION = 10
+N_OUT = 11
+
+# ---- stop codes (bit mask of ``stop_code``)
+STOP_SAMPLE = 1
+STOP_FIELD = 2
+STOP_WINDOW_START = 4
+STOP_WINDOW_END = 8
+
+# ---- summary slots (``summary[N_SUMMARY]``): one meaning per slot
+SUM_WORK_START = 0
+SUM_WORK_END = 1
+SUM_DISSIPATION_START = 2
+SUM_DISSIPATION_END = 3
+#: Iterations of the flow-step solves (technique 1: Newton/Halley on the cubic, or the bracketed
+#: solve of the general path), summed over the run.
+SUM_NEWTON_ITERATIONS = 4
+SUM_FLOW_SOLVES = 5
+SUM_PEAK_FORCE = 6
+#: Final fluid temperature rise of the thermal-drift hook, K (0 without it).
+SUM_TEMPERATURE_RISE = 7
+#: Lookup-table extrapolations of technique 2 (beyond the table's last force).
+SUM_TABLE_EXTRAPOLATIONS = 8
+N_SUMMARY = 9
+
+# ---- event log columns (``events[capacity, N_EVENT]``)
+EVENT_T = 0
+EVENT_X1 = 1
+EVENT_FROM = 2
+EVENT_TO = 3
+EVENT_CAUSE = 4
+N_EVENT = 5
+
+# ---- statuses (messages in hybridsim.simulation.status)
+SUCCESS = 0
+CHATTERING = 1
+NONFINITE = 2
+SOLVE_FAILED = 3
+EVENT_LOCATION_FAILED = 4
+EVENT_LOG_FULL = 5
+
+# ---- damper modes
+FLOW_BACKWARD = -1
+LOCKED = 0
+FLOW_FORWARD = 1
+
+# ---- causes of a mode change
+CAUSE_UNLOCK = 0
+CAUSE_FLOW_REVERSAL = 1
+CAUSE_FIELD_STEP = 2
+CAUSE_START = 3
+
+# ---- the extension array: hook blocks and their fields
+#: (hook, fields) in slot order.  ``parallel``: piston forces in parallel with the fluid path,
+#: ``F = preload + viscous v + F_c v / sqrt(v^2 + v_r^2)``; ``slow``: slow states stepped at step
+#: start (lagged yield force, fluid temperature); ``spring``: the gas-laden fluid column;
+#: ``inertia``: the fluid mass between spring and valve (its own flow-step solve).
+SLOT_BLOCKS = (
+    ("parallel", ("coulomb_force_N", "coulomb_speed_m_s", "viscous_N_s_m", "preload_N")),
+    ("slow", ("field_lag_s", "thermal_coeff_per_K", "heat_capacity_J_per_K", "cooling_W_per_K")),
+    ("spring", ("gas_fraction", "gas_pressure_Pa", "area_m2", "column_m3", "polytropic_index")),
+    ("inertia", ("fluid_mass_kg",)),
+)
+#: Fields that several effects may feed: their contributions add.  Every other field has one owner.
+ADDITIVE_SLOTS = ("parallel.viscous_N_s_m", "parallel.preload_N")
+
+
+def _allocate(blocks):
+    index = {}
+    for hook, fields in blocks:
+        for field in fields:
+            index[f"{hook}.{field}"] = len(index)
+    return index
+
+
+#: ``"hook.field"`` -> index into ``slots``.
+SLOT = _allocate(SLOT_BLOCKS)
+N_SLOTS = len(SLOT)
+
+PARALLEL_COULOMB_FORCE = SLOT["parallel.coulomb_force_N"]
+PARALLEL_COULOMB_SPEED = SLOT["parallel.coulomb_speed_m_s"]
+PARALLEL_VISCOUS = SLOT["parallel.viscous_N_s_m"]
+PARALLEL_PRELOAD = SLOT["parallel.preload_N"]
+SLOW_FIELD_LAG = SLOT["slow.field_lag_s"]
+SLOW_THERMAL_COEFF = SLOT["slow.thermal_coeff_per_K"]
+SLOW_HEAT_CAPACITY = SLOT["slow.heat_capacity_J_per_K"]
+SLOW_COOLING = SLOT["slow.cooling_W_per_K"]
+SPRING_GAS_FRACTION = SLOT["spring.gas_fraction"]
+SPRING_GAS_PRESSURE = SLOT["spring.gas_pressure_Pa"]
+SPRING_AREA = SLOT["spring.area_m2"]
+SPRING_COLUMN = SLOT["spring.column_m3"]
+SPRING_POLYTROPIC = SLOT["spring.polytropic_index"]
+INERTIA_FLUID_MASS = SLOT["inertia.fluid_mass_kg"]

@@ -152,9 +152,15 @@ def gas_spring_force(extension, yield_force, stiffness, slots):
 @inline_kernel
 def spring(extension, yield_force, stiffness, slots):
     """kappa(d), N: seed eq. 6, or the gas-laden column when the spring hook is on."""
-    if slots[layout.SPRING_GAS_FRACTION] <= 0.0:
-        return spring_force(extension, yield_force, stiffness)
-    return gas_spring_force(extension, yield_force, stiffness, slots)
+    return spring_of(slots[layout.SPRING_GAS_FRACTION] > 0.0, extension, yield_force, stiffness, slots)
+
+
+@inline_kernel
+def spring_of(gas_on, extension, yield_force, stiffness, slots):
+    """:func:`spring` with the hook's switch ``gas_on`` (from :func:`hook_flags`) held by the caller."""
+    if gas_on:
+        return gas_spring_force(extension, yield_force, stiffness, slots)
+    return spring_force(extension, yield_force, stiffness)
 
 
 # --- fluid inertia --------------------------------------------------------------------------------

@@ -94,10 +94,9 @@ def _mode_of(spring, yield_force):
 
 
 @kernel
-def _locate_band(a, b, t0, h, direction, corner, x1a, x1b, v1a, v1b, args, slots, motion_code, params, tt, xx, vv, aa):
+def _locate_band(a, b, t0, h, direction, corner, x1a, x1b, v1a, v1b, slots, motion_code, params, tt, xx, vv, aa):
     """Time in [a, b] where the step's interpolated extension crosses ``direction * corner``."""
-    args[0], args[1], args[2], args[3] = direction, t0, h, corner
-    args[4], args[5], args[6], args[7] = x1a, x1b, v1a, v1b
+    args = roots.pack(direction, t0, h, corner, x1a, x1b, v1a, v1b)
     kind = roots.ROOT_HERMITE_BAND
     fa = roots.residual(kind, a, args, motion_code, params, tt, xx, vv, aa, slots)
     fb = roots.residual(kind, b, args, motion_code, params, tt, xx, vv, aa, slots)
@@ -186,7 +185,6 @@ def run_inverse(
     sin_phase = math.sin(params[1] * t + params[2]) if is_sine else 0.0
     cos_phase = math.cos(params[1] * t + params[2]) if is_sine else 1.0
     rotations = 0
-    args = np.empty(roots.N_ARGS)
     slots = np.zeros(layout.N_SLOTS)  # technique 2 has no hooks; the root finder's signature carries them
 
     while True:
@@ -251,13 +249,13 @@ def run_inverse(
             corner = 0.5 * fy / k
             t_from = t
             if mode != 0:
-                t_event = _locate_band(t, t_end, t, h, mode, corner, x1, x1_new, r1, v1_end, args, slots, motion_code, params, tt, xx, vv, aa)
+                t_event = _locate_band(t, t_end, t, h, mode, corner, x1, x1_new, r1, v1_end, slots, motion_code, params, tt, xx, vv, aa)
                 if not (t_event == t_event):
                     return EVENT_LOCATION_FAILED, n_events, n_steps, t
                 n_events = log_event(n_events, t_event, roots.hermite(t_event - t, h, x1, x1_new, r1, v1_end), mode, 0, layout.CAUSE_FLOW_REVERSAL, events)
                 t_from = t_event
             if new_mode != 0:
-                t_event = _locate_band(t_from, t_end, t, h, new_mode, corner, x1, x1_new, r1, v1_end, args, slots, motion_code, params, tt, xx, vv, aa)
+                t_event = _locate_band(t_from, t_end, t, h, new_mode, corner, x1, x1_new, r1, v1_end, slots, motion_code, params, tt, xx, vv, aa)
                 if not (t_event == t_event):
                     return EVENT_LOCATION_FAILED, n_events, n_steps, t
                 n_events = log_event(n_events, t_event, roots.hermite(t_event - t, h, x1, x1_new, r1, v1_end), 0, new_mode, layout.CAUSE_UNLOCK, events)

@@ -44,8 +44,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from hybridsim.kernels import layout, roots
 from hybridsim.kernels.hooks import (
     hook_flags,
@@ -54,9 +52,10 @@ from hybridsim.kernels.hooks import (
     slow_states_at_step_start,
     spring,
     spring_extension,
+    spring_of,
     temperature_after_step,
 )
-from hybridsim.kernels.jit import kernel
+from hybridsim.kernels.jit import inline_kernel, kernel
 from hybridsim.kernels.layout import CHATTERING, EVENT_LOCATION_FAILED, LOCKED, NONFINITE, SOLVE_FAILED, SUCCESS
 from hybridsim.kernels.motion import MOTION_SINE, motion_state, sine_advance, sine_state
 from hybridsim.kernels.steps import (
@@ -193,7 +192,7 @@ def flow_velocity_for_force(magnitude, yield_force, damping, hedstrom_loss, tran
 
 
 @kernel
-def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffness, loss, speed_c, slots, args,
+def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffness, loss, speed_c, slots,
                        motion_code, params, tt, xx, vv, aa):  # fmt: skip
     """Force magnitude ``G`` and end speed of a trapezoidal flow step with a general spring (the spring hook).
 
@@ -214,8 +213,7 @@ def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffn
             break
         high = yield_force + 2.0 * (high - yield_force)
     f_high = -(high - yield_force)  # chi(u <= 0) treated as F_y: residual <= F_y - high < 0
-    args[0], args[1], args[2], args[3], args[4] = direction, x_end, x1, v1, h
-    args[5], args[6], args[7], args[8], args[9] = yield_force, damping, stiffness, loss, speed_c
+    args = roots.pack(direction, x_end, x1, v1, h, yield_force, damping, stiffness, loss, speed_c)
     g, iterations = roots.illinois(roots.ROOT_FLOW_FORCE, yield_force, high, f_low, f_high, args, motion_code, params,
                                    tt, xx, vv, aa, slots, 2e-15, 0.0, MAX_ITER, 60, roots.ANSWER_LAST)
     if iterations < 0:
@@ -226,7 +224,7 @@ def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffn
 
 @kernel
 def solve_inertia_step(v1, force_a, chi_a, x_end, x1, h, fluid_mass, yield_force, damping, stiffness, loss, speed_c,
-                       slots, args, motion_code, params, tt, xx, vv, aa):  # fmt: skip
+                       slots, motion_code, params, tt, xx, vv, aa):  # fmt: skip
     """End velocity of a slipping trapezoidal step with fluid inertia, and the iterations.
 
     The residual increases with the velocity; the bracket grows from ``v1`` until it
@@ -235,8 +233,7 @@ def solve_inertia_step(v1, force_a, chi_a, x_end, x1, h, fluid_mass, yield_force
     does not close in 400 evaluations ends at its midpoint (then a non-finite state
     is caught by the caller).
     """
-    args[0], args[1], args[2], args[3], args[4], args[5] = v1, force_a, chi_a, x_end, x1, h
-    args[6], args[7], args[8], args[9], args[10], args[11] = fluid_mass, yield_force, damping, stiffness, loss, speed_c
+    args = roots.pack(v1, force_a, chi_a, x_end, x1, h, fluid_mass, yield_force, damping, stiffness, loss, speed_c)
     kind = roots.ROOT_INERTIA_VELOCITY
     scale = abs(v1) + 0.5 * h * (abs(force_a) + abs(chi_a) + yield_force) / fluid_mass + 1e-9
     low = v1 - scale
@@ -263,7 +260,7 @@ def solve_inertia_step(v1, force_a, chi_a, x_end, x1, h, fluid_mass, yield_force
 @kernel
 def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, v_b, a_b,
                   yield_force, damping, stiffness, mass, loss, speed_c, fluid_mass, locate_events, parallel_on,
-                  slots, args, motion_code, params, tt, xx, vv, aa):  # fmt: skip
+                  slots, motion_code, params, tt, xx, vv, aa):  # fmt: skip
     """One piece of a step with fluid inertia (the inertia hook): slip to the step end, or to a stick.
 
     The trapezoidal residual R(v) increases with v, so the piece can end still
@@ -286,7 +283,7 @@ def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x
     resting_push = v1 == 0.0 and mode * spring(x_b - x1, yield_force, stiffness, slots) > yield_force
     if q_end < 0.0 or resting_push:
         v_end, iterations = solve_inertia_step(v1, spring_a, chi_a, x_b, x1, h, fluid_mass, yield_force, damping,
-                                               stiffness, loss, speed_c, slots, args, motion_code, params, tt, xx, vv, aa)
+                                               stiffness, loss, speed_c, slots, motion_code, params, tt, xx, vv, aa)
         if mode * v_end < 0.0:
             v_end = 0.0  # the residual's jump at v = 0: the root sits at the jump itself
         x1_b = x1 + 0.5 * h * (v1 + v_end)
@@ -302,8 +299,7 @@ def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x
         # s R at the piece start with end velocity s 0+; from rest it starts at 0- (the spring force
         # is above yield there, so R is negative just after the piece start)
         q_low = -fluid_mass * abs(v1) if v1 != 0.0 else -1e-300
-        args[0], args[1], args[2], args[3], args[4], args[5] = mode, t_piece, v1, spring_a, chi_a, x1
-        args[6], args[7], args[8], args[9], args[10], args[11] = fluid_mass, yield_force, damping, stiffness, loss, speed_c
+        args = roots.pack(mode, t_piece, v1, spring_a, chi_a, x1, fluid_mass, yield_force, damping, stiffness, loss, speed_c)
         t_event, _ = roots.illinois(roots.ROOT_INERTIA_STICK, t_piece, t_end, q_low, q_end, args, motion_code, params,
                                     tt, xx, vv, aa, slots, 4e-16, 0.0, MAX_ITER, MAX_ITER, roots.ANSWER_FAR_END)
     h = t_event - t_piece
@@ -318,6 +314,14 @@ def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x
     if abs(spring_e) > yield_force:
         new_mode = 1 if spring_e > 0.0 else -1
     return 0, t_event, x1, 0.0, new_mode, spring_e, force_e, parallel_e, x_e, v_e, a_e, work, dissipation, 1
+
+
+@inline_kernel
+def power(force, parallel, velocity, parallel_on):
+    """Power of the piston force (W): ``(F + F_p) v``, or ``F v`` where the parallel hook is off."""
+    if parallel_on:
+        return (force + parallel) * velocity
+    return force * velocity
 
 
 @kernel
@@ -372,21 +376,49 @@ def run_lock_logic(
     time : float
         Time reached (the end, or where the status arose), s.
     """
+    parallel_on, slow_on, gas_on, fluid_mass = hook_flags(slots)
+    # the general path: a state-dependent spring, damping or yield force, or a fluid mass -- the flow
+    # step is solved in the force (or the velocity), events on the extension, motion evaluated directly.
+    # The loop is inlined twice: once for any hook (the path decided at run time), once for the seed
+    # model with every hook a constant zero, so the seed path carries none of the hooks' code.
+    if parallel_on or slow_on or gas_on or fluid_mass > 0.0:
+        return _step_loop(
+            slow_on or gas_on or fluid_mass > 0.0, True, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force,
+            yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial,
+            max_switches_per_step, locate_events, slots, out, events, summary)  # fmt: skip
+    return _step_loop(
+        False, False, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force,
+        yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial,
+        max_switches_per_step, locate_events, slots, out, events, summary)  # fmt: skip
+
+
+@inline_kernel
+def _step_loop(
+    general, parallel_on, t_start, dt, motion_code, params, tt, xx, vv, aa,
+    stop_t, stop_code, stop_yield_force, yield_force_initial,
+    damping, stiffness, mass, hedstrom_loss, transition_speed,
+    x1_initial, max_switches_per_step, locate_events, slots,
+    out, events, summary,
+):  # fmt: skip
+    """The fused step loop of :func:`run_lock_logic`.
+
+    ``general``: the general path; ``parallel_on``: the parallel-force hook (both constants
+    False where the seed model is inlined).
+    """
     k = stiffness
     fy = yield_force_initial
     fy_command = yield_force_initial
     c = damping
     theta = 0.0
-    parallel_on, slow_on, gas_on, fluid_mass = hook_flags(slots)
-    inertia = fluid_mass > 0.0
-    # the general path: a state-dependent spring, damping or yield force, or a fluid mass -- the flow
-    # step is solved in the force (or the velocity), events on the extension, motion evaluated directly
-    general = slow_on or gas_on or inertia
-    args = np.empty(roots.N_ARGS)
+    _, slow_on, gas_on, fluid_mass = hook_flags(slots)
+    # on the seed path these fold to constants
+    slow_on = general and slow_on
+    gas_on = general and gas_on
+    inertia = general and fluid_mass > 0.0
     x1 = x1_initial
     t = t_start
     x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
-    spring_a = spring(x - x1, fy, k, slots)
+    spring_a = spring_of(gas_on, x - x1, fy, k, slots)
     v1 = 0.0
     mode = LOCKED
     if abs(spring_a) > fy or (fy <= 0.0 and spring_a != 0.0):
@@ -435,7 +467,7 @@ def run_lock_logic(
             if code & layout.STOP_FIELD and not slots[layout.SLOW_FIELD_LAG] > 0.0:
                 # the algebraic state is re-solved under the new yield force (a lag moves it at step start)
                 x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
-                spring_now = spring(x - x1, fy_command, k, slots)
+                spring_now = spring_of(gas_on, x - x1, fy_command, k, slots)
                 if mode == LOCKED:
                     if abs(spring_now) > fy_command:
                         new_mode = 1 if spring_now > 0.0 else -1
@@ -456,11 +488,11 @@ def run_lock_logic(
                         v1 = 0.0
                 fy = fy_command
                 inverse_fy = 1.0 / fy if fy > 0.0 else 0.0
-                force_a = spring(x - x1, fy, k, slots) + mass * a
+                force_a = spring_of(gas_on, x - x1, fy, k, slots) + mass * a
             record_window(code, summary, work, dissipation)
             if code & layout.STOP_SAMPLE:
                 x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
-                force_now = spring(x - x1, fy, k, slots) + mass * a
+                force_now = spring_of(gas_on, x - x1, fy, k, slots) + mass * a
                 if parallel_on:
                     force_now += parallel_force(v, slots)
                 n_samples = record_sample(out, n_samples, t, x, v, a, x1, v1, force_now, fy, mode, work, dissipation)
@@ -482,7 +514,7 @@ def run_lock_logic(
         if general:
             # ---- slow states at step start; the force follows the (new) yield force and damping
             fy, c = slow_states_at_step_start(t_end - t, fy, fy_command, damping, theta, slots)
-            spring_a = spring(x_a - x1, fy, k, slots)
+            spring_a = spring_of(gas_on, x_a - x1, fy, k, slots)
             force_a = spring_a + mass * a_a
             if slow_on and mode != LOCKED and not inertia:
                 # a stale algebraic velocity is an O(dt) error per step (a jump as the lag goes to zero)
@@ -494,23 +526,25 @@ def run_lock_logic(
         t_piece = t
         while t_piece < t_end:
             if mode == LOCKED:
-                corner = spring_extension(fy, fy, k, slots)
+                corner = spring_extension(fy, fy, k, slots) if gas_on else 0.5 * fy / k
                 d_end = x_b - x1
-                t_event = t_end
-                direction = 0
-                if fy <= 0.0:
-                    if d_end != 0.0:
-                        t_event = t_piece
-                        direction = 1 if d_end > 0.0 else -1
-                elif abs(d_end) > corner:
-                    direction = 1 if d_end > 0.0 else -1
+                if (fy > 0.0 and abs(d_end) <= corner) or (fy <= 0.0 and d_end == 0.0):
+                    # locked through the rest of the step (x1 frozen): the common case
+                    force_b = spring_of(gas_on, d_end, fy, k, slots) + mass * a_b
+                    parallel_b = parallel_force(v_b, slots) if parallel_on else 0.0
+                    work += 0.5 * (power(force_a, parallel_a, v_a, parallel_on)
+                                   + power(force_b, parallel_b, v_b, parallel_on)) * (t_end - t_piece)
+                    t_piece = t_end
+                    x_a, v_a, a_a, force_a, parallel_a = x_b, v_b, a_b, force_b, parallel_b
+                    continue
+                direction = 1 if d_end > 0.0 else -1
+                t_event = t_piece
+                if fy > 0.0:
+                    t_event = t_end  # without event location the whole step is taken locked
                     if locate_events != 0:
+                        args = roots.pack(direction, t_piece, x1, 0.0, corner) if general else roots.pack(direction, x1, k, fy)
                         kind = roots.ROOT_BAND if general else roots.ROOT_UNLOCK
-                        if general:
-                            args[0], args[1], args[2], args[3], args[4] = direction, t_piece, x1, 0.0, corner
-                        else:
-                            args[0], args[1], args[2], args[3] = direction, x1, k, fy
-                        f_low = roots.residual(kind, t_piece, args, motion_code, params, tt, xx, vv, aa, slots)
+                        f_low = roots.event_residual(kind, t_piece, args, motion_code, params, tt, xx, vv, aa)
                         if f_low >= 0.0:
                             t_event = t_piece
                         else:
@@ -520,28 +554,28 @@ def run_lock_logic(
                             if not (t_event == t_event):
                                 return EVENT_LOCATION_FAILED, n_events, n_steps, t_piece
                 if t_event > t_piece:
-                    # locked up to the event (or through the rest of the step): x1 frozen
+                    # locked up to the unlock
                     if t_event == t_end:
                         x_e, v_e, a_e = x_b, v_b, a_b
                     else:
                         x_e, v_e, a_e = motion_state(t_event, motion_code, params, tt, xx, vv, aa)
-                    force_e = spring(x_e - x1, fy, k, slots) + mass * a_e
+                    force_e = spring_of(gas_on, x_e - x1, fy, k, slots) + mass * a_e
                     parallel_e = parallel_force(v_e, slots) if parallel_on else 0.0
-                    work += 0.5 * ((force_a + parallel_a) * v_a + (force_e + parallel_e) * v_e) * (t_event - t_piece)
+                    work += 0.5 * (power(force_a, parallel_a, v_a, parallel_on)
+                                   + power(force_e, parallel_e, v_e, parallel_on)) * (t_event - t_piece)
                     t_piece = t_event
                     x_a, v_a, a_a, force_a, parallel_a = x_e, v_e, a_e, force_e, parallel_e
-                if direction != 0:
-                    n_events = log_event(n_events, t_piece, x1, LOCKED, direction, layout.CAUSE_UNLOCK, events)
-                    mode = direction
-                    v1 = 0.0
-                    excess_guess = 0.0
-                    history = 0
-                    switches += 1
+                n_events = log_event(n_events, t_piece, x1, LOCKED, direction, layout.CAUSE_UNLOCK, events)
+                mode = direction
+                v1 = 0.0
+                excess_guess = 0.0
+                history = 0
+                switches += 1
             elif inertia:
                 (iterations, t_piece, x1, v1, new_mode, spring_a, force_a, parallel_a, x_a, v_a, a_a, work_piece,
                  dissipation_piece, stuck) = inertia_piece(
                     mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, v_b, a_b, fy, c, k,
-                    mass, hedstrom_loss, transition_speed, fluid_mass, locate_events, parallel_on, slots, args,
+                    mass, hedstrom_loss, transition_speed, fluid_mass, locate_events, parallel_on, slots,
                     motion_code, params, tt, xx, vv, aa)  # fmt: skip
                 work += work_piece
                 dissipation += dissipation_piece
@@ -559,7 +593,7 @@ def run_lock_logic(
                 iterations = 0
                 if general:
                     magnitude, speed, iterations = solve_flow_general(
-                        mode, x_b, x1, v1, h, fy, c, k, hedstrom_loss, transition_speed, slots, args,
+                        mode, x_b, x1, v1, h, fy, c, k, hedstrom_loss, transition_speed, slots,
                         motion_code, params, tt, xx, vv, aa)  # fmt: skip
                     if iterations == -2:
                         return SOLVE_FAILED, n_events, n_steps, t_piece
@@ -600,7 +634,7 @@ def run_lock_logic(
                     spring_b = mode * magnitude
                     force_b = spring_b + mass * a_b
                     parallel_b = parallel_force(v_b, slots) if parallel_on else 0.0
-                    work += 0.5 * ((force_a + parallel_a) * v_a + (force_b + parallel_b) * v_b) * h
+                    work += 0.5 * (power(force_a, parallel_a, v_a, parallel_on) + power(force_b, parallel_b, v_b, parallel_on)) * h
                     dissipation += 0.5 * (spring_start * v1 + spring_b * v1_b) * h
                     x1 = x1_b
                     v1 = v1_b
@@ -612,10 +646,10 @@ def run_lock_logic(
                     if locate_events != 0:
                         kind = roots.ROOT_BAND if general else roots.ROOT_REVERSAL
                         if general:
-                            args[0], args[1], args[2], args[3], args[4] = mode, t_piece, x1, v1, spring_extension(fy, fy, k, slots)
+                            args = roots.pack(mode, t_piece, x1, v1, spring_extension(fy, fy, k, slots))
                         else:
-                            args[0], args[1], args[2], args[3], args[4], args[5] = mode, t_piece, x1, v1, k, fy
-                        f_low = roots.residual(kind, t_piece, args, motion_code, params, tt, xx, vv, aa, slots)
+                            args = roots.pack(mode, t_piece, x1, v1, k, fy)
+                        f_low = roots.event_residual(kind, t_piece, args, motion_code, params, tt, xx, vv, aa)
                         if f_low <= 0.0:
                             t_event = t_piece
                         else:
@@ -627,11 +661,11 @@ def run_lock_logic(
                     h = t_event - t_piece
                     x_e, v_e, a_e = motion_state(t_event, motion_code, params, tt, xx, vv, aa)
                     x1 = x1 + 0.5 * h * v1
-                    spring_e = spring(x_e - x1, fy, k, slots)
+                    spring_e = spring_of(gas_on, x_e - x1, fy, k, slots)
                     # the seed path's work takes the lock force s F_y itself (equal to spring_e up to rounding)
                     force_e = (spring_e if general else mode * fy) + mass * a_e
                     parallel_e = parallel_force(v_e, slots) if parallel_on else 0.0
-                    work += 0.5 * ((force_a + parallel_a) * v_a + (force_e + parallel_e) * v_e) * h
+                    work += 0.5 * (power(force_a, parallel_a, v_a, parallel_on) + power(force_e, parallel_e, v_e, parallel_on)) * h
                     dissipation += 0.5 * spring_start * v1 * h
                     v1 = 0.0
                     t_piece = t_event
@@ -648,8 +682,9 @@ def run_lock_logic(
         if general:
             theta = temperature_after_step(theta, dissipation - dissipation_before, t_end - t, slots)
         t = t_end
-        if abs(force_a + parallel_a) > peak:
-            peak = abs(force_a + parallel_a)
+        force_total = abs(force_a + parallel_a) if parallel_on else abs(force_a)
+        if force_total > peak:
+            peak = force_total
         if not (x1 == x1 and v1 == v1 and abs(x1) < 1e30 and abs(v1) < 1e30 and force_a == force_a):
             return NONFINITE, n_events, n_steps, t
 

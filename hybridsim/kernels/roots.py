@@ -4,9 +4,11 @@ Every event location (unlock, flow reversal, stick, technique 2's band
 crossings) and every bracketed scalar solve of a step (the general flow step,
 the inertial step) calls :func:`illinois`.  Numba has no closures, so the
 function whose root is sought is chosen by an integer ``kind`` (``ROOT_*``) and
-reads its constants from a small float64 array ``args`` (layout per kind below),
-which the caller fills -- one scratch array allocated per kernel call, never in
-the step loop.  :func:`residual` is that dispatch.
+reads its constants from ``args``, a tuple of N_ARGS floats (layout per kind
+below; unused entries zero) -- a value, not an array: nothing is allocated, and
+the step loop keeps no scratch array alive (an array argument to these calls
+cost the seed loop ~8 % per step even where no event occurred).
+:func:`residual` is that dispatch; :func:`pack` builds ``args``.
 
 Answers (``answer``): ANSWER_FAR_END returns the bracket end on the far side of
 the root (so the new mode starts consistently), ANSWER_MIDPOINT the bracket's
@@ -47,6 +49,13 @@ N_ARGS = 12
 
 
 @inline_kernel
+def pack(a0, a1=0.0, a2=0.0, a3=0.0, a4=0.0, a5=0.0, a6=0.0, a7=0.0, a8=0.0, a9=0.0, a10=0.0, a11=0.0):
+    """The ``args`` tuple of a residual (floats; missing entries zero)."""
+    return (float(a0), float(a1), float(a2), float(a3), float(a4), float(a5), float(a6), float(a7), float(a8),
+            float(a9), float(a10), float(a11))
+
+
+@inline_kernel
 def hermite(tau, h, y0, y1, m0, m1):
     """Cubic Hermite through ``(0, y0, m0)`` and ``(h, y1, m1)`` at ``tau``."""
     u = tau / h
@@ -72,6 +81,13 @@ def position_residual(kind, x, t, args):
     if kind == ROOT_BAND:
         return args[0] * (x - args[2] - 0.5 * (t - args[1]) * args[3]) - args[4]
     return args[0] * (x - hermite(t - args[1], args[2], args[4], args[5], args[6], args[7])) - args[3]
+
+
+@inline_kernel
+def event_residual(kind, t, args, motion_code, params, tt, xx, vv, aa):
+    """:func:`position_residual` at time ``t`` (s), inlined where the step loop checks an event."""
+    x, _, _ = motion_state(t, motion_code, params, tt, xx, vv, aa)
+    return position_residual(kind, x, t, args)
 
 
 @kernel

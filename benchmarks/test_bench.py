@@ -17,9 +17,10 @@ import pytest
 
 from hybridsim import FieldSchedule, SineMotion, nominal_config, simulate
 from hybridsim.kernels import inverse as inverse_kernel
+from hybridsim.kernels import layout
 from hybridsim.kernels import lock as lock_kernel
 from hybridsim.simulation.batch import simulate_batch
-from hybridsim.simulation.methods import prepare
+from hybridsim.simulation.job import prepare
 from peer_scipy import peer_loop_area
 
 CONFIG = nominal_config()
@@ -32,15 +33,17 @@ def _kernel_call(method, dt=1e-5):
     """A prepared benchmark job (2 Hz, 8 mm, 2 kV/mm, 1 s) and a closure calling the kernel only."""
     job = prepare(CONFIG, MOTION, 2.0, duration_s=1.0, dt_s=dt, method=method)
     code, params, tt, xx, vv, aa = MOTION.kernel_arguments()
-    out = np.zeros((job.sample_times.size, lock_kernel.N_OUT))
-    events = np.zeros((64, lock_kernel.N_EVENT))
-    summary = np.zeros(lock_kernel.N_SUMMARY)
+    out = np.zeros((job.sample_times.size, layout.N_OUT))
+    events = np.zeros((64, layout.N_EVENT))
+    summary = np.zeros(layout.N_SUMMARY)
+    slots = np.zeros(layout.N_SLOTS)  # the seed model: every hook off
     d = DAMPER
     if method == "lock":
         def call():
             return lock_kernel.run_lock_logic(job.t_start, job.dt, code, params, tt, xx, vv, aa, job.stop_t, job.stop_code,
                                               job.stop_yield_force, job.yield_force_initial, d.damping_N_s_m, d.stiffness_N_m,
-                                              d.mass_kg, 0.0, math.inf, 0.0, 8, 1, out, events, summary)
+                                              d.mass_kg, 0.0, math.inf, 0.0, 8, 1, slots, out, events,
+                                              summary)
     else:
         table = np.zeros((2, 2))
 
@@ -180,9 +183,9 @@ def test_startup_cold_and_warm(benchmark):
                                   "field_lag", "flow_yield_loss", "channel_skew"])
 def test_ns_per_step_with_each_extension(benchmark, name):
     """Technique 1 per-step cost with one candidate effect switched on (2 Hz, 2 kV/mm, dt 1e-5, 1 s)."""
-    from hybridsim.synthetic.generator import CONCEALED
+    from hybridsim import effects as catalogue
 
-    effects = None if name == "none" else {name: CONCEALED[name]}
+    effects = None if name == "none" else {name: catalogue.get(name).generator}
     run = lambda: simulate(CONFIG, MOTION, 2.0, duration_s=1.0, dt_s=1e-5, sample_hz=1000.0, effects=effects)  # noqa: E731
     run()
     result = benchmark.pedantic(run, rounds=3, iterations=1)

@@ -29,7 +29,7 @@ from hybridsim.kernels.jit import inline_kernel, kernel
 from hybridsim.kernels import layout, roots
 from hybridsim.kernels.layout import EVENT_LOCATION_FAILED, NONFINITE, SUCCESS
 from hybridsim.kernels.motion import MOTION_SINE, RESYNC_STEPS, motion_state, sine_state
-from hybridsim.kernels.steps import REGULAR_TOLERANCE, STOP_SNAP, log_event, next_step_end, record_sample, record_window
+from hybridsim.kernels.steps import log_event, next_step_end, record_sample, record_window, stop_cursor
 from hybridsim.kernels.valve import damper_velocity_exact, damper_velocity_newton, spring_force
 
 INVERSE_EXACT = 0
@@ -118,36 +118,27 @@ def _rates(x, v, a, x1, fy, control, damping, stiffness, mass, hedstrom_loss, tr
     return v1, (spring + mass * a) * v, spring * v1, extrapolated
 
 
+@inline_kernel
+def _half_step_phases(sin_phase, cos_phase, t, t_end, rotate, cos_half, sin_half, params):
+    """(sin, cos) of the sinusoid's phase at mid-step and at ``t_end``: by rotation through the half
+    step's angle on full steps (``rotate``), else evaluated directly."""
+    if rotate:
+        sin_mid = sin_phase * cos_half + cos_phase * sin_half
+        cos_mid = cos_phase * cos_half - sin_phase * sin_half
+        return sin_mid, cos_mid, sin_mid * cos_half + cos_mid * sin_half, cos_mid * cos_half - sin_mid * sin_half
+    phase = params[1] * (t + 0.5 * (t_end - t)) + params[2]
+    phase_end = params[1] * t_end + params[2]
+    return math.sin(phase), math.cos(phase), math.sin(phase_end), math.cos(phase_end)
+
+
 @kernel
 def run_inverse(
-    t_start,
-    dt,
-    motion_code,
-    params,
-    tt,
-    xx,
-    vv,
-    aa,
-    stop_t,
-    stop_code,
-    stop_yield_force,
-    stop_control,
-    yield_force_initial,
-    control_initial,
-    damping,
-    stiffness,
-    mass,
-    hedstrom_loss,
-    transition_speed,
-    inverse_code,
-    control_step,
-    force_step,
-    table,
-    x1_initial,
-    out,
-    events,
-    summary,
-):
+    t_start, dt, motion_code, params, tt, xx, vv, aa,
+    stop_t, stop_code, stop_yield_force, stop_control, yield_force_initial, control_initial,
+    damping, stiffness, mass, hedstrom_loss, transition_speed,
+    inverse_code, control_step, force_step, table, x1_initial,
+    out, events, summary,
+):  # fmt: skip
     """Integrate ``x1' = chi^-1(kappa(x - x1))`` by RK4 from ``t_start`` to ``stop_t[-1]``.
 
     Arguments as :func:`hybridsim.kernels.lock.run_lock_logic` (without ``slots``), plus
@@ -171,11 +162,7 @@ def run_inverse(
     n_steps = 0
     n_samples = 0
     peak = 0.0
-    n_stops = stop_t.shape[0]
-    next_stop = 0
-    grid_index = 0
-    snap = STOP_SNAP * dt
-    regular_tolerance = REGULAR_TOLERANCE * dt
+    n_stops, next_stop, grid_index, snap, regular_tolerance = stop_cursor(stop_t, dt)
     x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
     mode = _mode_of(spring_force(x - x1, fy, k), fy)
     x_s, v_s, a_s = x, v, a  # piston state at the current step start, carried over
@@ -214,18 +201,9 @@ def run_inverse(
 
         # piston motion at t + h/2 and t + h: by rotation on full steps of a sinusoid
         if is_sine:
-            if abs(h - dt) <= regular_tolerance and rotations < RESYNC_STEPS:
-                sin_mid = sin_phase * cos_half + cos_phase * sin_half
-                cos_mid = cos_phase * cos_half - sin_phase * sin_half
-                sin_end = sin_mid * cos_half + cos_mid * sin_half
-                cos_end = cos_mid * cos_half - sin_mid * sin_half
-                rotations += 1
-            else:
-                phase = params[1] * (t + 0.5 * h) + params[2]
-                sin_mid, cos_mid = math.sin(phase), math.cos(phase)
-                phase = params[1] * t_end + params[2]
-                sin_end, cos_end = math.sin(phase), math.cos(phase)
-                rotations = 0
+            rotate = abs(h - dt) <= regular_tolerance and rotations < RESYNC_STEPS
+            sin_mid, cos_mid, sin_end, cos_end = _half_step_phases(sin_phase, cos_phase, t, t_end, rotate, cos_half, sin_half, params)
+            rotations = rotations + 1 if rotate else 0
             x_m, v_m, a_m = sine_state(sin_mid, cos_mid, params)
             x_e, v_e, a_e = sine_state(sin_end, cos_end, params)
         else:

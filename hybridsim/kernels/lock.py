@@ -58,14 +58,7 @@ from hybridsim.kernels.hooks import (
 from hybridsim.kernels.jit import inline_kernel, kernel
 from hybridsim.kernels.layout import CHATTERING, EVENT_LOCATION_FAILED, LOCKED, NONFINITE, SOLVE_FAILED, SUCCESS
 from hybridsim.kernels.motion import MOTION_SINE, motion_state, sine_advance, sine_state
-from hybridsim.kernels.steps import (
-    REGULAR_TOLERANCE,
-    STOP_SNAP,
-    log_event,
-    next_step_end,
-    record_sample,
-    record_window,
-)
+from hybridsim.kernels.steps import log_event, next_step_end, record_sample, record_window, stop_cursor
 from hybridsim.kernels.valve import damper_force, damper_force_slope, damper_speed_newton
 
 MAX_NEWTON = 60
@@ -452,11 +445,7 @@ def _step_loop(
     newton_total = 0
     flow_solves = 0
     peak = 0.0
-    n_stops = stop_t.shape[0]
-    next_stop = 0
-    grid_index = 0
-    snap = STOP_SNAP * dt
-    regular_tolerance = REGULAR_TOLERANCE * dt
+    n_stops, next_stop, grid_index, snap, regular_tolerance = stop_cursor(stop_t, dt)
 
     while True:
         # ---- everything at this instant: field switch first (right-continuous), then records

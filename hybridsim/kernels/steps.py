@@ -19,12 +19,16 @@ REGULAR_TOLERANCE = 1e-9
 def log_event(n_events, t, x1, mode_from, mode_to, cause, events):
     """Append (t, x1, from, to, cause) as a row of ``events``; rows past its length are counted only."""
     if n_events < events.shape[0]:
-        events[n_events, layout.EVENT_T] = t
-        events[n_events, layout.EVENT_X1] = x1
-        events[n_events, layout.EVENT_FROM] = mode_from
-        events[n_events, layout.EVENT_TO] = mode_to
-        events[n_events, layout.EVENT_CAUSE] = cause
+        row = events[n_events]
+        row[layout.EVENT_T], row[layout.EVENT_X1], row[layout.EVENT_CAUSE] = t, x1, cause
+        row[layout.EVENT_FROM], row[layout.EVENT_TO] = mode_from, mode_to
     return n_events + 1
+
+
+@inline_kernel
+def stop_cursor(stop_t, dt):
+    """Start of the walk along the stop list: (n_stops, next stop, grid index, snap s, regular tolerance s)."""
+    return stop_t.shape[0], 0, 0, STOP_SNAP * dt, REGULAR_TOLERANCE * dt
 
 
 @inline_kernel

@@ -155,13 +155,8 @@ def run_inverse(
     control = control_initial
     x1 = x1_initial
     t = t_start
-    work = 0.0
-    dissipation = 0.0
-    extrapolations = 0
-    n_events = 0
-    n_steps = 0
-    n_samples = 0
-    peak = 0.0
+    work = dissipation = peak = 0.0  # J, J, N
+    n_events = n_steps = n_samples = extrapolations = 0
     n_stops, next_stop, grid_index, snap, regular_tolerance = stop_cursor(stop_t, dt)
     x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
     mode = _mode_of(spring_force(x - x1, fy, k), fy)

@@ -437,14 +437,8 @@ def _step_loop(
     inverse_k1_full = 1.0 / k1_full
     beta_full = damping * inverse_k1_full
     inverse_fy = 1.0 / fy if fy > 0.0 else 0.0
-    work = 0.0
-    dissipation = 0.0
-    n_events = 0
-    n_steps = 0
-    n_samples = 0
-    newton_total = 0
-    flow_solves = 0
-    peak = 0.0
+    work = dissipation = peak = 0.0  # J, J, N
+    n_events = n_steps = n_samples = newton_total = flow_solves = 0
     n_stops, next_stop, grid_index, snap, regular_tolerance = stop_cursor(stop_t, dt)
 
     while True:

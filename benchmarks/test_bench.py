@@ -29,6 +29,16 @@ MOTION = SineMotion(8e-3, 2.0)
 FIGURES = {}
 
 
+def _pedantic(benchmark, function, *, rounds, warmup_rounds=0):
+    """``benchmark.pedantic`` and the best time of a round, s -- also under ``--benchmark-disable``,
+    where pytest-benchmark calls ``function`` once and keeps no statistics (then: that call's time)."""
+    started = time.perf_counter()
+    value = benchmark.pedantic(function, rounds=rounds, iterations=1, warmup_rounds=warmup_rounds)
+    elapsed = time.perf_counter() - started
+    stats = getattr(benchmark, "stats", None)
+    return value, (stats.stats.min if stats is not None else elapsed)
+
+
 def _kernel_call(method, dt=1e-5):
     """A prepared benchmark job (2 Hz, 8 mm, 2 kV/mm, 1 s) and a closure calling the kernel only."""
     job = prepare(CONFIG, MOTION, 2.0, duration_s=1.0, dt_s=dt, method=method)
@@ -59,9 +69,9 @@ def _kernel_call(method, dt=1e-5):
 @pytest.mark.parametrize("method", ["lock", "inverse"])
 def test_ns_per_step(benchmark, method):
     call = _kernel_call(method)
-    status, _, steps, _ = benchmark.pedantic(call, rounds=15, iterations=1, warmup_rounds=2)
+    (status, _, steps, _), best = _pedantic(benchmark, call, rounds=15, warmup_rounds=2)
     assert status == 0
-    ns = benchmark.stats.stats.min / steps * 1e9
+    ns = best / steps * 1e9
     benchmark.extra_info["ns_per_step_min"] = ns
     FIGURES[f"technique {1 if method == 'lock' else 2} ns/step (min)"] = ns
     print(f"\n{method}: {ns:.1f} ns per step (min of 15), {steps} steps")
@@ -107,8 +117,8 @@ def test_whole_job_against_scipy(benchmark, job_name):
     for rule, dt in choice.items():
         run = lambda dt=dt: simulate(CONFIG, motion, schedule, dt_s=dt, **job)  # noqa: E731
         if rule == "first":
-            result = benchmark.pedantic(run, rounds=20, iterations=1, warmup_rounds=2)
-            ours[rule] = (benchmark.stats.stats.min, dt, abs(result.loop_area_J / truth - 1))
+            result, best = _pedantic(benchmark, run, rounds=20, warmup_rounds=2)
+            ours[rule] = (best, dt, abs(result.loop_area_J / truth - 1))
         else:
             elapsed, result = _best_time(run, repeat=20)
             ours[rule] = (elapsed, dt, abs(result.loop_area_J / truth - 1))
@@ -147,9 +157,9 @@ def test_whole_job_against_scipy(benchmark, job_name):
 def test_batch_throughput(benchmark, threads):
     dampers = [DAMPER.replace(damping_N_s_m=DAMPER.damping_N_s_m * (0.5 + 0.02 * i)) for i in range(32)]
     simulate_batch(dampers[:2], MOTION, 2.0, duration_s=1.0, dt_s=1e-5)
-    result = benchmark.pedantic(lambda: simulate_batch(dampers, MOTION, 2.0, duration_s=1.0, dt_s=1e-5, threads=threads),
-                                rounds=5, iterations=1, warmup_rounds=1)
-    throughput = len(dampers) / benchmark.stats.stats.min
+    result, best = _pedantic(benchmark, lambda: simulate_batch(dampers, MOTION, 2.0, duration_s=1.0, dt_s=1e-5,
+                                                               threads=threads), rounds=5, warmup_rounds=1)
+    throughput = len(dampers) / best
     benchmark.extra_info["sets_per_s"] = throughput
     FIGURES[f"batch sets/s on {threads} thread(s)"] = throughput
     print(f"\nbatch on {threads} thread(s): {throughput:.1f} sets/s (32 sets x 1e5 steps), kernel {result.elapsed_s:.3f} s")
@@ -171,8 +181,7 @@ def test_startup_cold_and_warm(benchmark):
             return time.perf_counter() - started
 
         cold = once()
-        warm = benchmark.pedantic(once, rounds=3, iterations=1)
-    warm = benchmark.stats.stats.min
+        _, warm = _pedantic(benchmark, once, rounds=3)
     benchmark.extra_info.update(cold_s=cold, warm_s=warm)
     FIGURES["hybridsim simulate, cold cache (s)"] = cold
     FIGURES["hybridsim simulate, warm cache (s)"] = warm
@@ -188,7 +197,7 @@ def test_ns_per_step_with_each_extension(benchmark, name):
     effects = None if name == "none" else {name: catalogue.get(name).generator}
     run = lambda: simulate(CONFIG, MOTION, 2.0, duration_s=1.0, dt_s=1e-5, sample_hz=1000.0, effects=effects)  # noqa: E731
     run()
-    result = benchmark.pedantic(run, rounds=3, iterations=1)
+    result, _ = _pedantic(benchmark, run, rounds=3)
     ns = result.elapsed_s / result.steps * 1e9
     benchmark.extra_info["ns_per_step"] = ns
     FIGURES[f"technique 1 with {name}: ns/step"] = ns
@@ -206,9 +215,9 @@ def test_end_to_end_fit_of_the_shipped_mr_set(benchmark):
     data = Path(__file__).parent.parent / "hybridsim" / "data"
     config = load_config(data / "mr_lumped_default.toml")
     recordings = read_recording_set(data / "mr_damper_utfsm", config=config)
-    result = benchmark.pedantic(lambda: fit_recordings(recordings, config), rounds=1, iterations=1)
-    FIGURES["fit of the 9 shipped MR recordings (s)"] = benchmark.stats.stats.min
-    print(f"\nfit: {benchmark.stats.stats.min:.1f} s, NRMSE fit {result.nrmse_fit:.4f}, hold-out {result.nrmse_holdout:.4f}")
+    result, best = _pedantic(benchmark, lambda: fit_recordings(recordings, config), rounds=1)
+    FIGURES["fit of the 9 shipped MR recordings (s)"] = best
+    print(f"\nfit: {best:.1f} s, NRMSE fit {result.nrmse_fit:.4f}, hold-out {result.nrmse_holdout:.4f}")
 
 
 def test_diagnosis_of_a_synthetic_set(benchmark, tmp_path):
@@ -221,9 +230,9 @@ def test_diagnosis_of_a_synthetic_set(benchmark, tmp_path):
     write_set("seal_friction", 0, tmp_path / "set")
     config = load_config(tmp_path / "set" / "config.toml")
     recordings = read_recording_set(tmp_path / "set", config=config)
-    result = benchmark.pedantic(lambda: diagnose(recordings, config), rounds=1, iterations=1)
-    FIGURES["diagnosis of an 11-recording set (s)"] = benchmark.stats.stats.min
-    print(f"\ndiagnosis: {benchmark.stats.stats.min:.1f} s, {result.verdict}")
+    result, best = _pedantic(benchmark, lambda: diagnose(recordings, config), rounds=1)
+    FIGURES["diagnosis of an 11-recording set (s)"] = best
+    print(f"\ndiagnosis: {best:.1f} s, {result.verdict}")
 
 
 def test_zz_print_figures():  # last in the file: pytest runs in file order

@@ -90,7 +90,7 @@ def event_residual(kind, t, args, motion_code, params, tt, xx, vv, aa):
     return position_residual(kind, x, t, args)
 
 
-@kernel
+@inline_kernel
 def residual(kind, z, args, motion_code, params, tt, xx, vv, aa, slots):
     """The function of kind ``kind`` at ``z`` (a time, a force or a velocity)."""
     if kind == ROOT_FLOW_FORCE:

@@ -372,38 +372,17 @@ def run_lock_logic(
     parallel_on, slow_on, gas_on, fluid_mass = hook_flags(slots)
     # the general path: a state-dependent spring, damping or yield force, or a fluid mass -- the flow
     # step is solved in the force (or the velocity), events on the extension, motion evaluated directly.
-    # The loop is compiled twice: once for any hook (the path decided at run time), once for the seed
+    # The loop is inlined twice: once for any hook (the path decided at run time), once for the seed
     # model with every hook a constant zero, so the seed path carries none of the hooks' code.
-    if parallel_on or slow_on or gas_on or fluid_mass > 0.0:
-        return _run_hooked(slow_on or gas_on or fluid_mass > 0.0, t_start, dt, motion_code, params, tt, xx, vv, aa,
-                           stop_t, stop_code, stop_yield_force, yield_force_initial, damping, stiffness, mass,
-                           hedstrom_loss, transition_speed, x1_initial, max_switches_per_step, locate_events, slots,
-                           out, events, summary)  # fmt: skip
-    return _run_seed(t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force,
-                     yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial,
-                     max_switches_per_step, locate_events, slots, out, events, summary)  # fmt: skip
-
-
-@kernel
-def _run_seed(t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force,
-              yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial,
-              max_switches_per_step, locate_events, slots, out, events, summary):  # fmt: skip
-    """The step loop with every hook off (the seed model)."""
+    hooked = parallel_on or slow_on or gas_on or fluid_mass > 0.0
+    if hooked:
+        return _step_loop(
+            slow_on or gas_on or fluid_mass > 0.0, True, t_start, dt, motion_code, params, tt, xx, vv, aa,
+            stop_t, stop_code, stop_yield_force, yield_force_initial, damping, stiffness, mass, hedstrom_loss,
+            transition_speed, x1_initial, max_switches_per_step, locate_events, slots, out, events, summary)  # fmt: skip
     return _step_loop(False, False, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code,
-                      stop_yield_force, yield_force_initial, damping, stiffness, mass, hedstrom_loss,
-                      transition_speed, x1_initial, max_switches_per_step, locate_events, slots, out, events,
-                      summary)  # fmt: skip
-
-
-@kernel
-def _run_hooked(general, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force,
-                yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial,
-                max_switches_per_step, locate_events, slots, out, events, summary):  # fmt: skip
-    """The step loop with the hooks on (``general``: the general path)."""
-    return _step_loop(general, True, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code,
-                      stop_yield_force, yield_force_initial, damping, stiffness, mass, hedstrom_loss,
-                      transition_speed, x1_initial, max_switches_per_step, locate_events, slots, out, events,
-                      summary)  # fmt: skip
+                      stop_yield_force, yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed,
+                      x1_initial, max_switches_per_step, locate_events, slots, out, events, summary)  # fmt: skip
 
 
 @inline_kernel

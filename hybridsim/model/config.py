@@ -51,6 +51,13 @@ _LUMPED_SCHEMA = {
         "control_max": (False, "positive"),
     }
 }
+
+
+def config_schema(form):
+    """``{section: {key: kind}}`` of a config form (``"full"`` or ``"lumped"``): the keys a file may hold."""
+    return _FULL_SCHEMA if form == "full" else _LUMPED_SCHEMA
+
+
 _OPTIONAL_SECTIONS = {"model", "meta"}
 
 #: Default rated control input per unit, when a lumped config gives none.

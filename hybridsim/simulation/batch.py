@@ -222,9 +222,9 @@ def apply_overrides(config: RigConfig, overrides):
     InputError
         For a key the config's form does not have.
     """
-    from hybridsim.model.config import _FULL_SCHEMA, _LUMPED_SCHEMA
+    from hybridsim.model.config import config_schema
 
-    schema = _FULL_SCHEMA if config.form == "full" else _LUMPED_SCHEMA
+    schema = config_schema(config.form)
     changes = {}
     for dotted, value in overrides.items():
         section, _, key = dotted.partition(".")

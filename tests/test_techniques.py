@@ -61,7 +61,7 @@ def test_newtonian_loop_area_closed_form(method):
 
 @pytest.mark.parametrize("method", ["lock", "inverse"])
 def test_newtonian_stiff_spring_gives_pi_c_omega_x2(method):
-    # DESIGN.md anchor: E = 0, k large -> pi c w X^2 within 1e-4
+    # docs/design.md section 3 anchor: E = 0, k large -> pi c w X^2 within 1e-4
     stiff = DAMPER.replace(stiffness_N_m=1000 * DAMPER.stiffness_N_m)
     dt = 1e-5 if method == "lock" else 2e-6  # RK4 needs k dt / c <= 2.5
     result = simulate(stiff, SineMotion(X, 2.0), 0.0, method=method, duration_s=0.55, dt_s=dt, loop_window_s=(0.05, 0.55))

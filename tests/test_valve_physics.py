@@ -22,7 +22,7 @@ VELOCITIES = np.logspace(-6, 6, 241)
 
 
 def test_preset_gives_seed_yield_force_and_stiffness():
-    # DESIGN.md section 4: F_y(2 kV/mm) = 800 N (seed section 7), k = 3.5e6 N/m, m = 2.2 kg, c = 3439 N s/m
+    # docs/design.md section 4: F_y(2 kV/mm) = 800 N (seed section 7), k = 3.5e6 N/m, m = 2.2 kg, c = 3439 N s/m
     assert DAMPER.yield_force(2.0) == pytest.approx(800.0, rel=5e-3)
     assert K == pytest.approx(3.5e6, rel=5e-3)
     assert DAMPER.mass_kg == pytest.approx(2.2, rel=5e-3)

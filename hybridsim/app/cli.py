@@ -279,11 +279,10 @@ def _command_sweep(args):
     return 0
 
 
-def _command_fit(args):
-    from hybridsim.fitting.calibration import fit_recordings, prepare_recording
-    from hybridsim.model.config import load_config
-    from hybridsim.plots import plot_recording_overlay
+def _read_set_and_output(args):
+    """The nominal config, the recording set (its warnings printed) and the output folder (created)."""
     from hybridsim.fitting.recordings import read_recording_set
+    from hybridsim.model.config import load_config
 
     args.stage("reading the config and the recordings")
     config = load_config(args.config)
@@ -291,6 +290,14 @@ def _command_fit(args):
     _print_recording_warnings(recordings)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    return config, recordings, out
+
+
+def _command_fit(args):
+    from hybridsim.fitting.calibration import fit_recordings, prepare_recording
+    from hybridsim.plots import plot_recording_overlay
+
+    config, recordings, out = _read_set_and_output(args)
     print(f"fit: {len(recordings)} recordings from {args.directory}, {config.form} config {config.source}", file=sys.stderr)
     args.stage(f"calibration of {args.directory}")
     result = fit_recordings(recordings, config, progress=True)
@@ -351,16 +358,9 @@ def _command_synth(args):
 
 
 def _command_diagnose(args):
-    from hybridsim.model.config import load_config
     from hybridsim.diagnosis.pipeline import diagnose, write_report
-    from hybridsim.fitting.recordings import read_recording_set
 
-    args.stage("reading the config and the recordings")
-    config = load_config(args.config)
-    recordings = read_recording_set(args.directory, config=config)
-    _print_recording_warnings(recordings)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    config, recordings, out = _read_set_and_output(args)
     args.stage(f"diagnosis of {args.directory}")
     result = diagnose(recordings, config, progress=True, peers=_peer_names(args.peers))
     args.stage(f"writing the report to {out}")

@@ -1,4 +1,4 @@
-"""Rig config files (TOML): load, validate, save.  Keys are a contract (DESIGN.md section 4).
+"""Rig config files (TOML): load, validate, save.  Keys are a contract (docs/design.md section 4).
 
 Two forms:
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields, replace
 
-#: The control units a lumped config may name (DESIGN.md section 4).
+#: The control units a lumped config may name (docs/design.md section 4).
 CONTROL_UNITS = ("kV_per_mm", "A", "V")
 
 
@@ -70,7 +70,7 @@ class DamperParameters:
 class RigGeometry:
     """Physical description of an ER damper (the config's full form), SI units.
 
-    Field names follow the config keys of DESIGN.md section 4.
+    Field names follow the config keys of docs/design.md section 4.
     """
 
     length_m: float
@@ -140,7 +140,7 @@ class RigGeometry:
         return replace(self, **changes)
 
 
-#: The nominal rig preset of DESIGN.md section 4 (plausible values for the seed's rig).
+#: The nominal rig preset of docs/design.md section 4 (plausible values for the seed's rig).
 NOMINAL_RIG = RigGeometry(
     length_m=0.1,
     gap_m=1.0e-3,

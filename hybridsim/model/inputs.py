@@ -179,9 +179,16 @@ class FieldSchedule:
     recorded : bool
         The schedule comes from a recording's control column: its switches are
         data, so the switching-rate check of :meth:`check` does not apply.
+    guarded : sequence of bool, optional
+        One flag per time: True where the change at that time is a real switch
+        (a step of the control), False where it is a stair of a ramp followed at
+        the sample clock (see :func:`hybridsim.model.control_signal.interpret_control`).
+        The first entry (the initial value, no switch) is ignored.  Default:
+        every change is a real switch.  The simulation's steps-per-switch guard
+        applies to the real switches only (:meth:`guarded_switch_times`).
     """
 
-    def __init__(self, times_s, values, *, recorded=False):
+    def __init__(self, times_s, values, *, recorded=False, guarded=None):
         times = np.asarray(times_s, dtype=float)
         values = np.asarray(values, dtype=float)
         if times.ndim != 1 or times.size == 0 or times.shape != values.shape:
@@ -198,6 +205,20 @@ class FieldSchedule:
         self.max_abs_value = float(np.max(np.abs(values)))
         self._times_list = times.tolist()
         self._values_list = values.tolist()
+        if guarded is None:
+            guarded_flags = np.ones(times.size, dtype=bool)
+        else:
+            guarded_flags = np.asarray(guarded)
+            if guarded_flags.shape != times.shape or guarded_flags.dtype != np.bool_:
+                raise InputError("a field schedule's guarded flags must be one boolean per time")
+            guarded_flags = guarded_flags.copy()
+        guarded_flags[0] = True  # the initial value is no switch; keep the flag meaningless but defined
+        guarded_flags.setflags(write=False)
+        self.guarded = guarded_flags
+        real = times[1:][guarded_flags[1:]]
+        # the same measure as min_interval_s, over the real switches only (the first time stands for the start)
+        real_gaps = np.diff(np.concatenate([times[:1], real]))
+        self.min_guarded_interval_s = float(real_gaps.min()) if real_gaps.size else math.inf
 
     @classmethod
     def constant(cls, value):
@@ -253,6 +274,17 @@ class FieldSchedule:
             return _NO_SWITCHES, _NO_SWITCHES
         inside = (self.times_s > t_start) & (self.times_s < t_end)
         return self.times_s[inside], self.values[inside]
+
+    def guarded_switch_times(self, t_start=-math.inf, t_end=math.inf):
+        """Times (s) of the real switches strictly after ``t_start`` and before ``t_end``.
+
+        Ramp stairs (``guarded`` False) are left out: they are a ramp followed at
+        the sample clock, not steps the integrator must resolve one by one.
+        """
+        if self.times_s.size == 1:
+            return _NO_SWITCHES
+        times = self.times_s[1:][self.guarded[1:]]
+        return times[(times > t_start) & (times < t_end)]
 
     def check(self, t_start, *, key="field"):
         """Refuse schedules that start late or switch faster than the model describes."""

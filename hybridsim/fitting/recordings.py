@@ -45,7 +45,8 @@ from pathlib import Path
 import numpy as np
 
 from hybridsim.errors import InputError
-from hybridsim.model.inputs import FieldSchedule, SampledMotion
+from hybridsim.model.control_signal import interpret_control
+from hybridsim.model.inputs import SampledMotion
 
 MAGIC = "# hybridsim recording v1"
 
@@ -159,13 +160,29 @@ class Recording:
             window = max(7, int(per_period / 10) | 1)
         return SampledMotion.from_samples(self.t_s, self.x_m, window=window)
 
+    def control_signal(self):
+        """The control column read as a measured signal (:class:`~hybridsim.model.control_signal.ControlSignal`).
+
+        Noise level, deadband, steps, ramps and overshoots; ``.summary`` is one
+        line for a report.  Computed once per recording.
+        """
+        cached = self.__dict__.get("_control_signal")
+        if cached is None:
+            cached = interpret_control(self.t_s, self.control)
+            object.__setattr__(self, "_control_signal", cached)  # frozen: a cache, not a field
+        return cached
+
     def schedule(self):
-        """The control column as a right-continuous schedule: each change takes effect at its sample."""
-        changes = np.flatnonzero(np.diff(self.control) != 0.0) + 1
-        times = np.concatenate([[self.t_s[0]], self.t_s[changes]])
-        values = np.concatenate([[self.control[0]], self.control[changes]])
+        """The control column as a right-continuous schedule (docs/design.md sections 4 and 5).
+
+        The column is a measured signal (:meth:`control_signal`): plateaus at the
+        mean of their samples, real switches at the first sample of the new level
+        (that sample carries it), ramps followed at the sample clock along their
+        fitted line (stairs marked not ``guarded``).  A column without noise gives
+        every change as a switch at its sample, as recorded.
+        """
         # a recording's switches fall on its own sample clock: no rate check (that is for user schedules)
-        return FieldSchedule(times, values, recorded=True)
+        return self.control_signal().schedule()
 
 
 def _fail(message, path, line=None, column=None):

@@ -33,7 +33,9 @@ piecewise schedule the kernels take:
      (the values on the line, clipped to the levels).  Its stairs are not real
      switches (``guarded`` False);
   2. a **step with settling**: the samples cross the midpoint between the
-     levels once and overshoot the new level by at most the step's size.  The
+     levels once, within fewer than :data:`MIN_RAMP_SAMPLES` samples (an edge
+     that straddles a sample, a fast slew), and overshoot the new level by at
+     most the step's size.  The
      step is placed at the first sample past the midpoint (right-continuous:
      that sample carries the new level); the samples around it are absorbed
      into the two plateaus and an overshoot beyond the deadband is reported;
@@ -70,6 +72,11 @@ FALSE_SWITCH_PROBABILITY = 1e-3
 MIN_DEADBAND_SIGMAS = 4.0
 #: Consecutive samples within the deadband of their mean that start a new plateau.
 SETTLE_SAMPLES = 4
+#: Longest plateau that may be a piece of a ramp (see _merge_moving_plateaus); slower ramps are followed
+#: as small real steps.
+MAX_MOVING_PLATEAU_SAMPLES = 64
+#: Slope significance (standard errors) that makes such a plateau a piece of a ramp.
+MOVING_SLOPE_SIGMAS = 3.0
 #: Fewest samples of a transition read as a ramp.
 MIN_RAMP_SAMPLES = 3
 #: Lags (samples) of the differences the first noise estimate takes the smallest of.
@@ -210,12 +217,12 @@ def interpret_control(t_s, values, *, false_switch_probability=FALSE_SWITCH_PROB
     sigma = estimate_noise_std(x) if noise_std is None else float(noise_std)
     if sigma == 0.0:
         return _clean_column(t, x, k)
-    reading = _read_noisy(t, x, sigma * k)
+    reading = _read_noisy(t, x, sigma * k, k)
     if noise_std is None:
         refined = estimate_noise_std(x, flat=reading.flat_differences)
         if refined > 0.0 and refined != sigma:
             sigma = refined
-            reading = _read_noisy(t, x, sigma * k)
+            reading = _read_noisy(t, x, sigma * k, k)
     changes = np.flatnonzero(np.diff(reading.clean) != 0.0) + 1
     times = np.concatenate([t[:1], t[changes]])
     levels = np.concatenate([reading.clean[:1], reading.clean[changes]])
@@ -320,6 +327,41 @@ def _segments(x, deadband):
     return segments
 
 
+def _merge_moving_plateaus(segments, t, x, sigma):
+    """Turn short plateaus that move steadily into parts of the transitions around them.
+
+    A ramp of a few deadbands per settle window can pass the settle test here
+    and there and so look like short plateaus between short transitions.  A
+    plateau of at most :data:`MAX_MOVING_PLATEAU_SAMPLES` samples whose fitted
+    slope is beyond :data:`MOVING_SLOPE_SIGMAS` of its standard errors is a
+    piece of the ramp: it is merged with its neighbouring transitions, to be
+    read as one.  A real short plateau taken for moving by chance (0.3 %) is
+    split out again: it is no line and no single step, so the transition is
+    read as fast switching, its runs each a level.  Plateaus of
+    one or two samples between transitions are merged too (their slope
+    cannot be judged; a transition of fast switching splits them out again).
+    The first plateau stays, as the level the record starts from.
+    """
+    merged = [segments[0]]
+    for kind, start, stop in segments[1:]:
+        moving = False
+        if kind == "plateau" and stop - start <= MAX_MOVING_PLATEAU_SAMPLES:
+            if stop - start < 3:
+                moving = True
+            else:
+                times = t[start:stop]
+                slope, _, _, _ = _fit_line(times, x[start:stop])
+                slope_error = sigma / math.sqrt(float(np.sum((times - times.mean()) ** 2)))
+                moving = abs(slope) > MOVING_SLOPE_SIGMAS * slope_error
+        if moving:
+            kind = "transition"
+        if kind == "transition" and merged[-1][0] == "transition":
+            merged[-1] = ("transition", merged[-1][1], stop)
+        else:
+            merged.append((kind, start, stop))
+    return merged
+
+
 def _fit_line(t, x):
     """Least-squares line through (t, x): (slope, value at the mean time, mean time, max |residual|)."""
     centre = float(t.mean())
@@ -330,9 +372,9 @@ def _fit_line(t, x):
     return slope, intercept, centre, float(np.max(np.abs(residual)))
 
 
-def _read_noisy(t, x, deadband):
+def _read_noisy(t, x, deadband, deadband_in_sigmas):
     """Segment a noisy column and read each transition (see the module docstring)."""
-    segments = _segments(x, deadband)
+    segments = _merge_moving_plateaus(_segments(x, deadband), t, x, deadband / deadband_in_sigmas)
     n = x.size
     owner = np.full(n, -1)       # plateau id of each sample (-1: a ramp's sample)
     own = np.zeros(n, dtype=bool)  # the sample counts in its plateau's mean
@@ -467,6 +509,8 @@ def _read_settling_step(t, x, start, stop, old_level, new_level, before, after, 
     crossing = int(np.argmax(past)) if past.any() else stop - start
     if past[:crossing].any() or not past[crossing:].all():
         return False  # crosses the midpoint more than once: not one step
+    if crossing >= MIN_RAMP_SAMPLES:
+        return False  # too long short of the midpoint for a straddled edge: a level of its own
     beyond = direction * (x[start + crossing:stop] - new_level)
     peak_excess = float(beyond.max()) if beyond.size else 0.0
     if peak_excess > abs(size):

@@ -232,3 +232,17 @@ def test_bad_options_are_refused():
         interpret_control(t, np.zeros(10), noise_std=-1.0)
     with pytest.raises(TypeError):
         interpret_control(t, np.zeros(10), deadband=1.0)
+
+
+def test_an_edge_between_samples_steps_at_the_first_sample_past_the_midpoint():
+    rng = np.random.default_rng(12)
+    n = 3000
+    t = np.arange(n) / SAMPLE_HZ
+    truth = np.where(np.arange(n) >= 1500, HIGH, 0.0)
+    logged = truth.copy()
+    logged[1500] = 0.3 * HIGH   # the edge fell late in sample 1500's aperture: still short of the midpoint
+    logged[2500:] = 0.0
+    logged[2500] = 0.2 * HIGH   # falling early in sample 2500's aperture: already past the midpoint
+    signal = interpret_control(t, logged + rng.normal(0.0, NOISE, n))
+    assert np.array_equal(signal.times_s, [t[0], t[1501], t[2500]])
+    assert signal.guarded.all() and not signal.ramps

@@ -246,3 +246,18 @@ def test_an_edge_between_samples_steps_at_the_first_sample_past_the_midpoint():
     signal = interpret_control(t, logged + rng.normal(0.0, NOISE, n))
     assert np.array_equal(signal.times_s, [t[0], t[1501], t[2500]])
     assert signal.guarded.all() and not signal.ramps
+
+
+@pytest.mark.parametrize("time_constant_samples", [5.0, 20.0])
+def test_a_first_order_driver_response_is_followed_not_switched(time_constant_samples):
+    rng = np.random.default_rng(13)
+    n = 3000
+    t = np.arange(n) / SAMPLE_HZ
+    after = np.maximum(np.arange(n) - 1500, 0)
+    truth = np.where(np.arange(n) >= 1500, 1.0 - np.exp(-after / time_constant_samples), 0.0)
+    signal = interpret_control(t, truth + rng.normal(0.0, NOISE, n))
+    assert len(signal.ramps) == 1 and not signal.steps and not signal.guarded[1:].any()
+    followed = signal.schedule().value_at(t)
+    assert np.all(np.diff(followed) >= 0.0)  # the approach is followed monotonically
+    # within the deadband and the noise where the approach enters the new plateau
+    assert np.max(np.abs(followed - truth)) <= 2.5 * signal.deadband

@@ -39,7 +39,10 @@ piecewise schedule the kernels take:
      step is placed at the first sample past the midpoint (right-continuous:
      that sample carries the new level); the samples around it are absorbed
      into the two plateaus and an overshoot beyond the deadband is reported;
-  3. otherwise **real fast switching**: the samples are split into short runs,
+  3. a **monotone approach** that is no straight line (a first-order driver):
+     followed as straight pieces, split where the line fits worst, stairs not
+     guarded;
+  4. otherwise **real fast switching**: the samples are split into short runs,
      each a level of its own with a real switch at its first sample, so a
      schedule that truly switches faster than the step allows is still refused.
 
@@ -412,6 +415,9 @@ def _read_noisy(t, x, deadband, deadband_in_sigmas):
         if new_level is not None and _read_settling_step(t, x, start, stop, old_level, new_level, before, after,
                                                          deadband, owner, overshoots):
             continue
+        if new_level is not None and _read_monotone_approach(t, x, start, stop, old_level, new_level, deadband,
+                                                             owner, own, stair, ramp_value, ramps):
+            continue
         # real fast switching: short runs, each a level of its own
         run_start = start
         while run_start < stop:
@@ -496,6 +502,49 @@ def _read_ramp(t, x, start, stop, old_level, new_level, before, after, bounds, d
     start_s = centre + (old_level - intercept) / slope
     end_s = centre + (end_level - intercept) / slope
     ramps.append((float(start_s), float(end_s), float(old_level), end_level))
+    return True
+
+
+def _read_monotone_approach(t, x, start, stop, old_level, new_level, deadband, owner, own, stair, ramp_value, ramps):
+    """Follow a monotone, non-linear move between the levels (a first-order driver) as straight pieces.
+
+    The samples must stay between the levels (within the deadband) and never
+    fall back by more than two deadbands.  The move is split at its worst-fitting
+    sample until each piece lies on its least-squares line within the deadband;
+    the staircase takes the pieces' line values (held monotone, clipped to the
+    levels), its stairs not guarded.  Reported as one ramp from the old level to the new.
+    """
+    size = new_level - old_level
+    if abs(size) <= deadband:
+        return False
+    progress = math.copysign(1.0, size) * (x[start:stop] - old_level)
+    if progress.min() < -deadband or progress.max() > abs(size) + deadband:
+        return False
+    if np.any(progress < np.maximum.accumulate(progress) - 2.0 * deadband):
+        return False
+    values = np.empty(stop - start)
+    pending = [(start, stop)]
+    while pending:
+        first, last = pending.pop()
+        if last - first <= 2:
+            values[first - start:last - start] = x[first:last]
+            continue
+        slope, intercept, centre, worst = _fit_line(t[first:last], x[first:last])
+        line = intercept + slope * (t[first:last] - centre)
+        if worst <= deadband:
+            values[first - start:last - start] = line
+            continue
+        split = first + max(1, int(np.argmax(np.abs(x[first:last] - line))))
+        pending += [(first, split), (split, last)]
+    low, high = sorted((old_level, new_level))
+    direction = math.copysign(1.0, size)
+    # the move is monotone (checked above): pieces that meet out of order by noise are held level instead
+    values = direction * np.maximum.accumulate(direction * values)
+    owner[start:stop] = -1
+    own[start:stop] = False
+    ramp_value[start:stop] = np.clip(values, low, high)
+    stair[start:stop + 1 if stop < x.size else stop] = True
+    ramps.append((float(t[start]), float(t[stop - 1]), float(old_level), float(new_level)))
     return True
 
 

@@ -261,3 +261,23 @@ def test_a_first_order_driver_response_is_followed_not_switched(time_constant_sa
     assert np.all(np.diff(followed) >= 0.0)  # the approach is followed monotonically
     # within the deadband and the noise where the approach enters the new plateau
     assert np.max(np.abs(followed - truth)) <= 2.5 * signal.deadband
+
+
+def test_a_ramped_recording_simulates_through_the_guard_and_follows_the_ramp(tmp_path):
+    # the 4-steps-per-switch guard sees only real switches: a ramp's stairs at every sample pass at
+    # dt = half a sample, and the force follows the staircase the clean ramp gives (a test of the
+    # guard patch in hybridsim.simulation.job)
+    rng = np.random.default_rng(8)
+    n = 3000
+    t = np.arange(n) / SAMPLE_HZ
+    truth = 2.0 * (np.clip((t - 0.2) / 0.02, 0.0, 1.0) - np.clip((t - 0.6) / 0.03, 0.0, 1.0))
+    noisy = _recording(tmp_path, truth + rng.normal(0.0, NOISE, n), name="ramp.csv")
+    exact = _recording(tmp_path, truth, name="ramp_exact.csv")
+    with pytest.raises(InputError, match="shorter than 4 steps"):
+        # every stair guarded, as a hand-written schedule would be
+        _simulate(noisy, FieldSchedule(*todays_schedule(noisy.t_s, noisy.control), recorded=True))
+    force = _simulate(noisy, noisy.schedule()).force
+    stairs = exact.schedule()
+    force_exact = _simulate(exact, FieldSchedule(stairs.times_s, stairs.values, recorded=True,
+                                                 guarded=np.zeros(stairs.times_s.size, dtype=bool))).force
+    assert np.max(np.abs(force - force_exact)) <= 1e-2 * np.max(np.abs(force_exact))

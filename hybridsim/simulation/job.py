@@ -154,9 +154,12 @@ def prepare(model, motion, field_input, *, duration_s=None, t_start_s=0.0, dt_s=
         )
     check_unique_inverse(damper, schedule.max_abs_value)
     switch_times, switch_values = _switches_through(schedule, t_start, t_end, SAMPLE_TOLERANCE * dt)
-    if switch_times.size and schedule.min_interval_s < 4.0 * dt:
-        gaps = np.diff(np.concatenate([[t_start], switch_times]))
-        if gaps.min() < 4.0 * dt and gaps.min() > 0:
+    if switch_times.size and schedule.min_guarded_interval_s < 4.0 * dt:
+        # real switches only: a ramp's stairs (guarded False) lie on the recording's sample clock and
+        # are a ramp followed, not steps the integrator must resolve one by one
+        real_switches = schedule.guarded_switch_times(t_start, t_end + SAMPLE_TOLERANCE * dt)
+        gaps = np.diff(np.concatenate([[t_start], real_switches]))
+        if gaps.size and gaps.min() < 4.0 * dt and gaps.min() > 0:
             raise InputError(
                 f"field switches {gaps.min():g} s apart are shorter than 4 steps of {dt:g} s", key="dt"
             )

@@ -22,7 +22,7 @@ def friction_set(tmp_path_factory):
 @pytest.fixture(scope="module")
 def friction_diagnosis(friction_set):
     config = load_config(friction_set / "config.toml")
-    return diagnose(read_recording_set(friction_set, config=config), config)
+    return diagnose(read_recording_set(friction_set, config=config), config, peers=("bouc_wen",))
 
 
 def test_diagnose_command_writes_the_contract(friction_set, friction_diagnosis, tmp_path, monkeypatch):
@@ -92,11 +92,15 @@ def test_peers_are_fitted_with_the_same_split_and_reported_beside(friction_diagn
     from hybridsim.diagnosis import write_report
     from hybridsim.peers import fit_peer
 
-    peer = fit_peer(friction_diagnosis.prepared, "bouc_wen", holdout=friction_diagnosis.baseline.holdout)
+    # the diagnosis fitted the peer itself, with the baseline's split; a refit from outside agrees
+    peer = friction_diagnosis.peers["bouc_wen"]
     assert peer.holdout == friction_diagnosis.baseline.holdout
+    again = fit_peer(friction_diagnosis.prepared, "bouc_wen", holdout=friction_diagnosis.baseline.holdout)
+    assert again.params == peer.params
     assert set(peer.nrmse) == {p.name for p in friction_diagnosis.prepared}
-    assert 0.0 < peer.nrmse_fit < 1.0 and 0.0 < peer.nrmse_holdout < 1.0
-    json_path, report_path = write_report(replace(friction_diagnosis, peers={"bouc_wen": peer}), tmp_path / "out")
+    # a Bouc-Wen has no yield lock: on this ER set it must do worse than the recalibrated seed model
+    assert friction_diagnosis.baseline.nrmse_fit < peer.nrmse_fit < 1.0
+    json_path, report_path = write_report(friction_diagnosis, tmp_path / "out")
     data = json.loads(json_path.read_text())
     assert data["peers"]["bouc_wen"]["nrmse_holdout"] == pytest.approx(peer.nrmse_holdout)
     assert set(data["peers"]["bouc_wen"]["params"]) == set(peer.params)
@@ -121,3 +125,43 @@ def test_the_diagnose_command_fits_both_peers_by_default_and_refuses_unknown_one
     assert seen["peers"] == ["bouc_wen", "spencer"]
     assert main(arguments + ["--peers", "none"]) == 0 and seen["peers"] == []
     assert main(arguments + ["--peers", "bouc_wen,wiener"]) == 2
+
+
+def test_the_report_says_where_a_peer_does_better(friction_diagnosis, tmp_path):
+    # a stand-in peer that reproduces one recording exactly and equals the diagnosed model elsewhere: the
+    # report must name that recording (and only it) and the regimes where its pooled error is lower
+    from dataclasses import replace
+
+    import numpy as np
+
+    from hybridsim.diagnosis import write_report
+    from hybridsim.peers import PeerFit
+
+    prepared = friction_diagnosis.prepared
+    best = prepared[0]
+    final = friction_diagnosis.final
+    forces = {p.name: (p.recording.force_N.copy() if p is best else final.forces[p.name].copy()) for p in prepared}
+    nrmse = {p.name: (0.0 if p is best else final.nrmse[p.name]) for p in prepared}
+    stand_in = PeerFit(name="bouc_wen", params={"alpha_a_N_m": 1.0}, stderr={"alpha_a_N_m": None}, nrmse=nrmse,
+                       nrmse_fit=0.5, nrmse_holdout=float("nan"), aic=0.0, bic=0.0, nfev=1,
+                       holdout=friction_diagnosis.baseline.holdout, forces=forces)
+    json_path, report_path = write_report(replace(friction_diagnosis, peers={"bouc_wen": stand_in},
+                                                  peer_errors={"spencer": "spencer: the state became non-finite"}),
+                                          tmp_path / "out")
+    report = report_path.read_text()
+    assert f"bouc_wen does better on 1 of {len(prepared)} recordings: {best.name} (0.000 against" in report
+    assert "its squared error is lower in:" in report
+    assert "| spencer | | could not be fitted: spencer: the state became non-finite | |" in report
+    data = json.loads(json_path.read_text())  # strict JSON: the NaN hold-out is null
+    assert data["peers"]["bouc_wen"]["nrmse_holdout"] is None
+    assert data["peers"]["spencer"] == {"error": "spencer: the state became non-finite"}
+
+
+def test_unknown_peer_names_are_refused_before_any_work():
+    from hybridsim.diagnosis.pipeline import check_peer_names
+    from hybridsim.errors import InputError
+
+    assert check_peer_names("spencer") == ("spencer",)
+    assert check_peer_names(["bouc_wen", "spencer", "bouc_wen"]) == ("bouc_wen", "spencer")
+    with pytest.raises(InputError, match="unknown peer model 'spencr'"):
+        diagnose([], None, peers=("spencr",))

@@ -12,10 +12,12 @@ from hybridsim.errors import NumericalError
 from hybridsim.kernels import peers as kernel
 from hybridsim.peers import PEERS, fit_peer, peer_forces
 
-#: Spencer et al. 1997's identified values, converted to SI (N/m, N s/m, 1/m^2, 1/s).
+#: Spencer et al. 1997's identified values (their table: c0a 21.0 N s/cm, c0b 3.50 N s/(cm V), k0 46.9 N/cm,
+#: c1a 283 N s/cm, c1b 2.95 N s/(cm V), k1 5.00 N/cm, alpha_a 140 N/cm, alpha_b 695 N/(cm V), gamma = beta
+#: 363 cm^-2, A 301, n 2, eta 190 1/s), converted to SI (N/m, N s/m, 1/m^2, 1/s).
 SPENCER_1997 = {
-    kernel.P_ALPHA_A: 1.4e4, kernel.P_ALPHA_B: 6.95e4, kernel.P_C0_A: 2.1e3, kernel.P_C0_B: 3.5e3,
-    kernel.P_C1_A: 2.83e4, kernel.P_C1_B: 2.95e4, kernel.P_K0: 4.69e3, kernel.P_K1: 5.0e2,
+    kernel.P_ALPHA_A: 1.4e4, kernel.P_ALPHA_B: 6.95e4, kernel.P_C0_A: 2.1e3, kernel.P_C0_B: 3.5e2,
+    kernel.P_C1_A: 2.83e4, kernel.P_C1_B: 2.95e2, kernel.P_K0: 4.69e3, kernel.P_K1: 5.0e2,
     kernel.P_GAMMA: 3.63e6, kernel.P_BETA: 3.63e6, kernel.P_A: 301.0, kernel.P_N: 2.0, kernel.P_ETA: 190.0,
 }
 

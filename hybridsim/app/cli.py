@@ -360,9 +360,11 @@ def _command_synth(args):
 def _command_diagnose(args):
     from hybridsim.diagnosis.pipeline import diagnose, write_report
 
+    peers = _peer_names(args.peers)  # refused before any work is done
+
     config, recordings, out = _read_set_and_output(args)
     args.stage(f"diagnosis of {args.directory}")
-    result = diagnose(recordings, config, progress=True, peers=_peer_names(args.peers))
+    result = diagnose(recordings, config, progress=True, peers=peers)
     args.stage(f"writing the report to {out}")
     json_path, report_path = write_report(result, out)
     print(result.verdict)
@@ -373,14 +375,14 @@ def _command_diagnose(args):
 
 
 def _peer_names(text):
-    """``--peers``: comma-separated peer model names, or ``none``."""
+    """``--peers``: comma-separated peer model names (each once), or ``none``."""
     from hybridsim.peers import PEERS
 
     names = [] if text.strip() == "none" else [name.strip() for name in text.split(",") if name.strip()]
     for name in names:
         if name not in PEERS:
             raise InputError(f"unknown peer model {name!r} (known: {', '.join(PEERS)}, or none)", key="--peers")
-    return names
+    return list(dict.fromkeys(names))
 
 
 def _command_prove(args):

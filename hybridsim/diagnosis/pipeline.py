@@ -26,7 +26,8 @@ from hybridsim.diagnosis.select import SHORTLIST, Refit, Selection
 from hybridsim.effects import EffectContext
 from hybridsim.fitting.calibration import fit_recordings
 from hybridsim.fitting.preparation import prepare_all
-from hybridsim.peers import fit_peer
+from hybridsim.errors import InputError, NumericalError
+from hybridsim.peers import PEERS, fit_peer
 
 
 def verdict_of(missing, final_ratio, location):
@@ -41,6 +42,21 @@ def verdict_of(missing, final_ratio, location):
         return (f"a structured residual remains at {where} ({location['structure']['rms_to_white_floor']:.2f}x the "
                 "white-noise floor) that no candidate explains")
     return "no missing physics found"
+
+
+def check_peer_names(peers):
+    """``peers`` as a tuple of known, distinct peer names (a single name may be given as a string).
+
+    Raises
+    ------
+    InputError
+        For an unknown name, before any work is done.
+    """
+    names = (peers,) if isinstance(peers, str) else tuple(peers)
+    for name in names:
+        if name not in PEERS:
+            raise InputError(f"unknown peer model {name!r} (known: {', '.join(PEERS)})", key="peers")
+    return tuple(dict.fromkeys(names))
 
 
 def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=2, peers=()):
@@ -66,6 +82,7 @@ def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=
     Diagnosis
     """
     started = time.perf_counter()
+    peers = check_peer_names(peers)
     context = EffectContext.of(config)
     prepared = prepare_all(recordings)
     say(progress, f"baseline: calibrating the seed model on {len(prepared)} recordings")
@@ -85,15 +102,21 @@ def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=
     missing = list(selection.accepted)
     verdict = verdict_of(missing, structure_ratio(selection.current, prepared), location)
     say(progress, verdict)
-    fitted_peers = {}
+    fitted_peers, peer_errors = {}, {}
     for name in peers:
         say(progress, f"peer {name}: fitting with the same hold-out split")
-        fitted_peers[name] = fit_peer(prepared, name, holdout=baseline.holdout)
+        try:
+            fitted_peers[name] = fit_peer(prepared, name, holdout=baseline.holdout)
+        except NumericalError as error:
+            # a peer that cannot be integrated on these recordings is reported, not a lost diagnosis
+            peer_errors[name] = str(error)
+            say(progress, f"peer {name}: {error}")
+            continue
         say(progress, f"peer {name}: NRMSE fit {fitted_peers[name].nrmse_fit:.4f}, "
                       f"hold-out {fitted_peers[name].nrmse_holdout:.4f}")
     return Diagnosis(baseline=baseline, final=selection.current, location=location, rankings=rankings,
                      candidates=selection.candidates, missing_physics=missing, verdict=verdict, prepared=prepared,
-                     elapsed_s=time.perf_counter() - started, peers=fitted_peers)
+                     elapsed_s=time.perf_counter() - started, peers=fitted_peers, peer_errors=peer_errors)
 
 
 __all__ = ["Diagnosis", "diagnose", "verdict_of", "write_report"]

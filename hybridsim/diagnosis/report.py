@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,6 +31,8 @@ class Diagnosis:
     prepared : list of PreparedRecording
     peers : dict
         ``{name: PeerFit}``, the phenomenological models fitted beside (may be empty).
+    peer_errors : dict
+        ``{name: message}`` of the peers that could not be fitted.
     """
 
     baseline: object
@@ -42,6 +45,7 @@ class Diagnosis:
     elapsed_s: float = 0.0
     prepared: list = field(repr=False, default_factory=list)
     peers: dict = field(default_factory=dict)
+    peer_errors: dict = field(default_factory=dict)
 
     def to_json(self):
         """The ``diagnosis.json`` mapping."""
@@ -57,7 +61,8 @@ class Diagnosis:
             "final": self.final.summary(),
             "holdout": self.baseline.holdout,
             "elapsed_s": self.elapsed_s,
-            "peers": {name: fit.to_json() for name, fit in self.peers.items()},
+            "peers": {**{name: fit.to_json() for name, fit in self.peers.items()},
+                      **{name: {"error": message} for name, message in self.peer_errors.items()}},
         }
 
 
@@ -117,16 +122,30 @@ PEER_BETTER = 0.9
 
 
 def _regime_errors(prepared, masks, forces):
-    """Squared error per regime of one recording, ``masks`` from :func:`locate.regimes_of`."""
+    """Squared error per regime of one recording, ``masks`` from :func:`locate.regimes_of`, over the
+    recording's own squared force (each recording counts alike, as in the fit)."""
     error = prepared.recording.force_N - forces
-    return {regime: float(error[mask & prepared.mask] @ error[mask & prepared.mask]) for regime, mask in masks.items()}
+    scale = float(prepared.recording.force_N[prepared.mask] @ prepared.recording.force_N[prepared.mask])
+    return {regime: float(error[mask & prepared.mask] @ error[mask & prepared.mask]) / scale
+            for regime, mask in masks.items()}
+
+
+def _finite_or_none(value):
+    """``value`` with every non-finite float replaced by None, recursively (JSON has no NaN)."""
+    if isinstance(value, dict):
+        return {key: _finite_or_none(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite_or_none(item) for item in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 def _peer_lines(diagnosis):
     """The peers beside the seed and the diagnosed model, and where a peer does better."""
     from hybridsim.diagnosis.locate import regimes_of
 
-    if not diagnosis.peers:
+    if not diagnosis.peers and not diagnosis.peer_errors:
         return []
     base, final = diagnosis.baseline, diagnosis.final
     lines = ["## Beside the models engineers fit today", "",
@@ -138,6 +157,8 @@ def _peer_lines(diagnosis):
              f"| diagnosed model | {final.n_varying} | {final.nrmse_fit:.4f} | {final.nrmse_holdout:.4f} |"]
     for name, fit in diagnosis.peers.items():
         lines.append(f"| {name} | {len(fit.params)} | {fit.nrmse_fit:.4f} | {fit.nrmse_holdout:.4f} |")
+    for name, message in diagnosis.peer_errors.items():
+        lines.append(f"| {name} | | could not be fitted: {message} | |")
     masks_by_recording = {}
     for name, fit in diagnosis.peers.items():
         better = sorted((p.name for p in diagnosis.prepared if fit.nrmse[p.name] < PEER_BETTER * final.nrmse[p.name]),
@@ -150,7 +171,7 @@ def _peer_lines(diagnosis):
         regime_final, regime_peer = {}, {}
         for p in diagnosis.prepared:
             if p.name not in masks_by_recording:
-                masks_by_recording[p.name] = regimes_of(p, final.damper)
+                masks_by_recording[p.name] = regimes_of(p, base.damper)
             masks = masks_by_recording[p.name]
             for regime, value in _regime_errors(p, masks, final.forces[p.name]).items():
                 regime_final[regime] = regime_final.get(regime, 0.0) + value
@@ -162,7 +183,8 @@ def _peer_lines(diagnosis):
         lines.append(f"{name} does better on {len(better)} of {len(diagnosis.prepared)} recordings: {shown}"
                      + (" ..." if len(better) > 6 else "") + ".")
         if regimes:
-            lines.append("By regime (the diagnosed model's states), its squared error is lower in: "
+            lines.append("By regime (those of the recalibrated seed model, as in the table above; each recording "
+                         "weighted by its own squared force), its squared error is lower in: "
                          + ", ".join(f"{r} ({regime_peer[r] / regime_final[r]:.0%} of the diagnosed model's)"
                                      for r in regimes) + ".")
     return lines
@@ -173,7 +195,9 @@ def write_report(diagnosis: Diagnosis, out):
     out = Path(out)
     figures = out / "figures"
     figures.mkdir(parents=True, exist_ok=True)
-    (out / "diagnosis.json").write_text(json.dumps(diagnosis.to_json(), indent=2, default=float) + "\n", encoding="utf-8")
+    (out / "diagnosis.json").write_text(
+        json.dumps(_finite_or_none(json.loads(json.dumps(diagnosis.to_json(), default=float))), indent=2,
+                   allow_nan=False) + "\n", encoding="utf-8")
     _figures(diagnosis, figures)
     base, final = diagnosis.baseline, diagnosis.final
     lines = ["# hybridsim diagnosis", "", f"**Verdict: {diagnosis.verdict}.**", ""]

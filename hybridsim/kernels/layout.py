@@ -66,6 +66,8 @@ NONFINITE = 2
 SOLVE_FAILED = 3
 EVENT_LOCATION_FAILED = 4
 EVENT_LOG_FULL = 5
+#: The peer models' Bouc-Wen state needs more sub-steps in one sample interval than allowed.
+TOO_STIFF = 6
 
 # ---- damper modes
 FLOW_BACKWARD = -1

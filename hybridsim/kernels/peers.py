@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 
+from hybridsim.kernels import layout
 from hybridsim.kernels.jit import inline_kernel, kernel
 
 PEER_BOUC_WEN = 0
@@ -47,10 +48,10 @@ P_N = 11
 P_ETA = 12
 N_PEER_PARAMETERS = 13
 
-# statuses
-PEER_SUCCESS = 0
-PEER_NONFINITE = 2
-PEER_TOO_STIFF = 6
+# statuses (the codes of hybridsim.kernels.layout, messages in hybridsim.simulation.status)
+PEER_SUCCESS = layout.SUCCESS
+PEER_NONFINITE = layout.NONFINITE
+PEER_TOO_STIFF = layout.TOO_STIFF
 
 #: Sub-step size in units of the inverse stiffness: h lambda <= 0.5 keeps RK4 well inside its
 #: stability region (|h lambda| <= 2.78 on the negative real axis) and accurate.
@@ -98,7 +99,8 @@ def _rates(model, z, y, u, x, v, command, parameters):
 def _stiffness_bound(model, z, u, speed, parameters):
     """An upper estimate of the rates' Jacobian norm, 1/s (sizes the sub-steps)."""
     n = parameters[P_N]
-    hysteretic = parameters[P_GAMMA] + parameters[P_BETA]
+    # |d z'/d z| <= n (gamma + |beta|) |z|^(n-1) |v| on either branch (beta may be negative)
+    hysteretic = abs(parameters[P_GAMMA]) + abs(parameters[P_BETA])
     magnitude = abs(z)
     rate = n * hysteretic * _power(magnitude, n - 1.0) * speed
     if model == PEER_SPENCER:
@@ -153,11 +155,10 @@ def run_peer(model, t, x, v, command, parameters, force_out):
         if hysteretic > 0.0:
             ceiling = _power(abs(parameters[P_A]) / hysteretic, 1.0 / parameters[P_N])
             bound = max(bound, _stiffness_bound(model, ceiling, u, speed, parameters))
-        pieces = int(math.ceil(interval * bound / SUBSTEP_RATE))
-        if pieces < 1:
-            pieces = 1
-        if pieces > MAX_SUBSTEPS:
+        wanted = interval * bound / SUBSTEP_RATE
+        if not wanted <= MAX_SUBSTEPS:  # compared as a float: an int of a huge (or NaN) count overflows
             return PEER_TOO_STIFF, substeps
+        pieces = max(int(math.ceil(wanted)), 1)
         h = interval / pieces
         slope_x = (x[k + 1] - x[k]) / interval
         slope_v = (v[k + 1] - v[k]) / interval
@@ -186,7 +187,7 @@ def run_peer(model, t, x, v, command, parameters, force_out):
         if not filtered:
             u = command[k + 1]
         _, _, _, force = _rates(model, z, y, u, x[k + 1], v[k + 1], command[k + 1], parameters)
-        if not (force == force and abs(z) < 1e30 and abs(y) < 1e30):
+        if not (math.isfinite(force) and abs(z) < 1e30 and abs(y) < 1e30):
             return PEER_NONFINITE, substeps
         force_out[k + 1] = force
     return PEER_SUCCESS, substeps

@@ -14,6 +14,7 @@ the line and the dotted key.
 from __future__ import annotations
 
 import math
+from types import MappingProxyType
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,8 +55,17 @@ _LUMPED_SCHEMA = {
 
 
 def config_schema(form):
-    """``{section: {key: kind}}`` of a config form (``"full"`` or ``"lumped"``): the keys a file may hold."""
-    return _FULL_SCHEMA if form == "full" else _LUMPED_SCHEMA
+    """``{section: {key: (required, kind)}}`` of a config form: the keys a file may hold (read-only).
+
+    Raises
+    ------
+    ValueError
+        For a form other than ``"full"`` and ``"lumped"``.
+    """
+    schemas = {"full": _FULL_SCHEMA, "lumped": _LUMPED_SCHEMA}
+    if form not in schemas:
+        raise ValueError(f"unknown config form {form!r} (known: full, lumped)")
+    return MappingProxyType({section: MappingProxyType(keys) for section, keys in schemas[form].items()})
 
 
 _OPTIONAL_SECTIONS = {"model", "meta"}

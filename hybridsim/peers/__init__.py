@@ -3,7 +3,7 @@
 ``bouc_wen`` (the simple Bouc-Wen model) and ``spencer`` (Spencer et al. 1997's modified
 Bouc-Wen with its first-order command filter), with the parameters that carry the field
 linear in the control, fitted to the same recordings with the same hold-out split as the
-seed model, so a report can show them side by side (docs/design.md section 6, ``peers``).
+seed model, so a report can show them side by side (docs/design.md section 6, "Peers").
 
 >>> from hybridsim import peers
 >>> sorted(peers.PEERS)

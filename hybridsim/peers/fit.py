@@ -16,8 +16,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hybridsim.errors import InputError, NumericalError
+from hybridsim.fitting.preparation import split_holdout
 from hybridsim.kernels import peers as kernel
 from hybridsim.peers.models import BETA_RATIO_BOUNDS, FILTER, PEERS
+from hybridsim.simulation.status import MESSAGES
 
 #: Pre-yield displacements (z saturation, m) the starts try: ``gamma = beta = 1 / (2 z_max^2)`` (A = 1).
 START_PREYIELD_M = (2e-4, 6e-4, 2e-3)
@@ -27,8 +29,6 @@ START_C1_RATIO = (5.0, 30.0)
 START_NFEV = 12
 #: Bounds of each log parameter around its start: a factor of 1e4 either way.
 LOG_SPAN = math.log(1e4)
-_MESSAGES = {kernel.PEER_NONFINITE: "the state became non-finite",
-             kernel.PEER_TOO_STIFF: "the Bouc-Wen state is too stiff for the sub-step limit"}
 
 
 @dataclass(frozen=True)
@@ -43,9 +43,9 @@ class PeerFit:
     nrmse : dict
         Per recording, offsets included.
     nrmse_fit, nrmse_holdout : float
-        Pooled over the fit and the held-out recordings.
+        Pooled over the fit and the held-out recordings (NaN when nothing is held out).
     aic, bic : float
-        From the fit recordings' unweighted residual, offsets counted as parameters.
+        From the fit recordings' weighted residual (as the calibration's), offsets counted as parameters.
     nfev : int
     holdout : list of str
     force_offsets_N : dict
@@ -122,8 +122,18 @@ def _run(model, vector, samples):
     force = np.empty(samples.t.size)
     status, _ = kernel.run_peer(model.code, samples.t, samples.x, samples.v, samples.command, vector, force)
     if status != kernel.PEER_SUCCESS:
-        raise NumericalError(f"{model.name} on {samples.name}: {_MESSAGES.get(status, status)}", status=int(status))
+        raise NumericalError(f"{model.name}: {MESSAGES.get(status, status)}", status=int(status),
+                             recording=samples.name, step=f"fit of the peer {model.name}")
     return force
+
+
+def _switches_within(prepared, samples):
+    """Whether the control switches within a recording: its schedule's real switches (a noisy
+    constant column is no switch), or any change of the column where no schedule is at hand."""
+    schedule = getattr(prepared, "schedule", None)
+    if schedule is not None and hasattr(schedule, "guarded_switch_times"):
+        return schedule.guarded_switch_times(samples.t[0], samples.t[-1]).size > 0
+    return bool(np.ptp(samples.command) > 0)
 
 
 def _coulomb_viscous(samples):
@@ -204,12 +214,10 @@ def fit_peer(prepared, name, *, holdout, filter_command=None, max_nfev=150):
         raise InputError(f"unknown peer model {name!r} (known: {', '.join(PEERS)})", key="peers")
     model = PEERS[name]
     samples = [_samples(p) for p in prepared]
-    holdout = sorted(holdout)
+    holdout, _ = split_holdout(prepared, holdout)
     fit_samples = [s for s in samples if s.name not in holdout]
-    if not fit_samples:
-        raise InputError("every recording is held out: nothing to fit", key="holdout")
     if filter_command is None:
-        filter_command = any(np.ptp(s.command) > 0 for s in samples)
+        filter_command = any(_switches_within(p, s) for p, s in zip(prepared, samples))
     free = model.free + ((FILTER,) if filter_command else ())
     weights = [1.0 / (math.sqrt(float(np.mean(s.force[s.mask] ** 2))) * math.sqrt(np.count_nonzero(s.mask)))
                for s in fit_samples]
@@ -225,11 +233,11 @@ def fit_peer(prepared, name, *, holdout, filter_command=None, max_nfev=150):
         parts = []
         for s, weight in zip(fit_samples, weights):
             try:
-                force = _run(model, vector, s)
+                part = (s.force - _run(model, vector, s))[s.mask]
+                parts.append(weight * (part - part.mean()))
             except NumericalError:
-                force = np.full(s.t.size, 1e6 * np.max(np.abs(s.force)))
-            part = (s.force - force)[s.mask]
-            parts.append(weight * (part - part.mean()))
+                # beyond the model's domain: a large residual the offset projection cannot absorb
+                parts.append(np.full(np.count_nonzero(s.mask), 1e3 * weight * np.max(np.abs(s.force))))
         return np.concatenate(parts)
 
     starts = [{**start, FILTER.name: 1.0 / 0.005} for start in _starts(model, fit_samples)]
@@ -259,15 +267,16 @@ def _result(model, free, solution, samples, fit_samples, holdout, vector_of, val
     n_offsets = len(fit_samples)
     count = len(free) + n_offsets
     dof = max(weighted.size - count, 1)
-    try:
-        covariance = np.linalg.inv(jacobian.T @ jacobian) * float(weighted @ weighted) / dof
-        log_errors = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
-    except np.linalg.LinAlgError:
-        log_errors = np.full(len(free), np.nan)
-    stderr = {p.name: float(abs(params[p.name]) * error if p.positive else error) for p, error in zip(free, log_errors)}
+    normal = jacobian.T @ jacobian
+    log_errors = np.full(len(free), np.nan)
+    if np.linalg.matrix_rank(normal) == len(free):
+        variances = np.diag(np.linalg.inv(normal)) * float(weighted @ weighted) / dof
+        log_errors = np.where(variances > 0.0, np.sqrt(np.abs(variances)), np.nan)
+    # None where the data do not determine a parameter (rank-deficient or a non-positive variance)
+    stderr = {p.name: (float(abs(params[p.name]) * error if p.positive else error) if np.isfinite(error) else None)
+              for p, error in zip(free, log_errors)}
     nrmse, offsets, forces = {}, {}, {}
     pooled = {"fit": [0.0, 0.0], "holdout": [0.0, 0.0]}
-    squared_fit, n_fit = 0.0, 0
     for s in samples:
         force = _run(model, vector, s)
         measured = s.force[s.mask]
@@ -279,11 +288,10 @@ def _result(model, free, solution, samples, fit_samples, holdout, vector_of, val
         bucket = pooled["holdout" if s.name in holdout else "fit"]
         bucket[0] += float(error @ error)
         bucket[1] += float(measured @ measured)
-        if s.name not in holdout:
-            squared_fit += float(error @ error)
-            n_fit += error.size
     pooled_nrmse = {key: math.sqrt(a / b) if b > 0 else float("nan") for key, (a, b) in pooled.items()}
-    log_likelihood_term = n_fit * math.log(squared_fit / n_fit)
+    # as the calibration's FitResult: from the weighted residual the fit minimised
+    n_fit = weighted.size
+    log_likelihood_term = n_fit * math.log(float(weighted @ weighted) / n_fit)
     return PeerFit(
         name=model.name, params=params, stderr=stderr, nrmse=nrmse, nrmse_fit=pooled_nrmse["fit"],
         nrmse_holdout=pooled_nrmse["holdout"], aic=log_likelihood_term + 2 * count,

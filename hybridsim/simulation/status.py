@@ -13,6 +13,7 @@ from hybridsim.kernels.layout import (  # noqa: F401  (re-exported: callers name
     CHATTERING,
     EVENT_LOCATION_FAILED,
     EVENT_LOG_FULL,
+    TOO_STIFF,
     FLOW_BACKWARD,
     FLOW_FORWARD,
     LOCKED,
@@ -27,6 +28,7 @@ MESSAGES = {
     "(a Zeno-like lock/unlock cycle); the step is too large for the dynamics or the input switches too fast",
     NONFINITE: "the state became non-finite (numerical instability: the step is too large for this scheme)",
     SOLVE_FAILED: "the algebraic loop of a flow step did not converge",
+    TOO_STIFF: "the Bouc-Wen state is too stiff for the sub-step limit (a peer model's parameters beyond reason)",
     EVENT_LOCATION_FAILED: "an event (unlock or flow reversal) could not be located inside its step",
     EVENT_LOG_FULL: "more mode changes than the event log holds (the Python layer re-runs with a larger log)",
 }

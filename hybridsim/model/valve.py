@@ -77,12 +77,7 @@ def damper_force(velocity_m_s, control, damper: DamperParameters):
     ndarray
         ``sign(u) F``; exactly 0 where ``u == 0`` (the set-valued point).
     """
-    shape, (u, fy) = _broadcast(velocity_m_s, damper.yield_force(control))
-    out = np.empty_like(u)
-    kernels.damper_force_array(
-        u, fy, damper.damping_N_s_m, damper.hedstrom_loss, damper.hedstrom_transition_speed_m_s, out
-    )
-    return _shaped(out, shape)
+    return _valve_array(kernels.damper_force_array, velocity_m_s, control, damper)
 
 
 def damper_velocity(force_N, control, damper: DamperParameters):
@@ -91,11 +86,15 @@ def damper_velocity(force_N, control, damper: DamperParameters):
     Exact (Buckingham-Reiner) for the ideal Bingham plastic; a bracketed
     Newton solve on the forward function when the dynamic-Hedstrom loss is on.
     """
-    shape, (force, fy) = _broadcast(force_N, damper.yield_force(control))
-    out = np.empty_like(force)
-    kernels.damper_velocity_array(
-        force, fy, damper.damping_N_s_m, damper.hedstrom_loss, damper.hedstrom_transition_speed_m_s, out
-    )
+    return _valve_array(kernels.damper_velocity_array, force_N, control, damper)
+
+
+def _valve_array(array_kernel, values, control, damper):
+    """``array_kernel`` (chi or chi^-1 over arrays) on ``values`` broadcast against the control's yield force."""
+    shape, (broadcast_values, fy) = _broadcast(values, damper.yield_force(control))
+    out = np.empty_like(broadcast_values)
+    array_kernel(broadcast_values, fy, damper.damping_N_s_m, damper.hedstrom_loss,
+                 damper.hedstrom_transition_speed_m_s, out)
     return _shaped(out, shape)
 
 

@@ -281,3 +281,33 @@ def test_a_ramped_recording_simulates_through_the_guard_and_follows_the_ramp(tmp
     force_exact = _simulate(exact, FieldSchedule(stairs.times_s, stairs.values, recorded=True,
                                                  guarded=np.zeros(stairs.times_s.size, dtype=bool))).force
     assert np.max(np.abs(force - force_exact)) <= 1e-2 * np.max(np.abs(force_exact))
+
+
+def test_a_noisy_constant_column_is_a_constant_level(tmp_path):
+    # the calibration groups and steps by control level: noise about one level must not hide it
+    rng = np.random.default_rng(11)
+    n = 3000
+    recording = _recording(tmp_path, 1.5 + rng.normal(0.0, NOISE, n), name="constant.csv")
+    assert recording.control_level == pytest.approx(1.5, abs=5.0 * NOISE / np.sqrt(n))
+    switching = _recording(tmp_path, square_command(n, 300) + rng.normal(0.0, NOISE, n), name="switching.csv")
+    assert switching.control_level is None
+
+
+def test_the_stairs_of_a_ramp_open_no_field_step_window(tmp_path):
+    # locate's "after_field_step" regime is opened by real switches only, not by each stair of a ramp
+    from hybridsim.diagnosis.locate import regimes_of
+    from hybridsim.fitting.preparation import prepare_recording
+
+    rng = np.random.default_rng(12)
+    n = 3000
+    t = np.arange(n) / SAMPLE_HZ
+    ramp = 2.0 * np.clip((t - 0.2) / 0.02, 0.0, 1.0)
+    stepped = np.where(t >= 0.5, 2.0, 0.0)
+    damper = hybridsim.nominal_config().damper()
+    windows = {}
+    for name, control in (("ramp", ramp), ("step", stepped)):
+        recording = _recording(tmp_path, control + rng.normal(0.0, NOISE, n), name=f"{name}.csv")
+        windows[name] = regimes_of(prepare_recording(recording), damper)["after_field_step"]
+    assert not windows["ramp"].any()
+    # the one real step opens its window: 0.05 s or a tenth of the 0.2 s period from t = 0.5 s
+    assert windows["step"].any() and np.all(t[windows["step"]] >= 0.5 - 1e-9)

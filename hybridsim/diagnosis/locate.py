@@ -69,7 +69,8 @@ def regimes_of(prepared, damper):
     masks["near_flow_reversal"] = _near(t, [e.t_s for e in result.events if e.cause == "flow_reversal"], width)
     masks["near_piston_reversal"] = _near(t, t[1:][np.signbit(v[1:]) != np.signbit(v[:-1])], width)
     after = np.zeros(t.size, dtype=bool)
-    for ts in prepared.schedule.times_s[1:]:
+    # real switches only: the stairs of a followed ramp are no field steps
+    for ts in prepared.schedule.guarded_switch_times():
         after |= (t >= ts) & (t < ts + max(0.05, 0.1 * period))
     masks["after_field_step"] = after
     masks["high_velocity"] = np.abs(v) > 0.7 * np.max(np.abs(v))

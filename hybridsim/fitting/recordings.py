@@ -138,8 +138,15 @@ class Recording:
 
     @property
     def control_level(self):
-        """The control value if it is constant over the test, else None."""
-        return float(self.control[0]) if np.all(self.control == self.control[0]) else None
+        """The control value if it is constant over the test, else None.
+
+        A measured column that carries noise about one level (no switch, no ramp beyond its
+        deadband, :meth:`control_signal`) is constant at that level's mean.
+        """
+        if np.all(self.control == self.control[0]):
+            return float(self.control[0])
+        signal = self.control_signal()
+        return float(signal.values[0]) if signal.values.size == 1 else None
 
     def motion(self, *, window=None):
         """The measured motion, smoothed and differentiated (:class:`SampledMotion`).

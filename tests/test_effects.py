@@ -250,7 +250,7 @@ def test_effect_recovered_with_the_base_parameters_free(effect_set):
         # chi falls with speed (see test_a_falling_valve_function_is_refused): the fit must come back
         # inside with the transition speed found too
         values = {key.split(".")[-1]: value for key, value in fitted.params.items() if key.startswith("effects.flow_yield_loss.")}
-        lossy = effects.extension_array({name: values}, fitted.damper)[1]
+        lossy = effects.assemble({name: values}, fitted.damper).damper
         assert damper_function_is_increasing(lossy, 4.0)
         assert lossy.hedstrom_transition_speed_m_s == pytest.approx(SIZES[name]["transition_speed_m_s"], rel=0.15)
 

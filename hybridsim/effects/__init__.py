@@ -19,7 +19,6 @@ from hybridsim.effects._base import (
     EffectContext,
     Parameter,
     assemble,
-    extension_array,
     get,
     names,
     register,
@@ -35,5 +34,5 @@ from hybridsim.effects import thermal_drift
 for _module in (fluid_inertia, seal_friction, entrained_air, thermal_drift, field_lag, flow_yield_loss, channel_skew):
     register(_module.EFFECT)
 
-__all__ = ["Assembly", "assemble", "Effect", "EffectContext", "Parameter", "REGISTRY", "extension_array", "get", "names",
+__all__ = ["Assembly", "assemble", "Effect", "EffectContext", "Parameter", "REGISTRY", "get", "names",
            "register"]

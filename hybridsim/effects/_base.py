@@ -233,9 +233,3 @@ def assemble(active, damper, context=None):
     if changes:
         damper = damper.replace(**changes)
     return Assembly(slots=slots, damper=damper, channel_delay_s=delay)
-
-
-def extension_array(active, damper, context=None):
-    """``(slots, damper, delay_s)`` of :func:`assemble` (kept for callers of the tuple form)."""
-    assembly = assemble(active, damper, context)
-    return assembly.slots, assembly.damper, assembly.channel_delay_s

@@ -437,6 +437,8 @@ def _step_loop(
     inverse_k1_full = 1.0 / k1_full
     beta_full = damping * inverse_k1_full
     inverse_fy = 1.0 / fy if fy > 0.0 else 0.0
+    # the seed spring's corner |d| = F_y / 2k, held between field switches: a division out of every locked step
+    seed_corner = 0.5 * fy / k
     work = dissipation = peak = 0.0  # J, J, N
     n_events = n_steps = n_samples = newton_total = flow_solves = 0
     n_stops, next_stop, grid_index, snap, regular_tolerance = stop_cursor(stop_t, dt)
@@ -471,6 +473,7 @@ def _step_loop(
                         v1 = 0.0
                 fy = fy_command
                 inverse_fy = 1.0 / fy if fy > 0.0 else 0.0
+                seed_corner = 0.5 * fy / k
                 force_a = spring_of(gas_on, x - x1, fy, k, slots) + mass * a
             record_window(code, summary, work, dissipation)
             if code & layout.STOP_SAMPLE:
@@ -509,7 +512,12 @@ def _step_loop(
         t_piece = t
         while t_piece < t_end:
             if mode == LOCKED:
-                corner = spring_extension(fy, fy, k, slots) if gas_on else 0.5 * fy / k
+                if gas_on:
+                    corner = spring_extension(fy, fy, k, slots)
+                elif general:  # the slow states move F_y at every step start
+                    corner = 0.5 * fy / k
+                else:
+                    corner = seed_corner
                 d_end = x_b - x1
                 if (fy > 0.0 and abs(d_end) <= corner) or (fy <= 0.0 and d_end == 0.0):
                     # locked through the rest of the step (x1 frozen): the common case

@@ -69,7 +69,7 @@ MAX_ITER = 200
 STOPPED_SPEED = 1e-14
 
 
-@kernel
+@inline_kernel
 def solve_flow_step(driving, stiffness_half_step, inverse_k1, beta, yield_force, inverse_yield, damping,
                     hedstrom_loss, transition_speed, guess):
     """Solve one trapezoidal flow step: ``G + K1 v = driving`` with ``G = chi(v)``.

@@ -344,3 +344,30 @@ def test_the_rules_catch_what_they_are_meant_to():
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
     assert _cycles({"a": {"b"}, "b": set()}) == []
     assert _shortest_cycle("a", {"a": {"b", "c"}, "b": {"c"}, "c": {"a"}}) == ["a", "c"]
+
+
+#: Longest function body (lines, docstring included) allowed outside the fused step loop.
+MAX_FUNCTION_LINES = 120
+#: The fused step loop must stay shorter than the 309-line ``run_lock_logic`` it replaced.
+STEP_LOOP = ("hybridsim.kernels.lock", "_step_loop")
+MAX_STEP_LOOP_LINES = 308
+
+
+def function_lengths():
+    """(module, function name, lines) of every function in the package."""
+    rows = []
+    for name, path in MODULES.items():
+        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                rows.append((name, node.name, node.end_lineno - node.lineno + 1))
+    return rows
+
+
+def test_functions_stay_short_and_the_step_loop_shorter_than_before():
+    lengths = function_lengths()
+    too_long = [f"{module}.{function}: {lines} lines" for module, function, lines in lengths
+                if (module, function) != STEP_LOOP and lines > MAX_FUNCTION_LINES]
+    assert not too_long, report(too_long)
+    loop = [lines for module, function, lines in lengths if (module, function) == STEP_LOOP]
+    assert loop and loop[0] <= MAX_STEP_LOOP_LINES, loop

@@ -51,7 +51,8 @@ def _kernel_call(method, dt=1e-5):
     if method == "lock":
         def call():
             return lock_kernel.run_lock_logic(job.t_start, job.dt, code, params, tt, xx, vv, aa, job.stop_t, job.stop_code,
-                                              job.stop_yield_force, job.yield_force_initial, d.damping_N_s_m, d.stiffness_N_m,
+                                              job.stop_yield_force, job.stop_damping, job.yield_force_initial,
+                                              d.damping_N_s_m, d.stiffness_N_m,
                                               d.mass_kg, 0.0, math.inf, 0.0, 8, 1, slots, out, events,
                                               summary)
     else:

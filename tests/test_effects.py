@@ -34,7 +34,8 @@ SIZES = {
 
 def test_vocabulary_is_fixed_and_documented():
     assert effects.names() == ["fluid_inertia", "seal_friction", "entrained_air", "thermal_drift", "field_lag",
-                               "flow_yield_loss", "channel_skew"]
+                               "flow_yield_loss", "channel_skew", "field_viscosity", "yield_saturation",
+                               "recorder_filter"]
     for name in effects.names():
         effect = effects.get(name)
         assert len(effect.physics) > 100 and effect.signature and effect.parameters
@@ -222,7 +223,9 @@ def test_sensitivities_at_zero_size():
         assert np.max(np.abs(every[name])) > 0, name
 
 
-@pytest.fixture(scope="module", params=effects.names())
+# the MR additions of issue 14 have their own recovery sets (tests/test_mr_effects.py): yield_saturation
+# needs more control levels than this set's two non-zero ones
+@pytest.fixture(scope="module", params=list(SIZES))
 def effect_set(request):
     name = request.param
     rng = np.random.default_rng(11)

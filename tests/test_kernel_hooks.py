@@ -94,7 +94,7 @@ def test_temperature_rise_has_its_own_slot_and_equals_heat_over_capacity():
     summary = np.zeros(layout.N_SUMMARY)
     status, _, n_steps, _ = run_lock_logic(
         job.t_start, job.dt, *MOTION.kernel_arguments(), job.stop_t, job.stop_code, job.stop_yield_force,
-        job.yield_force_initial, DAMPER.damping_N_s_m, DAMPER.stiffness_N_m, DAMPER.mass_kg, 0.0, math.inf,
+        job.stop_damping, job.yield_force_initial, DAMPER.damping_N_s_m, DAMPER.stiffness_N_m, DAMPER.mass_kg, 0.0, math.inf,
         0.0, 8, 1, assembly.slots, out, np.zeros((64, layout.N_EVENT)), summary)
     assert status == layout.SUCCESS
     dissipated = out[-1, layout.OUT_DISSIPATION]

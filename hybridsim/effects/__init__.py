@@ -7,7 +7,7 @@ effect is named.  Every effect is built into the simulator (the hooks of
 
 >>> from hybridsim import effects
 >>> effects.names()
-['fluid_inertia', 'seal_friction', 'entrained_air', 'thermal_drift', 'field_lag', 'flow_yield_loss', 'channel_skew']
+['fluid_inertia', 'seal_friction', 'entrained_air', 'thermal_drift', 'field_lag', 'flow_yield_loss', 'channel_skew', 'field_viscosity', 'yield_saturation', 'recorder_filter']
 """
 
 from __future__ import annotations
@@ -26,12 +26,16 @@ from hybridsim.effects._base import (
 from hybridsim.effects import channel_skew
 from hybridsim.effects import entrained_air
 from hybridsim.effects import field_lag
+from hybridsim.effects import field_viscosity
 from hybridsim.effects import flow_yield_loss
 from hybridsim.effects import fluid_inertia
+from hybridsim.effects import recorder_filter
 from hybridsim.effects import seal_friction
 from hybridsim.effects import thermal_drift
+from hybridsim.effects import yield_saturation
 
-for _module in (fluid_inertia, seal_friction, entrained_air, thermal_drift, field_lag, flow_yield_loss, channel_skew):
+for _module in (fluid_inertia, seal_friction, entrained_air, thermal_drift, field_lag, flow_yield_loss, channel_skew,
+                field_viscosity, yield_saturation, recorder_filter):
     register(_module.EFFECT)
 
 __all__ = ["Assembly", "assemble", "Effect", "EffectContext", "Parameter", "REGISTRY", "get", "names",

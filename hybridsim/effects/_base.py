@@ -99,6 +99,9 @@ class Effect:
         Valve route: ``{damper field: parameter name}`` replaced on the damper parameters.
     channel_delay : str
         Channel route: the parameter holding the force channel's delay, s.
+    channel_filter : str
+        Channel route: the parameter holding the recorder's moving-average window, in
+        motion periods (:func:`hybridsim.simulation.channels.moving_average`).
     generator : dict
         Sizes ``hybridsim synth`` conceals (:mod:`hybridsim.synthetic.generator`).
     """
@@ -111,6 +114,7 @@ class Effect:
     slots: dict = field(default_factory=dict)
     valve: dict = field(default_factory=dict)
     channel_delay: str = ""
+    channel_filter: str = ""
     generator: dict = field(default_factory=dict)
 
     @property
@@ -162,11 +166,15 @@ class Assembly:
     channel_delay_s : float
         Delay of the recorded force channel behind the displacement channel, s
         (a measurement transform, applied by the simulation layer; 0 for none).
+    channel_filter_periods : float
+        Window of the recorder's centred moving average on its channels, in motion
+        periods (applied by the simulation layer; 0 for none).
     """
 
     slots: np.ndarray
     damper: object
     channel_delay_s: float = 0.0
+    channel_filter_periods: float = 0.0
 
 
 #: name -> Effect, in catalogue order (filled by :func:`register`).
@@ -215,12 +223,12 @@ def assemble(active, damper, context=None):
 
     Missing parameters take their start values.  Kernel-route effects fill their
     slots (additive slots sum), valve-route effects replace damper fields, and
-    channel-route delays add up.
+    channel-route delays and filter windows add up.
     """
     context = context or EffectContext()
     slots = np.zeros(layout.N_SLOTS)
     changes = {}
-    delay = 0.0
+    delay = window = 0.0
     for name, values in (active or {}).items():
         effect = get(name)
         values = effect.complete(values)
@@ -230,6 +238,8 @@ def assemble(active, damper, context=None):
             changes[damper_field] = values[parameter]
         if effect.channel_delay:
             delay += float(values[effect.channel_delay])
+        if effect.channel_filter:
+            window += float(values[effect.channel_filter])
     if changes:
         damper = damper.replace(**changes)
-    return Assembly(slots=slots, damper=damper, channel_delay_s=delay)
+    return Assembly(slots=slots, damper=damper, channel_delay_s=delay, channel_filter_periods=window)

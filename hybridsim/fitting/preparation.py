@@ -99,7 +99,7 @@ class PreparedRecording:
         try:
             return forces_at_sample_times(models, self.motion, self.schedule, sample_times_s=self.recording.t_s,
                                           dt_s=self.dt_s, x1_initial_m=float(self.motion.x_m[0]), threads=threads,
-                                          context=context)
+                                          context=context, period_s=1.0 / self.recording.frequency_Hz)
         except NumericalError as error:
             raise RuntimeError(f"{self.name}: {error}") from None
 

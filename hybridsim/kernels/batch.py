@@ -17,15 +17,15 @@ from hybridsim.kernels.lock import run_lock_logic
 @njit(cache=True, parallel=True, error_model="numpy")
 def run_lock_batch(
     t_start, dt, motion_code, params, tt, xx, vv, aa,
-    stop_t, stop_code, stop_yield_force, yield_force_initial,
+    stop_t, stop_code, stop_yield_force, stop_damping, yield_force_initial,
     damping, stiffness, mass, hedstrom_loss, transition_speed,
     x1_initial, max_switches_per_step, n_samples, slots,
     force_out, target_force, squared_error, summaries, status, steps,
 ):  # fmt: skip
     """Run ``n_sets = damping.shape[0]`` parameter sets.
 
-    Per-set arrays: ``stop_yield_force[n_sets, n_stops]``, ``yield_force_initial``,
-    ``damping``, ``stiffness``, ``mass``, ``hedstrom_loss``, ``transition_speed``
+    Per-set arrays: ``stop_yield_force[n_sets, n_stops]``, ``stop_damping[n_sets, n_stops]``,
+    ``yield_force_initial``, ``damping`` (at the start), ``stiffness``, ``mass``, ``hedstrom_loss``, ``transition_speed``
     (each ``[n_sets]``) and the extension slots ``slots[n_sets, layout.N_SLOTS]`` (zeros: the
     seed model).  Outputs: ``force_out[n_sets, n_samples]`` when its
     second dimension is ``n_samples`` (else no traces), ``squared_error[n_sets]``
@@ -41,7 +41,7 @@ def run_lock_batch(
         summary = np.zeros(layout.N_SUMMARY)
         code, _, n_steps, _ = run_lock_logic(
             t_start, dt, motion_code, params, tt, xx, vv, aa,
-            stop_t, stop_code, stop_yield_force[i], yield_force_initial[i],
+            stop_t, stop_code, stop_yield_force[i], stop_damping[i], yield_force_initial[i],
             damping[i], stiffness[i], mass[i], hedstrom_loss[i], transition_speed[i],
             x1_initial, max_switches_per_step, 1, slots[i],
             out, events, summary,

@@ -320,7 +320,7 @@ def power(force, parallel, velocity, parallel_on):
 @kernel
 def run_lock_logic(
     t_start, dt, motion_code, params, tt, xx, vv, aa,
-    stop_t, stop_code, stop_yield_force, yield_force_initial,
+    stop_t, stop_code, stop_yield_force, stop_damping, yield_force_initial,
     damping, stiffness, mass, hedstrom_loss, transition_speed,
     x1_initial, max_switches_per_step, locate_events, slots,
     out, events, summary,
@@ -340,8 +340,11 @@ def run_lock_logic(
         Bit mask of ``layout.STOP_*`` per stop.
     stop_yield_force : float64[n_stops]
         Commanded yield force from a STOP_FIELD stop on, N.
+    stop_damping : float64[n_stops]
+        Damping ``c`` from a STOP_FIELD stop on, N s/m (a post-yield viscosity that follows
+        the control, the valve route of ``field_viscosity``; ``damping`` everywhere without it).
     yield_force_initial, damping, stiffness, mass : float
-        ``F_y`` at the start (N), ``c`` (N s/m), ``k`` (N/m), ``m`` (kg).
+        ``F_y`` at the start (N), ``c`` at the start (N s/m), ``k`` (N/m), ``m`` (kg).
     hedstrom_loss, transition_speed : float
         Dynamic-Hedstrom ``d`` and ``u_c`` (m/s); ``d = 0`` ideal (the valve hook).
     x1_initial : float
@@ -378,17 +381,19 @@ def run_lock_logic(
     if hooked:
         return _step_loop(
             slow_on or gas_on or fluid_mass > 0.0, True, t_start, dt, motion_code, params, tt, xx, vv, aa,
-            stop_t, stop_code, stop_yield_force, yield_force_initial, damping, stiffness, mass, hedstrom_loss,
-            transition_speed, x1_initial, max_switches_per_step, locate_events, slots, out, events, summary)  # fmt: skip
+            stop_t, stop_code, stop_yield_force, stop_damping, yield_force_initial, damping, stiffness, mass,
+            hedstrom_loss, transition_speed, x1_initial, max_switches_per_step, locate_events, slots, out, events,
+            summary)  # fmt: skip
     return _step_loop(False, False, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code,
-                      stop_yield_force, yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed,
-                      x1_initial, max_switches_per_step, locate_events, slots, out, events, summary)  # fmt: skip
+                      stop_yield_force, stop_damping, yield_force_initial, damping, stiffness, mass, hedstrom_loss,
+                      transition_speed, x1_initial, max_switches_per_step, locate_events, slots, out, events,
+                      summary)  # fmt: skip
 
 
 @inline_kernel
 def _step_loop(
     general, parallel_on, t_start, dt, motion_code, params, tt, xx, vv, aa,
-    stop_t, stop_code, stop_yield_force, yield_force_initial,
+    stop_t, stop_code, stop_yield_force, stop_damping, yield_force_initial,
     damping, stiffness, mass, hedstrom_loss, transition_speed,
     x1_initial, max_switches_per_step, locate_events, slots,
     out, events, summary,
@@ -447,6 +452,11 @@ def _step_loop(
             code = stop_code[next_stop]
             if code & layout.STOP_FIELD:
                 fy_command = stop_yield_force[next_stop]
+                if stop_damping[next_stop] != damping:
+                    # the damping follows the control like F_y (a thermal factor on c is kept)
+                    c = stop_damping[next_stop] if c == damping else c * (stop_damping[next_stop] / damping)
+                    damping = stop_damping[next_stop]
+                    beta_full = damping * inverse_k1_full
             if code & layout.STOP_FIELD and not slots[layout.SLOW_FIELD_LAG] > 0.0:
                 # the algebraic state is re-solved under the new yield force (a lag moves it at step start)
                 x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)

@@ -43,6 +43,18 @@ class DamperParameters:
     hedstrom_transition_speed_m_s : float
         Piston speed ``u_c`` at the transition Reynolds number ``pi2_c``
         (``u_c = pi2_c b mu / (rho A)``); ignored when ``hedstrom_loss == 0``.
+    viscosity_field_gain : float
+        ``a`` of a post-yield damping that rises with the control,
+        ``c(u) = c (1 + a |u|^q)`` (:meth:`damping_at`), per control unit to the
+        power ``q``; 0 (the seed model): ``c`` at every control.
+    viscosity_field_exponent : float
+        ``q`` of that law (no unit).
+    yield_saturation_per_unit : float
+        ``r = 1 / u_sat`` of a magnetic circuit that saturates: the yield law sees the
+        effective control ``|u| / (1 + (r |u|)^s)^(1/s)`` (:meth:`yield_force`), per
+        control unit; 0 (the seed model): no saturation.
+    yield_saturation_sharpness : float
+        ``s`` of that law (no unit): the sharpness of the knee at ``u_sat``.
     """
 
     damping_N_s_m: float
@@ -54,12 +66,33 @@ class DamperParameters:
     control_max: float = 10.0
     hedstrom_loss: float = 0.0
     hedstrom_transition_speed_m_s: float = math.inf
+    viscosity_field_gain: float = 0.0
+    viscosity_field_exponent: float = 1.0
+    yield_saturation_per_unit: float = 0.0
+    yield_saturation_sharpness: float = 2.0
 
     def yield_force(self, control):
-        """Yield force ``F_y`` (N) at control input ``control`` (scalar or array)."""
+        """Yield force ``F_y`` (N) at control input ``control`` (scalar or array).
+
+        ``coeff u_eff^exponent`` with ``u_eff = |u|``, or with a saturating magnetic
+        circuit ``u_eff = |u| / (1 + (r |u|)^s)^(1/s)`` (``r`` =
+        :attr:`yield_saturation_per_unit`, ``s`` = :attr:`yield_saturation_sharpness`).
+        """
         import numpy as np
 
-        return self.yield_force_coeff_N * np.abs(control) ** self.yield_exponent
+        magnitude = np.abs(control)
+        if self.yield_saturation_per_unit > 0.0:
+            sharpness = self.yield_saturation_sharpness
+            magnitude = magnitude / (1.0 + (self.yield_saturation_per_unit * magnitude) ** sharpness) ** (1.0 / sharpness)
+        return self.yield_force_coeff_N * magnitude ** self.yield_exponent
+
+    def damping_at(self, control):
+        """Post-yield damping ``c(u) = c (1 + a |u|^q)`` (N s/m) at control ``control`` (scalar or array)."""
+        import numpy as np
+
+        if self.viscosity_field_gain == 0.0:
+            return self.damping_N_s_m + 0.0 * np.abs(control)
+        return self.damping_N_s_m * (1.0 + self.viscosity_field_gain * np.abs(control) ** self.viscosity_field_exponent)
 
     def replace(self, **changes):
         """A copy with some fields changed (unknown names raise ``TypeError``)."""

@@ -25,7 +25,9 @@ from hybridsim.kernels.batch import run_lock_batch
 from hybridsim.model.config import RigConfig
 from hybridsim.model.params import DamperParameters
 from hybridsim.simulation import status as codes
-from hybridsim.simulation.job import SAMPLE_TOLERANCE, check_unique_inverse, prepare, schedule_of, skewed_times
+from hybridsim.simulation.channels import motion_period_s, moving_average
+from hybridsim.simulation.job import (SAMPLE_TOLERANCE, check_unique_inverse, control_damping, prepare, schedule_of,
+                                      skewed_times)
 
 
 @dataclass(frozen=True)
@@ -100,6 +102,9 @@ def simulate_batch(dampers, motion, field=0.0, *, duration_s=None, t_start_s=0.0
     n_samples = job.sample_times.size
     stop_yield_force = np.ascontiguousarray(np.vstack([np.asarray(d.yield_force(job.stop_control), dtype=float) for d in dampers]))
     yield_initial = np.array([float(d.yield_force(job.control_initial)) for d in dampers])
+    dampings = [control_damping(d, job.stop_control, job.control_initial) for d in dampers]
+    stop_damping = np.ascontiguousarray(np.vstack([stops for stops, _ in dampings]))
+    damping_initial = np.array([initial for _, initial in dampings])
     column = lambda name: np.array([float(getattr(d, name)) for d in dampers])  # noqa: E731
     motion_code, params, tt, xx, vv, aa = job.motion.kernel_arguments()
     force_out = np.zeros((n_sets, n_samples if traces else 0))
@@ -124,7 +129,7 @@ def simulate_batch(dampers, motion, field=0.0, *, duration_s=None, t_start_s=0.0
     try:
         started = time.perf_counter()
         run_lock_batch(job.t_start, job.dt, motion_code, params, tt, xx, vv, aa, job.stop_t, job.stop_code,
-                       stop_yield_force, yield_initial, column("damping_N_s_m"), column("stiffness_N_m"),
+                       stop_yield_force, stop_damping, yield_initial, damping_initial, column("stiffness_N_m"),
                        column("mass_kg"), column("hedstrom_loss"), column("hedstrom_transition_speed_m_s"),
                        job.x1_initial, int(max_switches_per_step), n_samples, extensions,
                        force_out, target, squared, summaries, status, steps)
@@ -148,7 +153,7 @@ def simulate_batch(dampers, motion, field=0.0, *, duration_s=None, t_start_s=0.0
 
 
 def forces_at_sample_times(models, motion, schedule, *, sample_times_s, dt_s, x1_initial_m=0.0, threads=None,
-                           context=None):
+                           context=None, period_s=None):
     """Force traces of many models at a recording's sample times (technique 1, parallel batch).
 
     Parameters
@@ -165,11 +170,15 @@ def forces_at_sample_times(models, motion, schedule, *, sample_times_s, dt_s, x1
     x1_initial_m : float
         Damper displacement at the first sample, m.
     context : EffectContext, optional
+    period_s : float, optional
+        The motion's period, s, for a recorder filter whose window is in periods
+        (default :func:`hybridsim.simulation.channels.motion_period_s` of ``motion``).
 
     Returns
     -------
     ndarray, shape (len(models), n)
-        Force, N.  Models with the same channel delay share one parallel call.
+        Force, N, as the recorder writes it (a model's channel delay and filter applied).
+        Models with the same channel delay share one parallel call.
 
     Raises
     ------
@@ -195,6 +204,10 @@ def forces_at_sample_times(models, motion, schedule, *, sample_times_s, dt_s, x1
             bad = int(np.flatnonzero(result.status != 0)[0])
             raise NumericalError(result.messages()[bad], status=int(result.status[bad]), time_s=float("nan"))
         forces[rows] = result.force if index is None else result.force[:, index]
+    for i, assembly in enumerate(assemblies):
+        if assembly.channel_filter_periods > 0.0:
+            period = motion_period_s(motion) if period_s is None else period_s
+            forces[i] = moving_average(sample_times, forces[i], assembly.channel_filter_periods * period)
     return forces
 
 

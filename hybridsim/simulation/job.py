@@ -66,6 +66,8 @@ class Job:
     stop_control: np.ndarray
     yield_force_initial: float
     control_initial: float
+    stop_damping: np.ndarray
+    damping_initial: float
     x1_initial: float
     warnings: tuple
 
@@ -153,6 +155,9 @@ def prepare(model, motion, field_input, *, duration_s=None, t_start_s=0.0, dt_s=
             key="field",
         )
     check_unique_inverse(damper, schedule.max_abs_value)
+    if method != "lock" and damper.viscosity_field_gain != 0.0:
+        raise InputError("a damping that follows the control (field_viscosity) is built into technique 1 only "
+                         "(method 'lock')", key="method")
     switch_times, switch_values = _switches_through(schedule, t_start, t_end, SAMPLE_TOLERANCE * dt)
     if switch_times.size and schedule.min_guarded_interval_s < 4.0 * dt:
         # real switches only: a ramp's stairs (guarded False) lie on the recording's sample clock and
@@ -194,9 +199,26 @@ def prepare(model, motion, field_input, *, duration_s=None, t_start_s=0.0, dt_s=
         layout.STOP_SAMPLE, layout.STOP_FIELD, layout.STOP_WINDOW_START, layout.STOP_WINDOW_END,
     )
     control_initial = float(schedule.value_at(t_start))
+    yield_force_initial = damper.yield_force_coeff_N * abs(control_initial) ** damper.yield_exponent
+    if damper.yield_saturation_per_unit > 0.0:  # the valve route of yield_saturation: the saturated law
+        stop_yield_force = np.ascontiguousarray(damper.yield_force(stop_control), dtype=np.float64)
+        yield_force_initial = float(damper.yield_force(control_initial))
+    stop_damping, damping_initial = control_damping(damper, stop_control, control_initial)
     return Job(damper, motion, schedule, t_start, t_end, dt, sample_times, window, stop_t, stop_code, stop_yield_force,
-                stop_control, damper.yield_force_coeff_N * abs(control_initial) ** damper.yield_exponent, control_initial,
-                float(x1_initial_m), tuple(warnings))
+               stop_control, yield_force_initial, control_initial, stop_damping, damping_initial,
+               float(x1_initial_m), tuple(warnings))
+
+
+def control_damping(damper, stop_control, control_initial):
+    """``(stop_damping, damping_initial)``: the damping at each stop's control and at the start, N s/m.
+
+    The damping of the seed model everywhere, unless the post-yield viscosity follows
+    the control (``field_viscosity``, :meth:`DamperParameters.damping_at`).
+    """
+    if damper.viscosity_field_gain == 0.0:
+        return np.full(stop_control.shape, damper.damping_N_s_m), damper.damping_N_s_m
+    return (np.ascontiguousarray(damper.damping_at(stop_control), dtype=np.float64),
+            float(damper.damping_at(control_initial)))
 
 
 def _switches_through(schedule, t_start, t_end, tolerance):

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -26,6 +27,7 @@ from hybridsim.kernels import layout
 from hybridsim.kernels.lock import run_lock_logic
 from hybridsim.model.inputs import SineMotion
 from hybridsim.simulation import status as codes
+from hybridsim.simulation.channels import motion_period_s, moving_average
 from hybridsim.simulation.job import (  # noqa: F401  (prepare and skewed_times: the public names callers use here)
     METHOD_NAMES,
     SAMPLE_TOLERANCE,
@@ -104,7 +106,8 @@ def _result(job, method, kernel_run, *, check, newton, warnings, samples=None):
 
 def _lock_run(job, *, max_switches_per_step, locate_events, slots):
     damper = job.damper
-    tail = (job.stop_yield_force, job.yield_force_initial, damper.damping_N_s_m, damper.stiffness_N_m, damper.mass_kg,
+    tail = (job.stop_yield_force, job.stop_damping, job.yield_force_initial, job.damping_initial, damper.stiffness_N_m,
+            damper.mass_kg,
             damper.hedstrom_loss, damper.hedstrom_transition_speed_m_s, job.x1_initial, int(max_switches_per_step),
             1 if locate_events else 0, _SEED_SLOTS if slots is None else slots)
     run = _run_kernel(job, run_lock_logic, tail)
@@ -232,9 +235,21 @@ def simulate(model, motion, field=0.0, *, method="lock", duration_s=None, t_star
     run_options = dict(check=check, max_switches_per_step=max_switches_per_step, locate_events=locate_events,
                        slots=slots, inverse=inverse, table=table, reference_rtol=reference_rtol)
     if assembly is not None and assembly.channel_delay_s != 0.0:
-        return _simulate_skewed(model, motion, field, assembly.channel_delay_s, options, run_options)
-    job = prepare(model, motion, field, method=method, **options)
-    return METHODS[method](job, **run_options)
+        result = _simulate_skewed(model, motion, field, assembly.channel_delay_s, options, run_options)
+    else:
+        job = prepare(model, motion, field, method=method, **options)
+        result = METHODS[method](job, **run_options)
+    if assembly is not None and assembly.channel_filter_periods > 0.0:
+        result = _recorded_channels(result, assembly.channel_filter_periods * motion_period_s(motion))
+    return result
+
+
+def _recorded_channels(result, window_s):
+    """``result`` with its recorded channels (displacement and force) through the recorder's moving average."""
+    samples = result.samples.copy()
+    for channel in (layout.OUT_X, layout.OUT_FORCE):
+        samples[:, channel] = moving_average(samples[:, layout.OUT_T], samples[:, channel], window_s)
+    return replace(result, samples=samples)
 
 
 def _simulate_skewed(model, motion, field, delay, options, run_options):

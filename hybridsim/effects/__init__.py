@@ -7,7 +7,8 @@ effect is named.  Every effect is built into the simulator (the hooks of
 
 >>> from hybridsim import effects
 >>> effects.names()
-['fluid_inertia', 'seal_friction', 'entrained_air', 'thermal_drift', 'field_lag', 'flow_yield_loss', 'channel_skew']
+['fluid_inertia', 'seal_friction', 'entrained_air', 'thermal_drift', 'field_lag', 'flow_yield_loss', 'channel_skew',
+ 'gas_spring', 'preyield_flow']
 """
 
 from __future__ import annotations
@@ -28,10 +29,13 @@ from hybridsim.effects import entrained_air
 from hybridsim.effects import field_lag
 from hybridsim.effects import flow_yield_loss
 from hybridsim.effects import fluid_inertia
+from hybridsim.effects import gas_spring
+from hybridsim.effects import preyield_flow
 from hybridsim.effects import seal_friction
 from hybridsim.effects import thermal_drift
 
-for _module in (fluid_inertia, seal_friction, entrained_air, thermal_drift, field_lag, flow_yield_loss, channel_skew):
+for _module in (fluid_inertia, seal_friction, entrained_air, thermal_drift, field_lag, flow_yield_loss, channel_skew,
+                gas_spring, preyield_flow):
     register(_module.EFFECT)
 
 __all__ = ["Assembly", "assemble", "Effect", "EffectContext", "Parameter", "REGISTRY", "get", "names",

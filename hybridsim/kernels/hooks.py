@@ -6,8 +6,9 @@ a block of zeros is the seed model, and the step loop
 which hooks are on.  The hooks (``docs/design.md``, "Kernel hooks"):
 
 * **parallel** -- piston forces in parallel with the fluid path, on the prescribed
-  piston velocity: ``F_p = preload + c_p v + F_c v / sqrt(v^2 + v_r^2)``
-  (:func:`parallel_force`); added to the output force and to the work in the loop.
+  piston motion: ``F_p = preload + c_p v + F_c v / sqrt(v^2 + v_r^2) + F_g(x)`` with the
+  polytropic gas spring ``F_g = (k_g L / n) ((1 - x / L)^-n - 1)`` (:func:`parallel_force`,
+  :func:`gas_spring_parallel_force`); added to the output force and to the work in the loop.
 * **slow** -- slow states stepped at step start: the yield force following the
   command through ``tau F_y' = F_y,cmd - F_y`` (exact exponential per step), and a
   fluid temperature rise ``C theta' = P - G theta`` with ``c = c0 exp(-b theta)``
@@ -19,6 +20,10 @@ which hooks are on.  The hooks (``docs/design.md``, "Kernel hooks"):
 * **inertia** -- the fluid mass ``m_f`` between spring and valve,
   ``m_f v' = kappa(x - x1) - chi(v)``: its trapezoidal residual is
   :func:`inertia_residual` (the step solve is in the lock kernel).
+* **preyield** -- a finite pre-yield viscosity ``c_pre = c / r``: the locked damper creeps,
+  ``c_pre x1' = kappa(x - x1)``, and beyond yield the Bingham velocity is shifted by the creep
+  speed at yield, ``x1' = s F_y / c_pre + chi^-1(kappa)`` (:func:`preyield_creep_speed`; the
+  creeping piece is in the lock kernel).
 * The valve modification (dynamic Hedstrom) needs no slots: it is a field of the
   damper parameters.  The measurement-channel transform is applied in Python.
 """
@@ -38,7 +43,7 @@ MAX_ITER = 200
 def hook_flags(slots):
     """(parallel on, slow states on, gas spring on, fluid mass kg) of an extension array."""
     parallel = (slots[layout.PARALLEL_COULOMB_FORCE] > 0.0 or slots[layout.PARALLEL_VISCOUS] != 0.0
-                or slots[layout.PARALLEL_PRELOAD] != 0.0)
+                or slots[layout.PARALLEL_PRELOAD] != 0.0 or slots[layout.PARALLEL_GAS_STIFFNESS] != 0.0)
     slow = slots[layout.SLOW_FIELD_LAG] > 0.0 or slots[layout.SLOW_THERMAL_COEFF] > 0.0
     return parallel, slow, slots[layout.SPRING_GAS_FRACTION] > 0.0, slots[layout.INERTIA_FLUID_MASS]
 
@@ -46,15 +51,49 @@ def hook_flags(slots):
 # --- parallel piston forces ---------------------------------------------------------------------
 
 
+#: The gas spring's volume ratio V / V0 is held above this: a stroke that would squeeze the gas
+#: to nothing meets a stiff but finite wall (kernels never raise), far beyond any real damper's.
+GAS_VOLUME_FLOOR = 0.05
+
+
 @inline_kernel
-def parallel_force(v, slots):
-    """Force in parallel with the fluid path at piston velocity ``v`` (m/s), N."""
+def parallel_force(x, v, slots):
+    """Force in parallel with the fluid path at piston position ``x`` (m) and velocity ``v`` (m/s), N."""
     force = slots[layout.PARALLEL_PRELOAD] + slots[layout.PARALLEL_VISCOUS] * v
     coulomb = slots[layout.PARALLEL_COULOMB_FORCE]
     if coulomb > 0.0:
         speed = slots[layout.PARALLEL_COULOMB_SPEED]
         force += coulomb * v / math.sqrt(v * v + speed * speed)
+    if slots[layout.PARALLEL_GAS_STIFFNESS] != 0.0:
+        force += gas_spring_parallel_force(x, slots)
     return force
+
+
+@inline_kernel
+def gas_spring_parallel_force(x, slots):
+    """Polytropic gas spring on the piston position ``x`` (m) less its mid-stroke force, N.
+
+    ``F_g = (k_g L / n) ((1 - x / L)^-n - 1)``: a gas column of length ``L = V0 / A_rod``
+    compressed by the rod as ``x`` grows, stiffness ``k_g`` at ``x = 0``; the linear
+    spring ``k_g x`` as ``L -> inf``.  The mid-stroke charge force is the preload slot's.
+    """
+    stiffness = slots[layout.PARALLEL_GAS_STIFFNESS]
+    length = slots[layout.PARALLEL_GAS_LENGTH]
+    index = slots[layout.PARALLEL_GAS_POLYTROPIC]
+    volume_ratio = max(1.0 - x / length, GAS_VOLUME_FLOOR)
+    return stiffness * length / index * (volume_ratio ** (-index) - 1.0)
+
+
+# --- pre-yield flow -------------------------------------------------------------------------------
+
+
+@inline_kernel
+def preyield_creep_speed(yield_force, damping, slots):
+    """Creep speed at yield ``F_y / c_pre = r F_y / c`` (m/s), by which flow is shifted; 0 when off."""
+    ratio = slots[layout.PREYIELD_VISCOSITY_RATIO]
+    if ratio <= 0.0 or yield_force <= 0.0:
+        return 0.0
+    return ratio * yield_force / damping
 
 
 # --- slow states ----------------------------------------------------------------------------------

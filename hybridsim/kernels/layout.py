@@ -82,14 +82,18 @@ CAUSE_START = 3
 
 # ---- the extension array: hook blocks and their fields
 #: (hook, fields) in slot order.  ``parallel``: piston forces in parallel with the fluid path,
-#: ``F = preload + viscous v + F_c v / sqrt(v^2 + v_r^2)``; ``slow``: slow states stepped at step
-#: start (lagged yield force, fluid temperature); ``spring``: the gas-laden fluid column;
-#: ``inertia``: the fluid mass between spring and valve (its own flow-step solve).
+#: ``F = preload + viscous v + F_c v / sqrt(v^2 + v_r^2)`` plus a polytropic gas spring on the
+#: piston position; ``slow``: slow states stepped at step start (lagged yield force, fluid
+#: temperature); ``spring``: the gas-laden fluid column; ``inertia``: the fluid mass between spring
+#: and valve (its own flow-step solve); ``preyield``: a finite pre-yield viscosity (the locked
+#: damper creeps, the biviscous Bingham beyond yield).
 SLOT_BLOCKS = (
-    ("parallel", ("coulomb_force_N", "coulomb_speed_m_s", "viscous_N_s_m", "preload_N")),
+    ("parallel", ("coulomb_force_N", "coulomb_speed_m_s", "viscous_N_s_m", "preload_N",
+                  "gas_stiffness_N_m", "gas_length_m", "gas_polytropic_index")),
     ("slow", ("field_lag_s", "thermal_coeff_per_K", "heat_capacity_J_per_K", "cooling_W_per_K")),
     ("spring", ("gas_fraction", "gas_pressure_Pa", "area_m2", "column_m3", "polytropic_index")),
     ("inertia", ("fluid_mass_kg",)),
+    ("preyield", ("viscosity_ratio",)),
 )
 #: Fields that several effects may feed: their contributions add.  Every other field has one owner.
 ADDITIVE_SLOTS = ("parallel.viscous_N_s_m", "parallel.preload_N")
@@ -111,6 +115,9 @@ PARALLEL_COULOMB_FORCE = SLOT["parallel.coulomb_force_N"]
 PARALLEL_COULOMB_SPEED = SLOT["parallel.coulomb_speed_m_s"]
 PARALLEL_VISCOUS = SLOT["parallel.viscous_N_s_m"]
 PARALLEL_PRELOAD = SLOT["parallel.preload_N"]
+PARALLEL_GAS_STIFFNESS = SLOT["parallel.gas_stiffness_N_m"]
+PARALLEL_GAS_LENGTH = SLOT["parallel.gas_length_m"]
+PARALLEL_GAS_POLYTROPIC = SLOT["parallel.gas_polytropic_index"]
 SLOW_FIELD_LAG = SLOT["slow.field_lag_s"]
 SLOW_THERMAL_COEFF = SLOT["slow.thermal_coeff_per_K"]
 SLOW_HEAT_CAPACITY = SLOT["slow.heat_capacity_J_per_K"]
@@ -121,3 +128,4 @@ SPRING_AREA = SLOT["spring.area_m2"]
 SPRING_COLUMN = SLOT["spring.column_m3"]
 SPRING_POLYTROPIC = SLOT["spring.polytropic_index"]
 INERTIA_FLUID_MASS = SLOT["inertia.fluid_mass_kg"]
+PREYIELD_VISCOSITY_RATIO = SLOT["preyield.viscosity_ratio"]

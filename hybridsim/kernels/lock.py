@@ -49,8 +49,10 @@ from hybridsim.kernels.hooks import (
     hook_flags,
     inertia_residual,
     parallel_force,
+    preyield_creep_speed,
     slow_states_at_step_start,
     spring,
+    spring_compliance,
     spring_extension,
     spring_of,
     temperature_after_step,
@@ -184,6 +186,15 @@ def flow_velocity_for_force(magnitude, yield_force, damping, hedstrom_loss, tran
     return damper_speed_newton(magnitude, yield_force, damping, hedstrom_loss, transition_speed, 0.5 * (magnitude / damping))
 
 
+@inline_kernel
+def flow_speed_of(creep, magnitude, yield_force, damping, hedstrom_loss, transition_speed, slots):
+    """:func:`flow_velocity_for_force`, plus the pre-yield creep speed at yield where ``creep`` is on, m/s."""
+    speed = flow_velocity_for_force(magnitude, yield_force, damping, hedstrom_loss, transition_speed)
+    if creep:
+        speed += preyield_creep_speed(yield_force, damping, slots)
+    return speed
+
+
 @kernel
 def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffness, loss, speed_c, slots,
                        motion_code, params, tt, xx, vv, aa):  # fmt: skip
@@ -282,7 +293,7 @@ def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x
         x1_b = x1 + 0.5 * h * (v1 + v_end)
         spring_b = spring(x_b - x1_b, yield_force, stiffness, slots)
         force_b = spring_b + mass * a_b
-        parallel_b = parallel_force(v_b, slots) if parallel_on else 0.0
+        parallel_b = parallel_force(x_b, v_b, slots) if parallel_on else 0.0
         chi_b = damper_force(v_end, yield_force, damping, loss, speed_c)
         work = 0.5 * ((force_a + parallel_a) * v_a + (force_b + parallel_b) * v_b) * h
         dissipation = 0.5 * (chi_a * v1 + chi_b * v_end) * h
@@ -300,13 +311,65 @@ def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x
     x1 = x1 + 0.5 * h * v1
     spring_e = spring(x_e - x1, yield_force, stiffness, slots)
     force_e = spring_e + mass * a_e
-    parallel_e = parallel_force(v_e, slots) if parallel_on else 0.0
+    parallel_e = parallel_force(x_e, v_e, slots) if parallel_on else 0.0
     work = 0.5 * ((force_a + parallel_a) * v_a + (force_e + parallel_e) * v_e) * h
     dissipation = 0.5 * chi_a * v1 * h
     new_mode = LOCKED
     if abs(spring_e) > yield_force:
         new_mode = 1 if spring_e > 0.0 else -1
     return 0, t_event, x1, 0.0, new_mode, spring_e, force_e, parallel_e, x_e, v_e, a_e, work, dissipation, 1
+
+
+@kernel
+def creep_piece(t_piece, t_end, x1, x_a, v_a, a_a, spring_a, force_a, parallel_a, x_b, v_b, a_b, yield_force, damping,
+                stiffness, mass, locate_events, parallel_on, gas_on, slots, motion_code, params, tt, xx, vv, aa):  # fmt: skip
+    """One locked piece with pre-yield flow (the preyield hook): ``c_pre x1' = kappa(x - x1)``, ``c_pre = c / r``.
+
+    The trapezoidal rule on the locked spring's ``2 k`` branch (linear: exact in closed form;
+    with entrained gas, the spring linearised at the piece start) carries ``x1`` to the step
+    end, or -- where the extension leaves the locked band inside the piece -- to the unlock,
+    located on the same trapezoidal step ending at time ``t``:
+    ``s (x - x1 - (t - t0) w / 2) - corner (1 + (t - t0) K / (2 c_pre)) = 0``.  The caller
+    takes the unlock itself.  Without event location an unlock inside the piece is left to
+    the caller at once (the seed's first-order switch at the step end).
+
+    Returns
+    -------
+    (t, x1, v1, x, v, a, spring, force, parallel, work increment J, dissipation increment J) at the
+    piece end; ``t`` is NaN when the unlock could not be located.
+    """
+    if yield_force <= 0.0:
+        return t_piece, x1, 0.0, x_a, v_a, a_a, spring_a, force_a, parallel_a, 0.0, 0.0
+    preyield_damping = damping / slots[layout.PREYIELD_VISCOSITY_RATIO]
+    tangent = 1.0 / spring_compliance(abs(spring_a), yield_force, stiffness, slots) if gas_on else 2.0 * stiffness
+    corner = spring_extension(yield_force, yield_force, stiffness, slots) if gas_on else 0.5 * yield_force / stiffness
+    v1_a = spring_a / preyield_damping
+    # v1_a + v1(t) = w + K (x(t) - x1(t)) / c_pre on the linearised spring
+    w = v1_a + (spring_a - tangent * (x_a - x1)) / preyield_damping
+    rate = 0.5 * tangent / preyield_damping
+    h = t_end - t_piece
+    x1_b = (x1 + 0.5 * h * w + rate * h * x_b) / (1.0 + rate * h)
+    t_e, x_e, v_e, a_e, x1_e = t_end, x_b, v_b, a_b, x1_b
+    if abs(x_b - x1_b) > corner:
+        direction = 1.0 if x_b - x1_b > 0.0 else -1.0
+        if direction * (x_a - x1) >= corner or locate_events == 0:
+            return t_piece, x1, v1_a, x_a, v_a, a_a, spring_a, force_a, parallel_a, 0.0, 0.0
+        args = roots.pack(direction, t_piece, x1, w, corner, corner * rate)
+        f_low = direction * (x_a - x1) - corner
+        f_high = roots.position_residual(roots.ROOT_BAND, x_b, t_end, args)
+        t_e = roots.locate_time(roots.ROOT_BAND, t_piece, t_end, f_low, f_high, args, motion_code, params,
+                                tt, xx, vv, aa, slots)
+        if not (t_e == t_e):
+            return t_e, x1, v1_a, x_a, v_a, a_a, spring_a, force_a, parallel_a, 0.0, 0.0
+        x_e, v_e, a_e = motion_state(t_e, motion_code, params, tt, xx, vv, aa)
+        x1_e = (x1 + 0.5 * (t_e - t_piece) * w + rate * (t_e - t_piece) * x_e) / (1.0 + rate * (t_e - t_piece))
+    spring_e = spring_of(gas_on, x_e - x1_e, yield_force, stiffness, slots)
+    force_e = spring_e + mass * a_e
+    parallel_e = parallel_force(x_e, v_e, slots) if parallel_on else 0.0
+    v1_e = spring_e / preyield_damping
+    work = 0.5 * (power(force_a, parallel_a, v_a, parallel_on) + power(force_e, parallel_e, v_e, parallel_on)) * (t_e - t_piece)
+    dissipation = 0.5 * (spring_a * v1_a + spring_e * v1_e) * (t_e - t_piece)
+    return t_e, x1_e, v1_e, x_e, v_e, a_e, spring_e, force_e, parallel_e, work, dissipation
 
 
 @inline_kernel
@@ -374,10 +437,11 @@ def run_lock_logic(
     # step is solved in the force (or the velocity), events on the extension, motion evaluated directly.
     # The loop is inlined twice: once for any hook (the path decided at run time), once for the seed
     # model with every hook a constant zero, so the seed path carries none of the hooks' code.
-    hooked = parallel_on or slow_on or gas_on or fluid_mass > 0.0
+    creep_on = slots[layout.PREYIELD_VISCOSITY_RATIO] > 0.0
+    hooked = parallel_on or slow_on or gas_on or fluid_mass > 0.0 or creep_on
     if hooked:
         return _step_loop(
-            slow_on or gas_on or fluid_mass > 0.0, True, t_start, dt, motion_code, params, tt, xx, vv, aa,
+            slow_on or gas_on or fluid_mass > 0.0 or creep_on, True, t_start, dt, motion_code, params, tt, xx, vv, aa,
             stop_t, stop_code, stop_yield_force, yield_force_initial, damping, stiffness, mass, hedstrom_loss,
             transition_speed, x1_initial, max_switches_per_step, locate_events, slots, out, events, summary)  # fmt: skip
     return _step_loop(False, False, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code,
@@ -408,6 +472,8 @@ def _step_loop(
     slow_on = general and slow_on
     gas_on = general and gas_on
     inertia = general and fluid_mass > 0.0
+    # pre-yield flow (the locked damper creeps); a fluid mass keeps its own rigid stick
+    creep = general and slots[layout.PREYIELD_VISCOSITY_RATIO] > 0.0 and not inertia
     x1 = x1_initial
     t = t_start
     x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
@@ -417,7 +483,7 @@ def _step_loop(
     if abs(spring_a) > fy or (fy <= 0.0 and spring_a != 0.0):
         mode = 1 if spring_a > 0.0 else -1
         if not inertia:  # the algebraic velocity starts consistent with the force
-            v1 = mode * flow_velocity_for_force(abs(spring_a), fy, c, hedstrom_loss, transition_speed)
+            v1 = mode * flow_speed_of(creep, abs(spring_a), fy, c, hedstrom_loss, transition_speed, slots)
     excess_guess = 0.0
     # the last three flow solutions (y = |F| / F_y - 1) of full steps: a quadratic predictor
     history = 0
@@ -432,7 +498,7 @@ def _step_loop(
     rotations = 0
     x_a, v_a, a_a = x, v, a
     force_a = spring_a + mass * a_a
-    parallel_a = parallel_force(v_a, slots) if parallel_on else 0.0
+    parallel_a = parallel_force(x_a, v_a, slots) if parallel_on else 0.0
     k1_full = 0.5 * k * dt
     inverse_k1_full = 1.0 / k1_full
     beta_full = damping * inverse_k1_full
@@ -457,12 +523,12 @@ def _step_loop(
                         n_events = log_event(n_events, t, x1, mode, new_mode, layout.CAUSE_FIELD_STEP, events)
                         mode = new_mode
                         if not inertia:
-                            v1 = mode * flow_velocity_for_force(abs(spring_now), fy_command, c, hedstrom_loss, transition_speed)
+                            v1 = mode * flow_speed_of(creep, abs(spring_now), fy_command, c, hedstrom_loss, transition_speed, slots)
                         excess_guess = 0.0
                         history = 0
                 elif not inertia:  # only a fluid mass keeps the velocity continuous through a field step
                     if mode * spring_now > fy_command:
-                        v1 = mode * flow_velocity_for_force(mode * spring_now, fy_command, c, hedstrom_loss, transition_speed)
+                        v1 = mode * flow_speed_of(creep, mode * spring_now, fy_command, c, hedstrom_loss, transition_speed, slots)
                         excess_guess = 0.0
                         history = 0
                     else:
@@ -477,7 +543,7 @@ def _step_loop(
                 x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
                 force_now = spring_of(gas_on, x - x1, fy, k, slots) + mass * a
                 if parallel_on:
-                    force_now += parallel_force(v, slots)
+                    force_now += parallel_force(x, v, slots)
                 n_samples = record_sample(out, n_samples, t, x, v, a, x1, v1, force_now, fy, mode, work, dissipation)
             next_stop += 1
         if next_stop >= n_stops:
@@ -501,7 +567,7 @@ def _step_loop(
             force_a = spring_a + mass * a_a
             if slow_on and mode != LOCKED and not inertia:
                 # a stale algebraic velocity is an O(dt) error per step (a jump as the lag goes to zero)
-                v1 = mode * flow_velocity_for_force(mode * spring_a, fy, c, hedstrom_loss, transition_speed)
+                v1 = mode * flow_speed_of(creep, mode * spring_a, fy, c, hedstrom_loss, transition_speed, slots)
         dissipation_before = dissipation
 
         # ---- one step, possibly cut into pieces by events
@@ -509,12 +575,24 @@ def _step_loop(
         t_piece = t
         while t_piece < t_end:
             if mode == LOCKED:
+                if creep:
+                    # x1 creeps to the step end, or to the unlock (then taken below, at once)
+                    (t_piece, x1, v1, x_a, v_a, a_a, spring_a, force_a, parallel_a, work_piece,
+                     dissipation_piece) = creep_piece(
+                        t_piece, t_end, x1, x_a, v_a, a_a, spring_a, force_a, parallel_a, x_b, v_b, a_b, fy, c, k, mass,
+                        locate_events, parallel_on, gas_on, slots, motion_code, params, tt, xx, vv, aa)  # fmt: skip
+                    if not (t_piece == t_piece):
+                        return EVENT_LOCATION_FAILED, n_events, n_steps, t_end
+                    work += work_piece
+                    dissipation += dissipation_piece
+                    if t_piece >= t_end:
+                        continue
                 corner = spring_extension(fy, fy, k, slots) if gas_on else 0.5 * fy / k
                 d_end = x_b - x1
                 if (fy > 0.0 and abs(d_end) <= corner) or (fy <= 0.0 and d_end == 0.0):
                     # locked through the rest of the step (x1 frozen): the common case
                     force_b = spring_of(gas_on, d_end, fy, k, slots) + mass * a_b
-                    parallel_b = parallel_force(v_b, slots) if parallel_on else 0.0
+                    parallel_b = parallel_force(x_b, v_b, slots) if parallel_on else 0.0
                     work += 0.5 * (power(force_a, parallel_a, v_a, parallel_on)
                                    + power(force_b, parallel_b, v_b, parallel_on)) * (t_end - t_piece)
                     t_piece = t_end
@@ -543,14 +621,14 @@ def _step_loop(
                     else:
                         x_e, v_e, a_e = motion_state(t_event, motion_code, params, tt, xx, vv, aa)
                     force_e = spring_of(gas_on, x_e - x1, fy, k, slots) + mass * a_e
-                    parallel_e = parallel_force(v_e, slots) if parallel_on else 0.0
+                    parallel_e = parallel_force(x_e, v_e, slots) if parallel_on else 0.0
                     work += 0.5 * (power(force_a, parallel_a, v_a, parallel_on)
                                    + power(force_e, parallel_e, v_e, parallel_on)) * (t_event - t_piece)
                     t_piece = t_event
                     x_a, v_a, a_a, force_a, parallel_a = x_e, v_e, a_e, force_e, parallel_e
                 n_events = log_event(n_events, t_piece, x1, LOCKED, direction, layout.CAUSE_UNLOCK, events)
                 mode = direction
-                v1 = 0.0
+                v1 = direction * preyield_creep_speed(fy, c, slots) if creep else 0.0
                 excess_guess = 0.0
                 history = 0
                 switches += 1
@@ -574,10 +652,13 @@ def _step_loop(
                 driving = 0.0
                 magnitude = speed = 0.0
                 iterations = 0
+                creep_speed = preyield_creep_speed(fy, c, slots) if creep else 0.0
                 if general:
+                    # with pre-yield flow the Bingham part u = v1 - s v_y: x1 also moves s v_y h
                     magnitude, speed, iterations = solve_flow_general(
-                        mode, x_b, x1, v1, h, fy, c, k, hedstrom_loss, transition_speed, slots,
-                        motion_code, params, tt, xx, vv, aa)  # fmt: skip
+                        mode, x_b, x1 + mode * creep_speed * h, v1 - mode * creep_speed, h, fy, c, k, hedstrom_loss,
+                        transition_speed, slots, motion_code, params, tt, xx, vv, aa)  # fmt: skip
+                    speed += creep_speed
                     if iterations == -2:
                         return SOLVE_FAILED, n_events, n_steps, t_piece
                     flowing = iterations > 0
@@ -616,7 +697,7 @@ def _step_loop(
                     x1_b = x1 + 0.5 * h * (v1 + v1_b)
                     spring_b = mode * magnitude
                     force_b = spring_b + mass * a_b
-                    parallel_b = parallel_force(v_b, slots) if parallel_on else 0.0
+                    parallel_b = parallel_force(x_b, v_b, slots) if parallel_on else 0.0
                     work += 0.5 * (power(force_a, parallel_a, v_a, parallel_on) + power(force_b, parallel_b, v_b, parallel_on)) * h
                     dissipation += 0.5 * (spring_start * v1 + spring_b * v1_b) * h
                     x1 = x1_b
@@ -629,7 +710,7 @@ def _step_loop(
                     if locate_events != 0:
                         kind = roots.ROOT_BAND if general else roots.ROOT_REVERSAL
                         if general:
-                            args = roots.pack(mode, t_piece, x1, v1, spring_extension(fy, fy, k, slots))
+                            args = roots.pack(mode, t_piece, x1, v1 + mode * creep_speed, spring_extension(fy, fy, k, slots))
                         else:
                             args = roots.pack(mode, t_piece, x1, v1, k, fy)
                         f_low = roots.event_residual(kind, t_piece, args, motion_code, params, tt, xx, vv, aa)
@@ -643,13 +724,13 @@ def _step_loop(
                                 return EVENT_LOCATION_FAILED, n_events, n_steps, t_piece
                     h = t_event - t_piece
                     x_e, v_e, a_e = motion_state(t_event, motion_code, params, tt, xx, vv, aa)
-                    x1 = x1 + 0.5 * h * v1
+                    x1 = x1 + 0.5 * h * (v1 + mode * creep_speed) if creep else x1 + 0.5 * h * v1
                     spring_e = spring_of(gas_on, x_e - x1, fy, k, slots)
                     # the seed path's work takes the lock force s F_y itself (equal to spring_e up to rounding)
                     force_e = (spring_e if general else mode * fy) + mass * a_e
-                    parallel_e = parallel_force(v_e, slots) if parallel_on else 0.0
+                    parallel_e = parallel_force(x_e, v_e, slots) if parallel_on else 0.0
                     work += 0.5 * (power(force_a, parallel_a, v_a, parallel_on) + power(force_e, parallel_e, v_e, parallel_on)) * h
-                    dissipation += 0.5 * spring_start * v1 * h
+                    dissipation += 0.5 * (spring_start * v1 + fy * creep_speed) * h
                     v1 = 0.0
                     t_piece = t_event
                     x_a, v_a, a_a, spring_a, parallel_a = x_e, v_e, a_e, spring_e, parallel_e

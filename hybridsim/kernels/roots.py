@@ -33,7 +33,8 @@ ANSWER_LAST = 2
 ROOT_UNLOCK = 0
 #: Seed flow reversal ``s k (x - x1 - (t - t0) v1 / 2) - F_y / 2`` (N): args [s, t0, x1, v1, k, F_y].
 ROOT_REVERSAL = 1
-#: Band edge ``s (x - x1 - (t - t0) v1 / 2) - corner`` (m): args [s, t0, x1, v1, corner].
+#: Band edge ``s (x - x1 - (t - t0) v1 / 2) - corner - (t - t0) drift`` (m): args [s, t0, x1, v1, corner, drift]
+#: (``drift`` 0 but for a creeping lock, where the band's edge moves with the trapezoidal step's x1).
 ROOT_BAND = 2
 #: Band edge on a step's cubic Hermite ``s (x - H(t - t0)) - corner`` (m): args [s, t0, h, corner, x1a, x1b, v1a, v1b].
 ROOT_HERMITE_BAND = 3
@@ -79,7 +80,7 @@ def position_residual(kind, x, t, args):
     if kind == ROOT_REVERSAL:
         return args[0] * args[4] * (x - args[2] - 0.5 * (t - args[1]) * args[3]) - 0.5 * args[5]
     if kind == ROOT_BAND:
-        return args[0] * (x - args[2] - 0.5 * (t - args[1]) * args[3]) - args[4]
+        return args[0] * (x - args[2] - 0.5 * (t - args[1]) * args[3]) - args[4] - args[5] * (t - args[1])
     return args[0] * (x - hermite(t - args[1], args[2], args[4], args[5], args[6], args[7])) - args[3]
 
 

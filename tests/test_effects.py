@@ -29,12 +29,14 @@ SIZES = {
     "field_lag": {"time_constant_s": 0.004},
     "flow_yield_loss": {"yield_loss_fraction": 0.25, "transition_speed_m_s": 0.15},
     "channel_skew": {"delay_s": 0.0015},
+    "gas_spring": {"stiffness_N_m": 3000.0},
+    "preyield_flow": {"viscosity_ratio": 0.02},
 }
 
 
 def test_vocabulary_is_fixed_and_documented():
     assert effects.names() == ["fluid_inertia", "seal_friction", "entrained_air", "thermal_drift", "field_lag",
-                               "flow_yield_loss", "channel_skew"]
+                               "flow_yield_loss", "channel_skew", "gas_spring", "preyield_flow"]
     for name in effects.names():
         effect = effects.get(name)
         assert len(effect.physics) > 100 and effect.signature and effect.parameters
@@ -56,7 +58,7 @@ def test_zero_size_is_the_seed_model_to_the_last_bit(name):
 
 # (fluid_inertia is left out: a vanishing fluid mass is a vanishing time constant, which the
 # A-stable but not L-stable trapezoidal rule rings on instead of damping)
-@pytest.mark.parametrize("name", ["entrained_air", "thermal_drift", "flow_yield_loss", "field_lag"])
+@pytest.mark.parametrize("name", ["entrained_air", "thermal_drift", "flow_yield_loss", "field_lag", "preyield_flow"])
 def test_a_vanishing_effect_on_the_general_path_approaches_the_seed_model(name):
     """The general kernel (not the hand-over at zero) with a size 1e-9 of its start value, on the
     field-switching job at the recordings' step: it must reproduce the seed kernel -- the two are the

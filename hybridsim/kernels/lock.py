@@ -30,9 +30,10 @@ The candidate physics enter this one loop through the hooks of
 :mod:`hybridsim.kernels.hooks` (``docs/design.md``, "Kernel hooks"): parallel
 piston forces add to the force and the work of every piece; the slow states
 (lagged yield force, fluid temperature) are stepped at step start; a gas-laden
-spring, a changing yield force or damping, or a fluid mass switch the flow step
-to the *general path* -- a bracketed solve in the force magnitude (or, with a
-fluid mass, in the fluid velocity, with stick and slip located inside the step),
+spring, a changing yield force or damping, a fluid mass, or pre-yield flow (the
+locked damper creeping, :func:`creep_piece`) switch the flow step to the
+*general path* -- a bracketed solve in the force magnitude (or, with a fluid
+mass, in the fluid velocity, with stick and slip located inside the step),
 events on the extension, the motion evaluated directly -- while the stops, lock
 and unlock, flow reversal, event log and work stay the same code.  With every
 slot zero the loop is the seed model to the last bit.  Events in steps where the

@@ -1,4 +1,10 @@
-"""field_viscosity: the post-yield viscosity rises with the control, c(u) = c (1 + a |u|^q)."""
+"""field_viscosity: the post-yield viscosity rises with the control, c(u) = c (1 + a |u|^q).
+
+A valve modification (``DamperParameters.damping_at``): the simulation job holds the damping per
+stop beside the yield force per stop, and technique 1 takes both at each field switch.  With
+``field_lag`` on as well, the damping steps at the switch while the yield force lags (the lag is
+the yield stress's alone).
+"""
 
 from hybridsim.effects._base import Effect, Parameter
 

@@ -12,7 +12,10 @@ With a terminal on stderr and ``quiet`` false the same calls draw a tqdm bar,
 which shows what is being done, the rate and an estimate of the time left.
 Otherwise (stderr redirected to a file or a pipe, ``--quiet``, or tqdm not
 installed) each update prints one plain line, as the commands always have, so
-logs keep a readable record.  docs/design.md section 9.
+logs keep a readable record.  Commands whose plain record is a line per step
+rather than a count (fit, diagnose, prove) pass ``count_lines=False`` and report
+each step with :meth:`Progress.note`: the bar's postfix in a terminal, the
+step's own line (``"diagnose: text"``) otherwise.  docs/design.md section 9.
 """
 
 from __future__ import annotations
@@ -43,13 +46,17 @@ class Progress:
         No bar even in a terminal (``--quiet``); the plain lines still appear.
     stream : file, optional
         Where to report; ``sys.stderr`` by default.
+    count_lines : bool, optional
+        Without a bar, print a ``"description: done/total unit"`` line per update
+        (default); false: updates print nothing, only :meth:`note` does.
     """
 
-    def __init__(self, total, *, description, unit="items", quiet=False, stream=None):
+    def __init__(self, total, *, description, unit="items", quiet=False, stream=None, count_lines=True):
         self.total = int(total)
         self.description = description
         self.unit = unit
         self.done = 0
+        self.count_lines = count_lines
         self.stream = sys.stderr if stream is None else stream
         self._bar = None
         if not quiet and _terminal(self.stream):
@@ -75,8 +82,30 @@ class Progress:
                 self._bar.set_postfix_str(status, refresh=False)
             self._bar.update(int(count))
             return
+        if not self.count_lines:
+            return
         note = f" ({status})" if status else ""
         print(f"{self.description}: {self.done}/{self.total} {self.unit}{note}", file=self.stream, flush=True)
+
+    def note(self, text):
+        """What is being done now: the bar's postfix, or the line ``"description: text"`` without a bar."""
+        if self._bar is not None:
+            self._bar.set_postfix_str(text)
+            return
+        print(f"{self.description}: {text}", file=self.stream, flush=True)
+
+    def write(self, text, *, file=None):
+        """Print a result line on ``file`` (stdout by default) without breaking the bar."""
+        file = sys.stdout if file is None else file
+        if self._bar is not None:
+            self._bar.write(text, file=file)
+            return
+        print(text, file=file, flush=True)
+
+    def finish(self):
+        """Count the rest as done (steps a search skipped), so the bar closes full."""
+        if self.done < self.total:
+            self.update(self.total - self.done)
 
     def close(self):
         if self._bar is not None:

@@ -62,6 +62,10 @@ def _add_simulation_options(parser):
     parser.add_argument("--plot", dest="plot_path", help="write the figure (PNG) here")
 
 
+def _add_quiet_option(parser):
+    parser.add_argument("--quiet", action="store_true", help="no progress bar (the plain progress lines stay)")
+
+
 def _inputs(args):
     from hybridsim.model.config import load_config
     from hybridsim.model.inputs import FieldSchedule, SineMotion
@@ -300,7 +304,7 @@ def _command_fit(args):
     config, recordings, out = _read_set_and_output(args)
     print(f"fit: {len(recordings)} recordings from {args.directory}, {config.form} config {config.source}", file=sys.stderr)
     args.stage(f"calibration of {args.directory}")
-    result = fit_recordings(recordings, config, progress=True)
+    result = fit_recordings(recordings, config, progress=True, quiet=args.quiet)
     data = _fit_json(result, args.directory)
     args.stage(f"writing {out}")
     _write_json(out / "fit.json", data, allow_nan=False)
@@ -364,7 +368,7 @@ def _command_diagnose(args):
 
     config, recordings, out = _read_set_and_output(args)
     args.stage(f"diagnosis of {args.directory}")
-    result = diagnose(recordings, config, progress=True, peers=peers)
+    result = diagnose(recordings, config, progress=True, quiet=args.quiet, peers=peers)
     args.stage(f"writing the report to {out}")
     json_path, report_path = write_report(result, out)
     print(result.verdict)
@@ -389,7 +393,7 @@ def _command_prove(args):
     from hybridsim.synthetic.proof import run_proof
 
     args.stage(f"proof over {args.seeds} seed(s)")
-    return run_proof(seeds=args.seeds, out=args.out)
+    return run_proof(seeds=args.seeds, out=args.out, quiet=args.quiet)
 
 
 def _command_demo(args):
@@ -415,12 +419,13 @@ def build_parser():
     sw.add_argument("--config", help="base rig config (default: the nominal rig preset)")
     sw.add_argument("--out", required=True, help="output table (.csv, or .parquet with pyarrow)")
     sw.add_argument("--scheduler", help="dask.distributed scheduler address: run the chunks on its workers")
-    sw.add_argument("--quiet", action="store_true", help="no progress bar (the plain progress lines stay)")
+    _add_quiet_option(sw)
     sw.set_defaults(handler=_command_sweep)
     fit = sub.add_parser("fit", help="calibrate the seed model to a recording set (seed section 7)")
     fit.add_argument("directory", help="folder of recordings (.csv or .mat)")
     fit.add_argument("--config", help="nominal config (default: the nominal rig preset)")
     fit.add_argument("--out", required=True, help="output folder: fit.json, fitted.toml, figures/")
+    _add_quiet_option(fit)
     fit.set_defaults(handler=_command_fit)
     synth = sub.add_parser("synth", help="write a synthetic recording set with one effect (or none) concealed")
     synth.add_argument("--effect", required=True, help="a catalogue name or 'none'")
@@ -436,10 +441,12 @@ def build_parser():
     diag.add_argument("--peers", default="bouc_wen,spencer",
                       help="phenomenological models fitted beside with the same split: comma-separated names from "
                            "bouc_wen, spencer, or 'none' (default: both)")
+    _add_quiet_option(diag)
     diag.set_defaults(handler=_command_diagnose)
     prove = sub.add_parser("prove", help="diagnose synthetic sets with each effect (and none) concealed: the confusion table")
     prove.add_argument("--seeds", type=int, default=1, help="sets per effect (default 1)")
     prove.add_argument("--out", default="hybridsim-prove", help="output folder (default ./hybridsim-prove)")
+    _add_quiet_option(prove)
     prove.set_defaults(handler=_command_prove)
     demo = sub.add_parser("demo", help="the whole story on built-in data")
     demo.add_argument("--out", default="hybridsim-demo", help="output folder (default ./hybridsim-demo)")

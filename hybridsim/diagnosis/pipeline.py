@@ -17,9 +17,10 @@ here; the baseline and every refit use the same prepared list.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 from hybridsim.diagnosis.locate import STRUCTURE_RATIO, locate, structure_ratio
-from hybridsim.diagnosis.progress import say
+from hybridsim.diagnosis.progress import advance, say
 from hybridsim.diagnosis.rank import rank
 from hybridsim.diagnosis.report import Diagnosis, write_report
 from hybridsim.diagnosis.select import SHORTLIST, Refit, Selection
@@ -28,6 +29,7 @@ from hybridsim.fitting.calibration import fit_recordings
 from hybridsim.fitting.preparation import prepare_all
 from hybridsim.errors import InputError, NumericalError
 from hybridsim.peers import PEERS, fit_peer
+from hybridsim.progress import Progress
 
 
 def verdict_of(missing, final_ratio, location):
@@ -59,7 +61,12 @@ def check_peer_names(peers):
     return tuple(dict.fromkeys(names))
 
 
-def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=2, peers=()):
+def _steps(shortlist, rounds, peers):
+    """Fits and passes a diagnosis makes at most (the bar's total): baseline, locate, each round's rank and refits, peers."""
+    return 2 + rounds * (1 + shortlist) + (1 if rounds >= 2 else 0) + len(peers)
+
+
+def diagnose(recordings, config, *, progress=False, quiet=False, shortlist=SHORTLIST, rounds=2, peers=()):
     """Run the whole diagnosis on a recording set (see the module docstring).
 
     Parameters
@@ -68,7 +75,9 @@ def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=
     config : RigConfig
         The nominal config.
     progress : bool
-        Report progress on stderr.
+        Report progress on stderr: a bar in a terminal, the ``diagnose:`` lines otherwise.
+    quiet : bool
+        With ``progress``, no bar even in a terminal (the lines instead).
     shortlist : int
         Candidates refitted per round.
     rounds : int
@@ -83,18 +92,33 @@ def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=
     """
     started = time.perf_counter()
     peers = check_peer_names(peers)
+    if progress:
+        with Progress(_steps(shortlist, rounds, peers), description="diagnose", unit="steps", quiet=quiet,
+                      count_lines=False) as bar:
+            result = _diagnose(recordings, config, bar, shortlist, rounds, peers)
+            bar.finish()  # a search that stopped early skipped the rest
+    else:
+        result = _diagnose(recordings, config, False, shortlist, rounds, peers)
+    return replace(result, elapsed_s=time.perf_counter() - started)
+
+
+def _diagnose(recordings, config, progress, shortlist, rounds, peers):
+    """:func:`diagnose`'s work; ``progress`` is false or a :class:`~hybridsim.progress.Progress`."""
     context = EffectContext.of(config)
     prepared = prepare_all(recordings)
     say(progress, f"baseline: calibrating the seed model on {len(prepared)} recordings")
     baseline = fit_recordings(prepared, config)
+    advance(progress)
     say(progress, f"baseline NRMSE fit {baseline.nrmse_fit:.4f}, hold-out {baseline.nrmse_holdout:.4f}")
     location = locate(baseline, prepared, progress=progress)
+    advance(progress)
     selection = Selection(Refit(prepared, config, baseline.holdout), baseline, progress=progress)
     rankings = []
     for round_number in range(1, rounds + 1):
         ranking = rank(selection.current, prepared, context=context, active=selection.accepted,
                        exclude=selection.tried, progress=progress)
         rankings.append(ranking)
+        advance(progress)
         if not selection.forward(ranking, round_number, shortlist=shortlist):
             break
     if len(selection.accepted) >= 2:
@@ -107,6 +131,7 @@ def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=
         say(progress, f"peer {name}: fitting with the same hold-out split")
         try:
             fitted_peers[name] = fit_peer(prepared, name, holdout=baseline.holdout)
+            advance(progress)
         except NumericalError as error:
             # a peer that cannot be integrated on these recordings is reported, not a lost diagnosis
             peer_errors[name] = str(error)
@@ -116,7 +141,7 @@ def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=
                       f"hold-out {fitted_peers[name].nrmse_holdout:.4f}")
     return Diagnosis(baseline=baseline, final=selection.current, location=location, rankings=rankings,
                      candidates=selection.candidates, missing_physics=missing, verdict=verdict, prepared=prepared,
-                     elapsed_s=time.perf_counter() - started, peers=fitted_peers, peer_errors=peer_errors)
+                     elapsed_s=0.0, peers=fitted_peers, peer_errors=peer_errors)
 
 
 __all__ = ["Diagnosis", "diagnose", "verdict_of", "write_report"]

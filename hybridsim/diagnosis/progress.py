@@ -1,4 +1,9 @@
-"""Progress lines of the diagnosis on stderr."""
+"""Progress of the diagnosis on stderr: its lines, or a bar's notes in a terminal.
+
+``progress`` is false (silent), true (the ``diagnose: text`` lines), or a
+:class:`hybridsim.progress.Progress` made by :func:`hybridsim.diagnosis.pipeline.diagnose`
+(a bar counting the fits in a terminal, the same lines otherwise).
+"""
 
 from __future__ import annotations
 
@@ -6,6 +11,14 @@ import sys
 
 
 def say(progress, text):
-    """Print ``diagnose: text`` on stderr when ``progress``."""
-    if progress:
+    """Report ``text``: ``diagnose: text`` on stderr, or the bar's note."""
+    if hasattr(progress, "note"):
+        progress.note(text)
+    elif progress:
         print(f"diagnose: {text}", file=sys.stderr, flush=True)
+
+
+def advance(progress, count=1):
+    """Count ``count`` more steps of the diagnosis done (a bar moves; the lines do not change)."""
+    if hasattr(progress, "update"):
+        progress.update(count)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybridsim.diagnosis.progress import say
+from hybridsim.diagnosis.progress import advance, say
 from hybridsim.fitting.calibration import fit_recordings
 
 #: Decisive evidence (Kass and Raftery): an effective-sample BIC lower by at least this.
@@ -80,7 +80,8 @@ class Selection:
     refit : Refit
     baseline : FitResult
         The recalibrated seed model: where the search starts.
-    progress : bool
+    progress : bool or Progress
+        As :func:`hybridsim.diagnosis.progress.say` takes it.
     """
 
     def __init__(self, refit, baseline, *, progress=False):
@@ -106,6 +107,7 @@ class Selection:
             self.tried.add(name)
             say(self.progress, f"round {round_number}: refitting with {name} (all parameters free)")
             fit = self.refit({**self.accepted, name: {}}, self.current.damper)
+            advance(self.progress)
             bic, n_eff, rho = effective_bic(fit, self.prepared, n_eff=self.n_eff)
             delta = bic - self.current_bic
             gain = holdout_gain(fit, self.current)
@@ -142,6 +144,7 @@ class Selection:
             others = {k: v for k, v in self.accepted.items() if k != name}
             say(self.progress, f"backward step: refitting without {name} ({', '.join(others)} kept)")
             reduced = self.refit(others, self.current.damper)
+            advance(self.progress)
             reduced_bic, n_eff, _ = effective_bic(reduced, self.prepared)
             full_bic, _, _ = effective_bic(self.current, self.prepared, n_eff=n_eff)
             delta = full_bic - reduced_bic

@@ -38,6 +38,7 @@ from hybridsim.fitting.preparation import (
     split_holdout,
 )
 from hybridsim.fitting.result import FULL_KEYS, FitResult, config_with_damper
+from hybridsim.progress import Progress
 from hybridsim.fitting.scan import SCAN_RETUNED, scan_start
 from hybridsim.fitting.updating import (
     stiffness_from_flow_reversal,
@@ -58,7 +59,7 @@ def _reporter(progress):
 
 
 def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, updating=True, threads=None,
-                   progress=False, max_nfev=60, effects=None, force_offsets=True):
+                   progress=False, quiet=False, max_nfev=60, effects=None, force_offsets=True):
     """Calibrate the seed model to a recording set.
 
     Parameters
@@ -80,7 +81,10 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
     threads : int, optional
         Threads of the parallel batch.
     progress : bool
-        Report progress on stderr.
+        Report progress on stderr: in a terminal a bar of the evaluations (its total
+        ``max_nfev``, so its time left is an upper bound), else the ``fit:`` lines.
+    quiet : bool
+        With ``progress``, no bar even in a terminal (the lines instead).
     max_nfev : int
         Most residual evaluations of the least-squares fit.
     effects : dict, optional
@@ -98,8 +102,20 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
     -------
     FitResult
     """
+    if not progress:
+        return _fit(recordings, config, free, holdout, start, updating, threads, False, max_nfev, effects, force_offsets)
+    with Progress(max_nfev, description="fit", unit="evaluations", quiet=quiet, count_lines=False) as bar:
+        result = _fit(recordings, config, free, holdout, start, updating, threads, bar if bar.shows_bar else True,
+                      max_nfev, effects, force_offsets)
+    if not bar.shows_bar:
+        print(file=sys.stderr)  # ends the evaluation line rewritten in place
+    return result
+
+
+def _fit(recordings, config, free, holdout, start, updating, threads, progress, max_nfev, effects, force_offsets):
+    """:func:`fit_recordings`' work; ``progress`` is false, true (the lines) or a bar."""
     started = time.perf_counter()
-    say = _reporter(progress)
+    say = progress.note if hasattr(progress, "note") else _reporter(progress)
     prepared = prepare_all(recordings)
     holdout, fit_set = split_holdout(prepared, holdout)
     free = check_free(default_free(nonzero_control_levels(fit_set)) if free is None else free)
@@ -118,8 +134,6 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
                           force_offsets=force_offsets, threads=threads, progress=progress)
     vector = scan_start(objective, vector, (lower, upper), say=say)
     solution = solve(objective, vector, (lower, upper), max_nfev=max_nfev)
-    if progress:
-        print(file=sys.stderr)
     result = FitResult.from_solution(solution, parameters, damper, config=config, prepared=prepared, holdout=holdout,
                                      force_offsets=force_offsets, free=free, steps=steps, threads=threads,
                                      context=context)

@@ -52,8 +52,9 @@ class Objective:
     force_offsets : bool
         Project each recording's mean residual out (a fitted load-cell offset).
     threads : int, optional
-    progress : bool
-        Report each evaluation on stderr.
+    progress : bool or Progress
+        Report each evaluation on stderr: a line rewritten in place, or a step of a
+        :class:`hybridsim.progress.Progress` bar.
 
     Attributes
     ----------
@@ -133,7 +134,9 @@ class Objective:
         residual = np.concatenate(residual_parts)
         jacobian = np.vstack(jacobian_parts) if with_jacobian else None
         self._last = (key, residual, jacobian)
-        if self.progress:
+        if hasattr(self.progress, "update"):  # a bar (hybridsim.progress.Progress)
+            self.progress.update(1, status=f"cost {0.5 * residual @ residual:.6g}")
+        elif self.progress:
             print(f"\rfit: evaluation {self.nfev}, cost {0.5 * residual @ residual:.6g}   ", end="", file=sys.stderr, flush=True)
         return residual, jacobian
 

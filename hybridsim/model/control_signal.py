@@ -65,7 +65,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import ndtri
 
 from hybridsim.errors import InputError
 
@@ -159,6 +158,8 @@ def deadband_sigmas(samples, *, false_switch_probability=FALSE_SWITCH_PROBABILIT
     ``false_switch_probability / samples`` per sample gives at most
     ``false_switch_probability`` expected false switches over the record.
     """
+    from scipy.special import ndtri  # here, not at import: scipy.special alone costs ~0.3 s to import
+
     per_sample = false_switch_probability / max(int(samples), 1)
     return max(float(ndtri(1.0 - 0.5 * per_sample)), MIN_DEADBAND_SIGMAS)
 

@@ -20,7 +20,6 @@ import math
 import time
 
 import numpy as np
-from scipy.integrate import OdeSolution, solve_ivp
 
 from hybridsim.kernels import layout
 from hybridsim.kernels import valve as valve
@@ -111,6 +110,9 @@ def run_reference(job, *, rtol=1e-11, method="DOP853"):
     SimulationResult
         ``method="reference"``; ``steps`` counts SciPy's accepted steps.
     """
+    # imported here, not with the package: scipy.integrate costs ~0.5 s, and only the reference needs it
+    from scipy.integrate import OdeSolution, solve_ivp
+
     motion_at = _motion_function(job.motion)
     model = _Model(job.damper, motion_at)
     k = model.k

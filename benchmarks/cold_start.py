@@ -124,6 +124,12 @@ def _install_phase_hooks():
     _wrap(pipeline, "write_report", "report")
     select.Selection.forward = _phase("select forward", select.Selection.forward)
     select.Selection.backward = _phase("select backward", select.Selection.backward)
+    refit = select.Refit.__call__
+
+    def named_refit(self, effects, start):
+        return _phase("refit with " + "+".join(effects), refit)(self, effects, start)
+
+    select.Refit.__call__ = named_refit
 
     original = batch.run_lock_batch
 

@@ -92,3 +92,33 @@ def test_sweep_names_the_set_whose_valve_falls_with_speed(tmp_path, capsys):
     message = capsys.readouterr().err
     assert "fluid.dyn_hedstrom_loss" in message and "set 1 " in message and "not unique" in message
     assert "Traceback" not in message and not out.exists()
+
+
+def test_one_specialisation_of_each_kernel_for_single_runs_batches_and_fits():
+    # A second specialisation of the lock kernel (the batch once passed the literal 1 for
+    # locate_events) is a second full compilation on a cold start.  In a fresh process: a single
+    # run, a batch with and without traces and target, and a fit's batch at sample times.
+    import subprocess
+    import sys
+
+    code = """
+import numpy as np
+from hybridsim import SineMotion, SampledMotion, nominal_config, simulate
+from hybridsim.kernels.batch import run_lock_batch
+from hybridsim.kernels.lock import run_lock_logic
+from hybridsim.simulation.batch import forces_at_sample_times, simulate_batch
+from hybridsim.model.inputs import FieldSchedule
+damper = nominal_config().damper()
+motion = SineMotion(8e-3, 2.0)
+simulate(damper, motion, 2.0, duration_s=0.1, dt_s=1e-4, locate_events=True)
+simulate(damper, motion, 2.0, duration_s=0.1, dt_s=1e-4, locate_events=False)
+simulate_batch([damper, damper], motion, 2.0, duration_s=0.1, dt_s=1e-4, sample_hz=500.0)
+result = simulate_batch([damper], motion, 2, duration_s=0.1, dt_s=1e-4, sample_hz=500.0, traces=True)
+simulate_batch([damper], motion, 2.0, duration_s=0.1, dt_s=1e-4, sample_hz=500.0, target_force_N=result.force[0])
+t = np.arange(200) / 1000.0
+sampled = SampledMotion.from_samples(t, 8e-3 * np.sin(4 * np.pi * t))
+forces_at_sample_times([damper], sampled, FieldSchedule.constant(2.0), sample_times_s=t, dt_s=2.5e-4)
+print(len(run_lock_logic.signatures), len(run_lock_batch.signatures))
+"""
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert run.stdout.split() == ["1", "1"], run.stdout + run.stderr

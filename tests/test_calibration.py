@@ -48,8 +48,14 @@ def test_updating_steps_individually(synthetic_set):
     assert yielding["yield_exponent"] == pytest.approx(1.5, abs=0.1)
 
 
-def test_joint_fit_recovers_the_seed_situation(synthetic_set):
-    fit = fit_recordings(synthetic_set, NOMINAL)
+@pytest.fixture(scope="module")
+def plain_fit(synthetic_set):
+    # the joint fit of the set as it is, computed once: recovered below, and the reference of the offsets test
+    return fit_recordings(synthetic_set, NOMINAL)
+
+
+def test_joint_fit_recovers_the_seed_situation(plain_fit):
+    fit = plain_fit
     for name in ("damping_N_s_m", "stiffness_N_m", "yield_force_coeff_N"):
         assert getattr(fit.damper, name) == pytest.approx(getattr(TRUTH, name), rel=0.03), name
     # the fit reaches the noise floor (1 % white force noise) on fit and held-out recordings
@@ -63,14 +69,14 @@ def test_joint_fit_recovers_the_seed_situation(synthetic_set):
     assert fit.aic < 0 and fit.bic > fit.aic and fit.nfev > 0
 
 
-def test_load_cell_offsets_are_fitted_per_recording(synthetic_set):
+def test_load_cell_offsets_are_fitted_per_recording(synthetic_set, plain_fit):
     """Each recording gets its own constant transducer error; the fit returns each offset (to the
     noise's standard error, 1 % of rms force over ~2000 samples) and the damper as without them."""
     from dataclasses import replace
 
     offsets = {r.name: 25.0 * (i - 4) for i, r in enumerate(synthetic_set)}  # -100 ... +100 N
     shifted = [replace(r, force_N=r.force_N + offsets[r.name]) for r in synthetic_set]
-    plain = fit_recordings(synthetic_set, NOMINAL)
+    plain = plain_fit
     fit = fit_recordings(shifted, NOMINAL)
     for r in synthetic_set:
         rms = float(np.sqrt(np.mean(r.force_N**2)))

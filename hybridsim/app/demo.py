@@ -1,4 +1,4 @@
-"""``hybridsim demo``: the whole story on built-in data, in about 100 s on two cores.
+"""``hybridsim demo``: the whole story on built-in data.
 
 1. The seed's damper functions (Fig. 10).
 2. Both techniques and the SciPy reference on the seed's conditions (8 mm,
@@ -8,6 +8,13 @@
    friction concealed and the seed's parameter errors) is calibrated and
    diagnosed blind: the mismatch is located, the missing physics named,
    modelled and fitted, and the hold-out error before and after is reported.
+   The demo runs one forward round of the search with the two best-ranked
+   candidates refitted (:data:`DEMO_ROUNDS`, :data:`DEMO_SHORTLIST`): the
+   concealed effect and a rival that the acceptance rule rejects.
+   ``hybridsim diagnose`` searches further (two rounds of three); on this set
+   its second round accepts nothing, so the named physics and the NRMSE before
+   and after are the same, and the demo skips its refits (each with an effect
+   whose kernel is 20-50x slower per step than the seed path) for time.
 """
 
 from __future__ import annotations
@@ -18,6 +25,9 @@ from pathlib import Path
 
 DEMO_EFFECT = "seal_friction"
 DEMO_SEED = 0
+#: Forward rounds and candidates refitted per round in the demo's diagnosis (see the module docstring).
+DEMO_ROUNDS = 1
+DEMO_SHORTLIST = 2
 
 
 def run_demo(*, out="hybridsim-demo"):
@@ -85,7 +95,7 @@ def run_demo(*, out="hybridsim-demo"):
     config = load_config(recordings_dir / "config.toml")
     recordings = read_recording_set(recordings_dir, config=config)
     print(f"  recording set: {len(recordings)} tests in {recordings_dir} (the diagnosis reads only these and config.toml)")
-    result = diagnose(recordings, config)
+    result = diagnose(recordings, config, rounds=DEMO_ROUNDS, shortlist=DEMO_SHORTLIST)
     _, report_path = write_report(result, out / "diagnosis")
     where = ", ".join(f"{m['regime']} ({m['share']:.0%} of the residual in {m['time_share']:.0%} of the time)"
                       for m in result.location["mismatch"][:2]) or "spread over the whole cycle"

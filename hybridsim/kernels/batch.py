@@ -33,6 +33,10 @@ def run_lock_batch(
     ``n_samples`` entries), ``summaries[n_sets, N_SUMMARY]``, ``status``, ``steps``.
     """
     n_sets = damping.shape[0]
+    # events are located (not recorded); an int64, not the literal 1, so the call has the
+    # signature of a single run from Python: one specialisation of the lock kernel, compiled
+    # once, not a second one with the constant folded in (which doubled the cold start)
+    locate_events = np.int64(1)
     keep_traces = force_out.shape[1] == n_samples
     compare = target_force.shape[0] == n_samples
     for i in prange(n_sets):
@@ -43,7 +47,7 @@ def run_lock_batch(
             t_start, dt, motion_code, params, tt, xx, vv, aa,
             stop_t, stop_code, stop_yield_force[i], yield_force_initial[i],
             damping[i], stiffness[i], mass[i], hedstrom_loss[i], transition_speed[i],
-            x1_initial, max_switches_per_step, 1, slots[i],
+            x1_initial, max_switches_per_step, locate_events, slots[i],
             out, events, summary,
         )  # fmt: skip
         status[i] = code

@@ -333,8 +333,8 @@ def _command_synth(args):
     from hybridsim.fitting.recordings import read_recording_set
     from hybridsim.synthetic.generator import write_set
 
-    if args.effect != "none" and args.effect not in effects.names():
-        raise InputError(f"unknown effect {args.effect!r} (known: none, {', '.join(effects.names())})", key="--effect")
+    if args.effect != "none" and args.effect not in effects.catalogue_names():
+        raise InputError(f"unknown effect {args.effect!r} (known: none, {', '.join(effects.catalogue_names())})", key="--effect")
     out = Path(args.out)
     args.stage(f"generation of the {args.effect} set (seed {args.seed})")
     truth, truth_path = write_set(args.effect, args.seed, out, truth_path=args.truth)

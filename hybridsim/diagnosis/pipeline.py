@@ -10,6 +10,8 @@ here; the baseline and every refit use the same prepared list.
    (:mod:`hybridsim.diagnosis.rank`).
 4. **Test and select** -- refits, the acceptance rule, a backward step
    (:mod:`hybridsim.diagnosis.select`).  Greedy: the search repeats once for a second effect.
+   Then, where a structured residual remains, the open vocabulary: a discovered term
+   (:mod:`hybridsim.diagnosis.discovery`), judged by the same rule.
    Optionally the peers (Bouc-Wen, Spencer) are fitted beside, with the same split (:mod:`hybridsim.peers`).
 5. **Report** -- ``diagnosis.json``, ``report.md`` and figures (:mod:`hybridsim.diagnosis.report`).
 """
@@ -18,6 +20,7 @@ from __future__ import annotations
 
 import time
 
+from hybridsim.diagnosis.discovery import run_discovery
 from hybridsim.diagnosis.locate import STRUCTURE_RATIO, locate, structure_ratio
 from hybridsim.diagnosis.progress import say
 from hybridsim.diagnosis.rank import rank
@@ -59,7 +62,7 @@ def check_peer_names(peers):
     return tuple(dict.fromkeys(names))
 
 
-def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=2, peers=()):
+def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=2, peers=(), discovery=True):
     """Run the whole diagnosis on a recording set (see the module docstring).
 
     Parameters
@@ -76,6 +79,8 @@ def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=
     peers : sequence of str
         Phenomenological models to fit beside, with the same split
         (:data:`hybridsim.peers.PEERS`: ``"bouc_wen"``, ``"spencer"``); none by default.
+    discovery : bool
+        Look for a discovered term where a structured residual remains after the catalogue.
 
     Returns
     -------
@@ -99,6 +104,10 @@ def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=
             break
     if len(selection.accepted) >= 2:
         selection.backward()
+    discovered, discovery_summary = [], {"ran": False}
+    if discovery and structure_ratio(selection.current, prepared) > STRUCTURE_RATIO:
+        discovered, discovery_summary = run_discovery(selection, context=context, round_number=len(rankings) + 1,
+                                                      progress=progress)
     missing = list(selection.accepted)
     verdict = verdict_of(missing, structure_ratio(selection.current, prepared), location)
     say(progress, verdict)
@@ -116,7 +125,8 @@ def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=
                       f"hold-out {fitted_peers[name].nrmse_holdout:.4f}")
     return Diagnosis(baseline=baseline, final=selection.current, location=location, rankings=rankings,
                      candidates=selection.candidates, missing_physics=missing, verdict=verdict, prepared=prepared,
-                     elapsed_s=time.perf_counter() - started, peers=fitted_peers, peer_errors=peer_errors)
+                     elapsed_s=time.perf_counter() - started, peers=fitted_peers, peer_errors=peer_errors,
+                     discovered=discovered, discovery=discovery_summary)
 
 
 __all__ = ["Diagnosis", "diagnose", "verdict_of", "write_report"]

@@ -37,7 +37,7 @@ def rank(fit, prepared, *, context=None, active=None, exclude=(), progress=False
         ``(name, score)``, best first; a score is in [0, 1].
     """
     active = active or {}
-    names = [n for n in registry.names() if n not in active and n not in exclude]
+    names = [n for n in registry.catalogue_names() if n not in active and n not in exclude]
     free = list(fit.free)
     # the per-recording force offsets are fitted too: project the constants out with the base directions
     offsets = bool(fit.force_offsets_N)

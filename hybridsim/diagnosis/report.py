@@ -33,6 +33,10 @@ class Diagnosis:
         ``{name: PeerFit}``, the phenomenological models fitted beside (may be empty).
     peer_errors : dict
         ``{name: message}`` of the peers that could not be fitted.
+    discovered : list of dict
+        The accepted discovered term (terms, coefficients, stderr, readings, regimes, gains), or empty.
+    discovery : dict
+        What discovery did, accepted or not (:func:`hybridsim.diagnosis.discovery.run_discovery`).
     """
 
     baseline: object
@@ -46,6 +50,8 @@ class Diagnosis:
     prepared: list = field(repr=False, default_factory=list)
     peers: dict = field(default_factory=dict)
     peer_errors: dict = field(default_factory=dict)
+    discovered: list = field(default_factory=list)
+    discovery: dict = field(default_factory=dict)
 
     def to_json(self):
         """The ``diagnosis.json`` mapping."""
@@ -59,6 +65,8 @@ class Diagnosis:
             "missing_physics": self.missing_physics,
             "verdict": self.verdict,
             "final": self.final.summary(),
+            "discovered": self.discovered,
+            "discovery": self.discovery,
             "holdout": self.baseline.holdout,
             "elapsed_s": self.elapsed_s,
             "peers": {**{name: fit.to_json() for name, fit in self.peers.items()},
@@ -112,8 +120,38 @@ def _missing_lines(missing, final):
         effect = registry.get(name)
         errors = final.effect_stderr.get(name, {})
         values = ", ".join(f"{k} = {v:.4g} +/- {errors[k]:.2g}" if k in errors else f"{k} = {v:.4g} (fixed)"
-                           for k, v in final.effects[name].items())
+                           for k, v in final.effects[name].items() if not effect.sparse or k in errors)
         lines += [f"**{name}** -- {effect.physics}", "", f"Fitted: {values}.", f"Expected signature: {effect.signature}.", ""]
+    return lines
+
+
+def _discovered_lines(diagnosis):
+    """The open vocabulary's section: the discovered term's readings, or what discovery tried."""
+    summary = diagnosis.discovery or {}
+    if not summary.get("ran"):
+        return []
+    lines = ["## Beyond the catalogue: discovered terms", ""]
+    for entry in diagnosis.discovered:
+        lines += [f"A sparse regression of the residual (base directions projected out; sparsity by leave-one-recording-out "
+                  f"cross-validation, gain {entry['cv_gain']:.1%}) proposed {', '.join(entry['terms'])}; built into the "
+                  f"simulator as the `discovered` force and refitted with everything else, it was accepted "
+                  f"(effective-sample dBIC {entry['delta_bic']:.1f}, hold-out {entry['holdout_gain']:+.1%}).", ""]
+        for r in entry["readings"]:
+            also = f" It resembles `{r['resembles']}`." if r["resembles"] else ""
+            lines.append(f"- {r['reading']}.{also}")
+        lines.append("")
+    if not diagnosis.discovered:
+        proposed = summary.get("proposed") or []
+        lines.append("A structured residual remained; discovery " + (
+            f"proposed {', '.join(proposed)}, which the acceptance rule rejected." if proposed else
+            f"found no term that lowers the leave-one-recording-out error by enough (best gain {summary.get('cv_gain', 0.0):.1%})."))
+        for r in summary.get("proposal_readings", []):
+            lines.append(f"- (rejected) {r['reading']}.")
+        lines.append("")
+    removed = summary.get("removed") or {}
+    if removed:
+        lines.append("Removed before the fit: " + "; ".join(f"{k}: {v}" for k, v in removed.items()) + ".")
+        lines.append("")
     return lines
 
 
@@ -209,6 +247,7 @@ def write_report(diagnosis: Diagnosis, out):
               f"| final model | {final.nrmse_fit:.4f} | {final.nrmse_holdout:.4f} |", "",
               f"Hold-out recordings (not used in any fit): {', '.join(base.holdout) or 'none'}.", "",
               "Figures: `figures/before_worst.png`, `figures/after_worst.png`, `figures/residual_map.png`.", ""]
+    lines += _discovered_lines(diagnosis)
     peer_lines = _peer_lines(diagnosis)
     if peer_lines:
         lines += peer_lines + [""]

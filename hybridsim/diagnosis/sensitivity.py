@@ -114,6 +114,6 @@ def effect_sensitivity(prepared, damper, name, *, context=None, base_force=None,
 
 
 def all_sensitivities(prepared, damper, *, context=None, base_force=None, threads=None):
-    """``{name: sensitivity}`` for every catalogue effect (one batch per channel delay)."""
-    return sensitivities(prepared, damper, effects=registry.names(), base_force=base_force, context=context,
+    """``{name: sensitivity}`` for every catalogue effect (one batch per channel delay; not the open-vocabulary term)."""
+    return sensitivities(prepared, damper, effects=registry.catalogue_names(), base_force=base_force, context=context,
                          threads=threads).effects

@@ -7,7 +7,9 @@ effect is named.  Every effect is built into the simulator (the hooks of
 
 >>> from hybridsim import effects
 >>> effects.names()
-['fluid_inertia', 'seal_friction', 'entrained_air', 'thermal_drift', 'field_lag', 'flow_yield_loss', 'channel_skew']
+['fluid_inertia', 'seal_friction', 'entrained_air', 'thermal_drift', 'field_lag', 'flow_yield_loss', 'channel_skew', 'discovered']
+>>> 'discovered' in effects.catalogue_names()
+False
 """
 
 from __future__ import annotations
@@ -19,11 +21,13 @@ from hybridsim.effects._base import (
     EffectContext,
     Parameter,
     assemble,
+    catalogue_names,
     get,
     names,
     register,
 )
 from hybridsim.effects import channel_skew
+from hybridsim.effects import discovered
 from hybridsim.effects import entrained_air
 from hybridsim.effects import field_lag
 from hybridsim.effects import flow_yield_loss
@@ -33,6 +37,8 @@ from hybridsim.effects import thermal_drift
 
 for _module in (fluid_inertia, seal_friction, entrained_air, thermal_drift, field_lag, flow_yield_loss, channel_skew):
     register(_module.EFFECT)
+# the open vocabulary's term: registered, but not a catalogue candidate (Effect.catalogue)
+register(discovered.EFFECT)
 
-__all__ = ["Assembly", "assemble", "Effect", "EffectContext", "Parameter", "REGISTRY", "get", "names",
+__all__ = ["Assembly", "assemble", "Effect", "EffectContext", "Parameter", "REGISTRY", "catalogue_names", "get", "names",
            "register"]

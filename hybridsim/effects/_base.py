@@ -70,8 +70,10 @@ class EffectContext:
         return cls()
 
 
-#: The source of a slot's value: a parameter name, ``"context.<attribute>"``, or a number.
+#: The source of a slot's value: a parameter name, ``"context.<attribute>"``, ``"damper.<field>"``
+#: (of the base model, so the slot follows a refit of it), or a number.
 _CONTEXT = "context."
+_DAMPER = "damper."
 
 
 @dataclass(frozen=True)
@@ -101,6 +103,12 @@ class Effect:
         Channel route: the parameter holding the force channel's delay, s.
     generator : dict
         Sizes ``hybridsim synth`` conceals (:mod:`hybridsim.synthetic.generator`).
+    catalogue : bool
+        A named candidate the diagnosis ranks and tries (False: an effect with no fixed
+        form, brought in its own way -- the ``discovered`` term of the open vocabulary).
+    sparse : bool
+        A fit frees only the parameters given a non-zero value (the others stay zero): the
+        discovered term's library, of which a fit frees the selected terms alone.
     """
 
     name: str
@@ -112,6 +120,8 @@ class Effect:
     valve: dict = field(default_factory=dict)
     channel_delay: str = ""
     generator: dict = field(default_factory=dict)
+    catalogue: bool = True
+    sparse: bool = False
 
     @property
     def size(self):
@@ -135,12 +145,14 @@ class Effect:
             raise KeyError(f"{self.name} has no parameter {sorted(unknown)[0]!r} (known: {', '.join(sorted(known))})")
         return {**self.defaults(), **values}
 
-    def slot_values(self, values, context):
-        """``{slot index: value}`` for complete parameter ``values``."""
+    def slot_values(self, values, context, damper=None):
+        """``{slot index: value}`` for complete parameter ``values`` (``damper``: the base model)."""
         resolved = {}
         for slot, source in self.slots.items():
             if isinstance(source, str) and source.startswith(_CONTEXT):
                 value = getattr(context, source[len(_CONTEXT):])
+            elif isinstance(source, str) and source.startswith(_DAMPER):
+                value = getattr(damper, source[len(_DAMPER):])
             elif isinstance(source, str):
                 value = values[source]
             else:
@@ -202,6 +214,11 @@ def names():
     return list(REGISTRY)
 
 
+def catalogue_names():
+    """The named candidates the diagnosis ranks and tries (the vocabulary less the open-vocabulary term)."""
+    return [name for name, effect in REGISTRY.items() if effect.catalogue]
+
+
 def get(name):
     """The :class:`Effect` called ``name`` (KeyError names the vocabulary)."""
     try:
@@ -224,7 +241,7 @@ def assemble(active, damper, context=None):
     for name, values in (active or {}).items():
         effect = get(name)
         values = effect.complete(values)
-        for index, value in effect.slot_values(values, context).items():
+        for index, value in effect.slot_values(values, context, damper).items():
             slots[index] += value
         for damper_field, parameter in effect.valve.items():
             changes[damper_field] = values[parameter]

@@ -188,8 +188,12 @@ def base_parameter(damper, name):
 
 
 def effect_parameters(effect, values):
-    """The fit parameters of ``effect`` (an :class:`hybridsim.effects.Effect`) at ``values`` (complete)."""
-    return [Parameter(p.name, values[p.name], p.lower, p.upper, vary=p.fit, effect=effect.name,
+    """The fit parameters of ``effect`` (an :class:`hybridsim.effects.Effect`) at ``values`` (complete).
+
+    A sparse effect's parameter varies only where its value is non-zero (:attr:`Effect.sparse`).
+    """
+    return [Parameter(p.name, values[p.name], p.lower, p.upper, vary=p.fit and (not effect.sparse or values[p.name] != 0.0),
+                      effect=effect.name,
                       step_floor=abs(p.start), relative_step=EFFECT_RELATIVE_FD_STEP, scan=tuple(p.scan))
             for p in effect.parameters]
 

@@ -19,6 +19,10 @@ which hooks are on.  The hooks (``docs/design.md``, "Kernel hooks"):
 * **inertia** -- the fluid mass ``m_f`` between spring and valve,
   ``m_f v' = kappa(x - x1) - chi(v)``: its trapezoidal residual is
   :func:`inertia_residual` (the step solve is in the lock kernel).
+* **discovered** -- a force in parallel with the fluid path, linear in the coefficients
+  of :data:`hybridsim.kernels.layout.DISCOVERED_TERMS` over features of the kernel's own
+  state: the motion, the control, the lock mode, the time since the last piston reversal,
+  the force rate (:func:`discovered_force`; the state is stepped by :func:`discovered_step_end`).
 * The valve modification (dynamic Hedstrom) needs no slots: it is a field of the
   damper parameters.  The measurement-channel transform is applied in Python.
 """
@@ -172,3 +176,85 @@ def inertia_residual(v, v1, force_a, chi_a, x_end, x1, h, fluid_mass, yield_forc
     x1_end = x1 + 0.5 * h * (v1 + v)
     spring_end = spring(x_end - x1_end, yield_force, stiffness, slots)
     return fluid_mass * (v - v1) - 0.5 * h * (force_a - chi_a + spring_end - damper_force(v, yield_force, damping, loss, speed_c))
+
+
+# --- the discovered force -------------------------------------------------------------------------
+
+
+@inline_kernel
+def discovered_on(slots):
+    """Whether any coefficient of the discovered force is non-zero (asked once per run)."""
+    for index in range(layout.DISCOVERED_FIRST, layout.DISCOVERED_FIRST + layout.N_DISCOVERED):
+        if slots[index] != 0.0:
+            return True
+    return False
+
+
+@inline_kernel
+def control_of(yield_command, slots):
+    """The control ``|u|`` (A or kV/mm) that commands yield force ``yield_command`` (N), by the yield law."""
+    coefficient = slots[layout.DISCOVERED_YIELD_COEFF]
+    if coefficient <= 0.0 or yield_command <= 0.0:
+        return 0.0
+    return (yield_command / coefficient) ** (1.0 / slots[layout.DISCOVERED_YIELD_EXPONENT])
+
+
+@inline_kernel
+def discovered_force(t, x, v, mode, since_reversal, control, control_lagged, force_rate, slots):
+    """The discovered parallel force, N: the coefficients times the features, in ``DISCOVERED_TERMS`` order.
+
+    ``t`` s, ``x`` m, ``v`` m/s, ``mode`` the lock mode, ``since_reversal`` s, ``control`` and
+    ``control_lagged`` in the control's unit, ``force_rate`` N/s (the fluid path's).
+    """
+    sign = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
+    locked = 1.0 if mode == layout.LOCKED else 0.0
+    window = 1.0 if since_reversal < slots[layout.DISCOVERED_WINDOW] else 0.0
+    first = layout.DISCOVERED_FIRST
+    return (slots[first] * x + slots[first + 1] * v + slots[first + 2] * sign + slots[first + 3] * abs(v)
+            + slots[first + 4] * control + slots[first + 5] * control_lagged + slots[first + 6] * control * v
+            + slots[first + 7] * control * sign + slots[first + 8] * x * abs(x) + slots[first + 9] * x * x * sign
+            + slots[first + 10] * x * x * x * x * sign + slots[first + 11] * force_rate + slots[first + 12] * locked
+            + slots[first + 13] * locked * sign + slots[first + 14] * window * sign
+            + slots[first + 15] * since_reversal + slots[first + 16] * t)
+
+
+@inline_kernel
+def discovered_step_end(t, t_end, x_end, v_start, v_end, mode, t_reversal, yield_command, control_lagged, force_rate,
+                        force_start, work, slots):
+    """The discovered force's state after a step from ``t`` to ``t_end`` (s), and its work.
+
+    A piston reversal (the velocity changing sign over the step) is placed by linear
+    interpolation; the lagged control follows the control held over the step (the
+    command ``yield_command``: a switch is a stop at a step's end) exactly,
+    ``tau u_lag' = u - u_lag`` (``tau = 0``: no lag).  The work of the discovered force
+    (``force_start`` N at the step start) is added by the trapezoidal rule over the step.
+
+    Returns
+    -------
+    (time of the last reversal s, lagged control, force at the step end N, work J)
+    """
+    if v_start * v_end < 0.0:
+        t_reversal = t + (t_end - t) * v_start / (v_start - v_end)
+    control = control_of(yield_command, slots)
+    lag = slots[layout.DISCOVERED_CONTROL_LAG]
+    if lag > 0.0:
+        control_lagged = control + (control_lagged - control) * math.exp(-(t_end - t) / lag)
+    else:
+        control_lagged = control
+    force_end = discovered_force(t_end, x_end, v_end, mode, t_end - t_reversal, control, control_lagged, force_rate, slots)
+    work += 0.5 * (force_start * v_start + force_end * v_end) * (t_end - t)
+    return t_reversal, control_lagged, force_end, work
+
+
+@inline_kernel
+def discovered_at_sample(t, x, v, mode, force, n_samples, sample_force, sample_t, t_reversal, yield_command,
+                         control_lagged, slots):
+    """The recorded force at a sample with the discovered force added, and the sample state.
+
+    The force rate is the backward difference of ``force`` (the model's force without the
+    discovered term, N) from the previous sample (0 at the first).  Returns (force with the
+    discovered term, N; ``force``; ``t``; the rate, N/s).
+    """
+    rate = (force - sample_force) / (t - sample_t) if n_samples > 0 and t > sample_t else 0.0
+    extra = discovered_force(t, x, v, mode, t - t_reversal, control_of(yield_command, slots), control_lagged, rate, slots)
+    return force + extra, force, t, rate

@@ -81,15 +81,28 @@ CAUSE_FIELD_STEP = 2
 CAUSE_START = 3
 
 # ---- the extension array: hook blocks and their fields
+#: Coefficients of the discovered force's features, in the order :func:`hybridsim.kernels.hooks.discovered_force`
+#: sums them (the feature and its unit in each name: ``F = sum coefficient * feature``; ``u`` the control,
+#: ``u_lag`` its first-order lag, ``t_r`` the time since the last piston reversal, ``w`` the reversal window).
+DISCOVERED_TERMS = (
+    "x_N_per_m", "v_N_s_per_m", "sign_v_N", "abs_v_N_s_per_m", "u_N", "u_lag_N", "u_v_N_s_per_m", "u_sign_v_N",
+    "x_abs_x_N_per_m2", "x2_sign_v_N_per_m2", "x4_sign_v_N_per_m4", "force_rate_s", "locked_N", "locked_sign_v_N",
+    "window_sign_v_N", "since_reversal_N_per_s", "time_N_per_s",
+)
+#: Constants of the discovered force: the yield law that turns the yield command back into the control
+#: (``u = (F_y / coeff) ** (1 / exponent)``), the control lag (s) and the reversal window (s).
+DISCOVERED_CONSTANTS = ("yield_coeff_N", "yield_exponent", "control_lag_s", "reversal_window_s")
 #: (hook, fields) in slot order.  ``parallel``: piston forces in parallel with the fluid path,
 #: ``F = preload + viscous v + F_c v / sqrt(v^2 + v_r^2)``; ``slow``: slow states stepped at step
 #: start (lagged yield force, fluid temperature); ``spring``: the gas-laden fluid column;
-#: ``inertia``: the fluid mass between spring and valve (its own flow-step solve).
+#: ``inertia``: the fluid mass between spring and valve (its own flow-step solve); ``discovered``: a force in
+#: parallel, linear in coefficients of state features (:data:`DISCOVERED_TERMS`), with its constants.
 SLOT_BLOCKS = (
     ("parallel", ("coulomb_force_N", "coulomb_speed_m_s", "viscous_N_s_m", "preload_N")),
     ("slow", ("field_lag_s", "thermal_coeff_per_K", "heat_capacity_J_per_K", "cooling_W_per_K")),
     ("spring", ("gas_fraction", "gas_pressure_Pa", "area_m2", "column_m3", "polytropic_index")),
     ("inertia", ("fluid_mass_kg",)),
+    ("discovered", DISCOVERED_TERMS + DISCOVERED_CONSTANTS),
 )
 #: Fields that several effects may feed: their contributions add.  Every other field has one owner.
 ADDITIVE_SLOTS = ("parallel.viscous_N_s_m", "parallel.preload_N")
@@ -121,3 +134,9 @@ SPRING_AREA = SLOT["spring.area_m2"]
 SPRING_COLUMN = SLOT["spring.column_m3"]
 SPRING_POLYTROPIC = SLOT["spring.polytropic_index"]
 INERTIA_FLUID_MASS = SLOT["inertia.fluid_mass_kg"]
+DISCOVERED_FIRST = SLOT["discovered." + DISCOVERED_TERMS[0]]
+N_DISCOVERED = len(DISCOVERED_TERMS)
+DISCOVERED_YIELD_COEFF = SLOT["discovered.yield_coeff_N"]
+DISCOVERED_YIELD_EXPONENT = SLOT["discovered.yield_exponent"]
+DISCOVERED_CONTROL_LAG = SLOT["discovered.control_lag_s"]
+DISCOVERED_WINDOW = SLOT["discovered.reversal_window_s"]

@@ -46,6 +46,11 @@ import math
 
 from hybridsim.kernels import layout, roots
 from hybridsim.kernels.hooks import (
+    control_of,
+    discovered_at_sample,
+    discovered_force,
+    discovered_on,
+    discovered_step_end,
     hook_flags,
     inertia_residual,
     parallel_force,
@@ -374,7 +379,8 @@ def run_lock_logic(
     # step is solved in the force (or the velocity), events on the extension, motion evaluated directly.
     # The loop is inlined twice: once for any hook (the path decided at run time), once for the seed
     # model with every hook a constant zero, so the seed path carries none of the hooks' code.
-    hooked = parallel_on or slow_on or gas_on or fluid_mass > 0.0
+    # the discovered force rides on the parallel hook's instantiation (its own flag inside)
+    hooked = parallel_on or slow_on or gas_on or fluid_mass > 0.0 or discovered_on(slots)
     if hooked:
         return _step_loop(
             slow_on or gas_on or fluid_mass > 0.0, True, t_start, dt, motion_code, params, tt, xx, vv, aa,
@@ -408,6 +414,7 @@ def _step_loop(
     slow_on = general and slow_on
     gas_on = general and gas_on
     inertia = general and fluid_mass > 0.0
+    discovered = parallel_on and discovered_on(slots)
     x1 = x1_initial
     t = t_start
     x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
@@ -433,6 +440,11 @@ def _step_loop(
     x_a, v_a, a_a = x, v, a
     force_a = spring_a + mass * a_a
     parallel_a = parallel_force(v_a, slots) if parallel_on else 0.0
+    # the discovered force's state (the start counts as a piston reversal)
+    t_reversal = sample_t = t
+    control_lagged = control_of(fy_command, slots) if discovered else 0.0
+    sample_force = force_rate = 0.0
+    extra_a = discovered_force(t, x, v, mode, 0.0, control_lagged, control_lagged, 0.0, slots) if discovered else 0.0
     k1_full = 0.5 * k * dt
     inverse_k1_full = 1.0 / k1_full
     beta_full = damping * inverse_k1_full
@@ -478,6 +490,10 @@ def _step_loop(
                 force_now = spring_of(gas_on, x - x1, fy, k, slots) + mass * a
                 if parallel_on:
                     force_now += parallel_force(v, slots)
+                if discovered:
+                    force_now, sample_force, sample_t, force_rate = discovered_at_sample(
+                        t, x, v, mode, force_now, n_samples, sample_force, sample_t, t_reversal, fy_command,
+                        control_lagged, slots)  # fmt: skip
                 n_samples = record_sample(out, n_samples, t, x, v, a, x1, v1, force_now, fy, mode, work, dissipation)
             next_stop += 1
         if next_stop >= n_stops:
@@ -503,6 +519,7 @@ def _step_loop(
                 # a stale algebraic velocity is an O(dt) error per step (a jump as the lag goes to zero)
                 v1 = mode * flow_velocity_for_force(mode * spring_a, fy, c, hedstrom_loss, transition_speed)
         dissipation_before = dissipation
+        v_step = v_a
 
         # ---- one step, possibly cut into pieces by events
         switches = 0
@@ -664,6 +681,9 @@ def _step_loop(
                 return CHATTERING, n_events, n_steps, t_piece
         if general:
             theta = temperature_after_step(theta, dissipation - dissipation_before, t_end - t, slots)
+        if discovered:
+            t_reversal, control_lagged, extra_a, work = discovered_step_end(
+                t, t_end, x_b, v_step, v_b, mode, t_reversal, fy_command, control_lagged, force_rate, extra_a, work, slots)
         t = t_end
         force_total = abs(force_a + parallel_a) if parallel_on else abs(force_a)
         if force_total > peak:

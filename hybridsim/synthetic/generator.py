@@ -13,7 +13,7 @@ import numpy as np
 from hybridsim.model.inputs import SineMotion
 from hybridsim.fitting.recordings import Recording, count_cycles
 from hybridsim.effects import get as get_effect
-from hybridsim.effects import names as effect_names
+from hybridsim.effects import catalogue_names as effect_names
 from hybridsim.simulation.methods import simulate
 
 

@@ -28,7 +28,7 @@ def run_proof(*, seeds=1, out="hybridsim-prove", progress=True):
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    labels = ["none"] + registry.names()
+    labels = ["none"] + registry.catalogue_names()
     runs = []
     started = time.perf_counter()
     for seed in range(seeds):

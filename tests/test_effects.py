@@ -33,8 +33,10 @@ SIZES = {
 
 
 def test_vocabulary_is_fixed_and_documented():
-    assert effects.names() == ["fluid_inertia", "seal_friction", "entrained_air", "thermal_drift", "field_lag",
-                               "flow_yield_loss", "channel_skew"]
+    assert effects.catalogue_names() == ["fluid_inertia", "seal_friction", "entrained_air", "thermal_drift", "field_lag",
+                                         "flow_yield_loss", "channel_skew"]
+    # the open vocabulary's term is registered, not a catalogue candidate
+    assert effects.names() == effects.catalogue_names() + ["discovered"]
     for name in effects.names():
         effect = effects.get(name)
         assert len(effect.physics) > 100 and effect.signature and effect.parameters
@@ -210,7 +212,7 @@ def test_sensitivities_at_zero_size():
     recording = synthetic_recording(TRUTH, frequency_Hz=2.0, amplitude_m=X, field=2.0, duration_s=1.5, force_noise=0.0)
     prepared = prepare_recording(recording)
     every = all_sensitivities(prepared, TRUTH)
-    assert set(every) == set(effects.names())
+    assert set(every) == set(effects.catalogue_names())
     # seal friction: analytic dF/dF_c = v / sqrt(v^2 + v_r^2)
     v = prepared.motion.v_m_s
     analytic = v / np.sqrt(v**2 + 2e-3**2)
@@ -222,7 +224,7 @@ def test_sensitivities_at_zero_size():
         assert np.max(np.abs(every[name])) > 0, name
 
 
-@pytest.fixture(scope="module", params=effects.names())
+@pytest.fixture(scope="module", params=effects.catalogue_names())
 def effect_set(request):
     name = request.param
     rng = np.random.default_rng(11)

@@ -15,7 +15,7 @@ def digest(folder):
     return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir())}
 
 
-@pytest.mark.parametrize("effect", ["none"] + effects.names())
+@pytest.mark.parametrize("effect", ["none"] + effects.catalogue_names())
 def test_synth_writes_a_readable_set_and_the_truth_beside_it(tmp_path, effect):
     out = tmp_path / "set"
     assert main(["synth", "--effect", effect, "--seed", "5", "--out", str(out), "--no-check"]) == 0

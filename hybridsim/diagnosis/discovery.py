@@ -294,12 +294,18 @@ def screen(base, features, names):
     return kept, projected, removed
 
 
-def _support_path(design, target):
-    """Thresholds between the sorted full-data coefficient sizes: the supports from empty up to MAX_TERMS + 1."""
-    full = np.abs(stlsq_gram(design.T @ design, design.T @ target, 0.0))
-    sizes = np.sort(full)[::-1]
-    cuts = [1.01 * sizes[0]] + [0.5 * (a + b) for a, b in zip(sizes[:MAX_TERMS + 1], sizes[1:MAX_TERMS + 2])]
-    return [float(c) for c in cuts if c > 0]
+#: Thresholds tried, as fractions of the largest single-feature coefficient ``max |X^T y|`` (unit-norm columns).
+THRESHOLD_FRACTIONS = tuple(np.geomspace(1.0, 1e-3, 31))
+
+
+def _thresholds(design, target):
+    """STLSQ thresholds from the largest single-term coefficient down: supports from one term up.
+
+    A grid on the coefficients of the full least-squares fit would follow the huge,
+    cancelling coefficients of near-collinear features; the single-term scale does not.
+    """
+    largest = float(np.max(np.abs(design.T @ target)))
+    return [largest * fraction for fraction in THRESHOLD_FRACTIONS] if largest > 0 else []
 
 
 @dataclass
@@ -345,7 +351,7 @@ def regress(data):
             continue
         norms = np.sqrt(np.sum(projected[:, kept] ** 2, axis=0))
         design = projected[:, kept] / norms
-        thresholds = _support_path(design, target)
+        thresholds = _thresholds(design, target)
         errors, zero = cross_validated(design, target, groups, thresholds)
         gram, moment = design.T @ design, design.T @ target
         supports = [np.flatnonzero(stlsq_gram(gram, moment, c)) for c in thresholds]

@@ -1,0 +1,175 @@
+"""The open vocabulary: the feature library, the sparse regression, the kernel's discovered force, truth sets."""
+
+import math
+
+import numpy as np
+import pytest
+
+from hybridsim import SineMotion, FieldSchedule, effects, simulate
+from hybridsim.diagnosis.discovery import (
+    TERMS,
+    WINDOWS_S,
+    RecordingData,
+    feature_matrix,
+    reading,
+    regress,
+    run_discovery,
+    since_last_reversal,
+    stlsq,
+    stlsq_gram,
+)
+from hybridsim.diagnosis.select import Refit, Selection
+from hybridsim.effects import EffectContext
+from hybridsim.effects.discovered import UNITS
+from hybridsim.fitting.calibration import fit_recordings
+from hybridsim.fitting.preparation import prepare_all
+from hybridsim.fitting.recordings import read_recording_set
+from hybridsim.model.config import load_config, nominal_config
+from hybridsim.synthetic.truth import write_truth_set
+
+
+def column(matrix, term):
+    return matrix[:, TERMS.index(term)]
+
+
+def test_feature_library_values_and_units_on_a_hand_built_signal():
+    t = np.arange(0.0, 1.0, 1e-3)
+    x = 0.01 * np.sin(2 * math.pi * t)
+    v = 0.02 * math.pi * np.cos(2 * math.pi * t)
+    control = np.where(t >= 0.5, 2.0, 0.0)
+    mode = np.where(np.abs(x) > 0.009, 0, 1)
+    force = 300.0 * t
+    library = feature_matrix(t, x, v, control, mode, force, control_lag_s=0.01, window_s=0.02)
+    assert library.shape == (t.size, len(TERMS)) and set(UNITS) == set(TERMS)
+    # reversals at 0.25 s and 0.75 s (the start counts as one)
+    since = since_last_reversal(t, v)
+    for time_s, expected in ((0.1, 0.1), (0.3, 0.05), (0.9, 0.15)):
+        k = int(round(time_s * 1e3))
+        assert since[k] == pytest.approx(expected, abs=1e-9)
+    np.testing.assert_array_equal(column(library, "since_reversal_N_per_s"), since)
+    # the control held between samples through tau u_lag' = u - u_lag, exactly
+    after = t >= 0.5
+    np.testing.assert_allclose(column(library, "u_lag_N")[after], 2.0 * (1.0 - np.exp(-(t[after] - 0.5) / 0.01)), atol=1e-12)
+    np.testing.assert_array_equal(column(library, "u_lag_N")[~after], 0.0)
+    # dF/dt: backward difference of the force, 0 at the first sample
+    np.testing.assert_allclose(column(library, "force_rate_s")[1:], 300.0, rtol=1e-9)
+    assert column(library, "force_rate_s")[0] == 0.0
+    sign = np.sign(v)
+    np.testing.assert_array_equal(column(library, "u_sign_v_N"), control * sign)
+    np.testing.assert_array_equal(column(library, "x2_sign_v_N_per_m2"), x**2 * sign)
+    np.testing.assert_array_equal(column(library, "x_abs_x_N_per_m2"), x * np.abs(x))
+    np.testing.assert_array_equal(column(library, "locked_sign_v_N"), (mode == 0) * sign)
+    np.testing.assert_array_equal(column(library, "window_sign_v_N"), (since < 0.02) * sign)
+    np.testing.assert_array_equal(column(library, "time_N_per_s"), t)
+
+
+def test_gram_stlsq_is_pysindy_stlsq():
+    rng = np.random.default_rng(4)
+    design = rng.standard_normal((2000, 8))
+    design /= np.linalg.norm(design, axis=0)
+    target = 3.0 * design[:, 1] - 1.5 * design[:, 5] + 0.05 * rng.standard_normal(2000)
+    for threshold in (0.0, 0.5, 1.0, 2.0):
+        np.testing.assert_allclose(stlsq_gram(design.T @ design, design.T @ target, threshold),
+                                   stlsq(design, target, threshold), rtol=1e-8, atol=1e-10)
+
+
+def _planted(rng, residual_of):
+    """Five recordings' :class:`RecordingData` with the residual ``residual_of(t, v, u)`` and a base that holds v."""
+    data = []
+    for i, (frequency, level) in enumerate([(1.0, 0.5), (2.0, 1.0), (3.0, 2.0), (1.5, 0.0), (2.5, 1.5)]):
+        t = np.arange(0.0, 3.0 / frequency, 1e-3)
+        x = 0.008 * np.sin(2 * math.pi * frequency * t)
+        v = 0.008 * 2 * math.pi * frequency * np.cos(2 * math.pi * frequency * t)
+        mode = np.where(np.abs(np.sin(2 * math.pi * frequency * t)) > 0.9, 0, 1)
+        control = np.full(t.size, level)
+        raw = {w: feature_matrix(t, x, v, control, mode, 1e3 * np.tanh(v / 0.01), control_lag_s=0.01, window_s=w)
+               for w in WINDOWS_S}
+        centre = lambda a: a - a.mean(axis=0)  # noqa: E731
+        base = centre(np.column_stack([v, np.tanh(v / 0.01) * (1 + level)]))  # a viscosity and a yield direction
+        state = {"x": x, "locked": mode == 0, "since_reversal": since_last_reversal(t, v),
+                 "after_step": np.zeros(t.size, dtype=bool), "period_s": 1.0 / frequency}
+        data.append(RecordingData(f"r{i}", centre(residual_of(t, v, control)), {w: centre(m) for w, m in raw.items()},
+                                  raw, base, state, 1.0))
+    return data
+
+
+def test_sparse_regression_recovers_a_planted_term_and_rejects_noise():
+    rng = np.random.default_rng(3)
+    # 50 N x (u / 1 unit) x sign(v) under 5 N of white noise
+    data = _planted(rng, lambda t, v, u: 50.0 * u * np.sign(v) + rng.normal(0.0, 5.0, t.size))
+    proposal = regress(data)
+    assert proposal.terms == ["u_sign_v_N"]
+    assert proposal.coefficients["u_sign_v_N"] == pytest.approx(50.0, abs=4 * proposal.stderr["u_sign_v_N"])
+    assert 0 < proposal.stderr["u_sign_v_N"] < 1.0 and proposal.cv_gain > 0.5
+    # the term in v only refits the base's viscosity: removed before any fit
+    assert "v_N_s_per_m" in proposal.removed and "refits the base" in proposal.removed["v_N_s_per_m"]
+    noise = regress(_planted(rng, lambda t, v, u: rng.normal(0.0, 5.0, t.size)))
+    assert noise.terms == [] and noise.cv_gain < 0.03
+
+
+def test_reading_names_units_regime_and_resemblance():
+    text, resembles = reading("u_sign_v_N", 64.0, 3.0, regime="in the flow regime (post-yield)", stiffness_N_m=1e6,
+                              control_unit="A", window_s=0.005, reach_m=0.01)
+    assert "64 ± 3 N × (u / 1 A) × sign(v) in the flow regime" in text and "not in the catalogue" in text
+    assert resembles is None
+    text, _ = reading("locked_sign_v_N", -200.0, 5.0, regime="while the damper is locked (pre-yield)",
+                      stiffness_N_m=1e6, control_unit="kV_per_mm", window_s=0.005, reach_m=0.01)
+    assert "free play of about 0.1 mm" in text  # 200 N / (2 x 1e6 N/m)
+    assert reading("sign_v_N", 40.0, 2.0, regime="in every regime", stiffness_N_m=1e6, control_unit="A",
+                   window_s=0.005, reach_m=0.01)[1] == "seal_friction"
+
+
+def test_discovered_is_registered_but_no_catalogue_candidate():
+    assert "discovered" in effects.names() and "discovered" not in effects.catalogue_names()
+    effect = effects.get("discovered")
+    assert effect.sparse and not effect.catalogue
+
+
+def test_kernel_discovered_force_is_the_closed_form():
+    damper = nominal_config().damper()
+    schedule = FieldSchedule.square_wave(2.0, 0.5, 2.0, 1.5)
+    motion = SineMotion(0.008, 2.0)
+    # a window that no sample time sits on the edge of (the indicator is discontinuous there)
+    coefficients = {"sign_v_N": 30.0, "u_sign_v_N": 20.0, "locked_sign_v_N": -50.0, "x2_sign_v_N_per_m2": 1e5,
+                    "window_sign_v_N": 40.0, "u_lag_N": 7.0, "force_rate_s": 1e-3, "time_N_per_s": 3.0,
+                    "reversal_window_s": 0.0047}
+    seed = simulate(damper, motion, schedule, duration_s=1.5, dt_s=1e-4)
+    extended = simulate(damper, motion, schedule, duration_s=1.5, dt_s=1e-4, effects={"discovered": coefficients})
+    # a parallel force: the damper's own state is untouched
+    np.testing.assert_array_equal(extended.x1, seed.x1)
+    np.testing.assert_array_equal(extended.mode, seed.mode)
+    x, v, _ = motion.evaluate(extended.t)
+    library = feature_matrix(extended.t, x, v, schedule.value_at(extended.t), extended.mode, seed.force,
+                             control_lag_s=0.01, window_s=0.0047)
+    expected = sum(value * column(library, term) for term, value in coefficients.items() if term in TERMS)
+    # rounding only: the kernel's reversal times are interpolated between steps, the library's between samples
+    np.testing.assert_allclose(extended.force - seed.force, expected, atol=1e-6 * np.max(np.abs(seed.force)))
+    assert np.max(np.abs(expected)) > 50.0
+
+
+def _short_diagnosis(tmp_path, seed, kind):
+    """Baseline and discovery (the catalogue rounds left out, to keep the test short) on a truth set."""
+    folder = tmp_path / f"{kind}_{seed}"
+    write_truth_set(seed, folder, effects=kind, measure_visibility=False)
+    config = load_config(folder / "config.toml")
+    prepared = prepare_all(read_recording_set(folder, config=config))
+    baseline = fit_recordings(prepared, config)
+    selection = Selection(Refit(prepared, config, baseline.holdout), baseline)
+    discovered, summary = run_discovery(selection, context=EffectContext.of(config), round_number=1)
+    return baseline, selection, discovered, summary
+
+
+def test_free_play_truth_set_gives_an_accepted_discovered_term_in_the_right_regime(tmp_path):
+    baseline, selection, discovered, summary = _short_diagnosis(tmp_path, 1, "free_play")
+    assert summary["accepted"] and list(selection.accepted) == ["discovered"]
+    (entry,) = discovered
+    read = " ".join(r["reading"] for r in entry["readings"])
+    assert "free play" in read
+    assert any(r["regime"] in ("while the damper is locked (pre-yield)", "in a window after each piston reversal")
+               for r in entry["readings"])
+    assert selection.current.nrmse_holdout < 0.7 * baseline.nrmse_holdout
+
+
+def test_no_discovered_term_on_a_null_set(tmp_path):
+    _, selection, discovered, summary = _short_diagnosis(tmp_path, 2, "none")  # AR(1) force noise
+    assert discovered == [] and not summary["accepted"] and "discovered" not in selection.accepted

@@ -561,6 +561,9 @@ __all__ = ["Proposal", "feature_matrix", "judge", "propose", "readings", "regres
 def run_discovery(selection, *, context=None, round_number=0, progress=False):
     """Propose terms on the selection's current model, refit and judge them; the ``diagnosis.json`` parts.
 
+    An accepted term is followed by the selection's backward step, so a catalogue effect
+    accepted earlier as a proxy for it is dropped unless it still earns its place.
+
     Returns
     -------
     discovered : list of dict
@@ -580,12 +583,17 @@ def run_discovery(selection, *, context=None, round_number=0, progress=False):
                                                 damper=selection.current.damper)
     discovered = []
     if proposal.terms:
-        entry, fit = try_discovered(selection, proposal, round_number=round_number, progress=progress)
-        summary["accepted"] = entry["accepted"]
-        if entry["accepted"]:
-            values = dict(fit.effects["discovered"])
-            read = readings(proposal.terms, values, entry["stderr"], data, damper=fit.damper)
-            discovered.append({"terms": list(proposal.terms), "coefficients": entry["params"], "stderr": entry["stderr"],
+        entry, _ = try_discovered(selection, proposal, round_number=round_number, progress=progress)
+        if entry["accepted"] and len(selection.accepted) >= 2:
+            # a catalogue effect accepted as the nearest listed shape (a proxy) must now earn its place beside the term
+            selection.backward()
+        summary["accepted"] = "discovered" in selection.accepted
+        if summary["accepted"]:
+            fit = selection.current
+            values = {term: fit.effects["discovered"][term] for term in proposal.terms}
+            errors = {term: fit.effect_stderr.get("discovered", {}).get(term) for term in proposal.terms}
+            read = readings(proposal.terms, {**fit.effects["discovered"]}, errors, data, damper=fit.damper)
+            discovered.append({"terms": list(proposal.terms), "coefficients": values, "stderr": errors,
                                "units": {t: discovered_effect.UNITS[t] for t in proposal.terms}, "readings": read,
                                "reading": "; ".join(r["reading"] for r in read),
                                "regimes": {r["term"]: r["regime"] for r in read},
@@ -594,5 +602,7 @@ def run_discovery(selection, *, context=None, round_number=0, progress=False):
                                "delta_bic": entry["delta_bic"], "window_s": proposal.window_s})
             for r in read:
                 say(progress, f"discovered: {r['reading']}")
+        elif entry["accepted"]:
+            summary["dropped"] = entry.get("dropped", "redundant in the backward step")
     summary["elapsed_s"] = time.perf_counter() - started
     return discovered, summary

@@ -58,7 +58,9 @@ def run_proof(*, seeds=1, out="hybridsim-prove", progress=True):
                       f"hold-out {run['nrmse_holdout_before']:.4f} -> {run['nrmse_holdout_after']:.4f} "
                       f"(noise floor {run['noise_floor']:.4f}){_size_note(run)}",
                       flush=True)
-    confusion = {c: {n: 0 for n in labels} for c in labels}
+    # a column for the open vocabulary's term too: the diagnosis may name it, no set conceals it by that name
+    columns = labels + ["discovered"]
+    confusion = {c: {n: 0 for n in columns} for c in labels}
     for run in runs:
         named = run["named"][0] if run["named"] else "none"
         confusion[run["concealed"]][named] += 1
@@ -68,8 +70,8 @@ def run_proof(*, seeds=1, out="hybridsim-prove", progress=True):
     (out / "prove.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     width = max(len(label) for label in labels)
     print("\nconfusion (rows: concealed, columns: first effect named)")
-    print(" " * (width + 2) + " ".join(f"{label[:6]:>6s}" for label in labels))
+    print(" " * (width + 2) + " ".join(f"{label[:6]:>6s}" for label in columns))
     for label in labels:
-        print(f"{label:>{width}s}  " + " ".join(f"{confusion[label][n]:6d}" for n in labels))
+        print(f"{label:>{width}s}  " + " ".join(f"{confusion[label][n]:6d}" for n in columns))
     print(f"\n{correct}/{len(runs)} named correctly; prove.json in {out}")
     return 0

@@ -55,8 +55,11 @@ MIN_CV_GAIN = 0.03
 CV_TOLERANCE = 0.01
 #: Most terms proposed.
 MAX_TERMS = 3
-#: Ridge weight of STLSQ (on unit-norm columns).
-RIDGE = 1e-6
+#: Ridge weight of STLSQ's selection steps (unit-norm columns; the support's final refit is unbiased).  Real
+#: libraries are near-collinear (sign v, x^2 sign v, x^4 sign v): a vanishing ridge let the huge, cancelling
+#: coefficients of such pairs decide the thresholding, and no support generalised across the measured MR
+#: recordings (every leave-one-recording-out gain negative, though sign v alone gains 26 %).
+RIDGE = 0.1
 #: A regime is named where a term's force energy share exceeds its time share by this factor.
 CONCENTRATION = 1.5
 

@@ -460,6 +460,9 @@ def _regime(term, contribution, data):
         return "while the damper is locked (pre-yield)"
     if term.startswith("window"):
         return "in a window after each piston reversal"
+    if term.startswith(("x2_sign", "x4_sign")):
+        # largest where |x| is: at the stroke ends, which are also where the piston reverses
+        return "toward the stroke ends"
     masks = {"while the damper is locked (pre-yield)": [], "in the flow regime (post-yield)": [],
              "near the piston reversals": [], "toward the stroke ends": [], "after field steps": []}
     for d in data:
@@ -505,7 +508,9 @@ def reading(term, value, error, *, regime, stiffness_N_m, control_unit, window_s
         "x_N_per_m": (f"a spring force of {size('N/m')} × x {regime}: a spring in parallel (an accumulator or bladder)",
                       "gas_spring (not in this catalogue: a candidate to add)"),
         "v_N_s_per_m": (f"an extra viscous force of {size('N s/m')} × v {regime}", "field_viscosity"),
-        "sign_v_N": (f"a dry friction of {size('N')} × sign(v) {regime}", "seal_friction"),
+        "sign_v_N": ((f"a dry friction of {size('N')} × sign(v) {regime}" if value > 0 else
+                      f"a force of {size('N')} × sign(v) {regime}, along the motion (less force than the model "
+                      "at every reversal)"), "seal_friction" if value > 0 else None),
         "abs_v_N_s_per_m": (f"a force of {size('N s/m')} × |v|, the same sign in both directions {regime}: "
                             "an asymmetry of the damper, not in the catalogue", None),
         "u_N": (f"a force of {size('N')} × {u} that does not depend on the motion {regime}: a control-dependent "

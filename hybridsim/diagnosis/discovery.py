@@ -533,11 +533,12 @@ def reading(term, value, error, *, regime, stiffness_N_m, control_unit, window_s
                          "channel_skew"),
         "locked_N": (f"a constant force of {size('N')} {regime}", None),
         "locked_sign_v_N": (f"a force of {size('N')} × sign(v) {regime}: "
-                            + (f"free play of about {play_mm:.2g} mm in the linkage (the piston lags the rod by the gap "
-                               "after each reversal), not in the catalogue" if value < 0 else
+                            + (f"free play of about {play_mm:.2g} mm or more in the linkage (the piston lags the rod by "
+                               "the gap after each reversal; |c| / 2k counts the gap crossing only in part), not in the "
+                               "catalogue" if value < 0 else
                                "a pre-yield force along the motion, not in the catalogue"), None),
         "window_sign_v_N": (f"a force of {size('N')} × sign(v) in the first {window_s * 1e3:.0f} ms after each piston "
-                            "reversal: " + (f"free play of about {2 * play_mm:.2g} mm in the linkage, not in the "
+                            "reversal: " + (f"free play of about {play_mm:.2g} mm or more in the linkage, not in the "
                                             "catalogue" if value < 0 else "a force kick at each reversal"), None),
         "since_reversal_N_per_s": (f"a force of {size('N/s')} × the time since the last piston reversal {regime}", None),
         "time_N_per_s": (f"a force drifting by {size('N/s')} over each recording {regime}", "thermal_drift"),

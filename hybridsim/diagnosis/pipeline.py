@@ -47,6 +47,16 @@ def verdict_of(missing, final_ratio, location):
     return "no missing physics found"
 
 
+def structured_residual_remains(fit, prepared):
+    """Whether ``fit`` leaves a structured residual: its rms above the white floor's
+    :data:`STRUCTURE_RATIO`, or its energy concentrated in a regime (:func:`locate`'s mismatch).
+
+    An effect near the noise level in rms can still be all in one regime (free play: the locked
+    phase after each reversal); discovery's own cross-validation over recordings then judges it.
+    """
+    return structure_ratio(fit, prepared) > STRUCTURE_RATIO or bool(locate(fit, prepared)["mismatch"])
+
+
 def check_peer_names(peers):
     """``peers`` as a tuple of known, distinct peer names (a single name may be given as a string).
 
@@ -79,8 +89,10 @@ def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=
     peers : sequence of str
         Phenomenological models to fit beside, with the same split
         (:data:`hybridsim.peers.PEERS`: ``"bouc_wen"``, ``"spencer"``); none by default.
-    discovery : bool
-        Look for a discovered term where a structured residual remains after the catalogue.
+    discovery : bool or "always"
+        Look for a discovered term where a structured residual remains after the catalogue
+        (:func:`structured_residual_remains`); ``"always"``: whatever the residual (discovery's
+        cross-validation over recordings is then the only test of structure).
 
     Returns
     -------
@@ -105,7 +117,9 @@ def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=
     if len(selection.accepted) >= 2:
         selection.backward()
     discovered, discovery_summary = [], {"ran": False}
-    if discovery and structure_ratio(selection.current, prepared) > STRUCTURE_RATIO:
+    if discovery not in (True, False, "always"):
+        raise InputError(f"discovery must be True, False or 'always', got {discovery!r}", key="discovery")
+    if discovery == "always" or (discovery and structured_residual_remains(selection.current, prepared)):
         discovered, discovery_summary = run_discovery(selection, context=context, round_number=len(rankings) + 1,
                                                       progress=progress)
     missing = list(selection.accepted)
@@ -129,4 +143,4 @@ def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=
                      discovered=discovered, discovery=discovery_summary)
 
 
-__all__ = ["Diagnosis", "diagnose", "verdict_of", "write_report"]
+__all__ = ["Diagnosis", "diagnose", "structured_residual_remains", "verdict_of", "write_report"]

@@ -523,10 +523,10 @@ def reading(term, value, error, *, regime, stiffness_N_m, control_unit, window_s
                        "not in the catalogue", None),
         "x_abs_x_N_per_m2": (f"a stiffening spring force of {size('N/m^2')} × x|x| {regime}", "entrained_air"),
         "x2_sign_v_N_per_m2": (f"a friction of {size('N/m^2')} × x^2 × sign(v), {at_reach:.3g} N at the largest "
-                               f"stroke reached ({reach_m * 1e3:.2g} mm) {regime}: friction rising toward the stroke "
+                               f"stroke reached ({reach_m * 1e3:.2g} mm): friction rising toward the stroke "
                                "ends, not in the catalogue", None),
         "x4_sign_v_N_per_m4": (f"a friction of {size('N/m^4')} × x^4 × sign(v), {at_reach:.3g} N at the largest "
-                               f"stroke reached ({reach_m * 1e3:.2g} mm) {regime}: friction rising steeply toward "
+                               f"stroke reached ({reach_m * 1e3:.2g} mm): friction rising steeply toward "
                                "the stroke ends, not in the catalogue", None),
         "force_rate_s": (f"{size('s')} × dF/dt {regime}: the force channel "
                          f"{'behind' if value < 0 else 'ahead of'} the displacement by about {abs(value) * 1e3:.2g} ms",

@@ -10,6 +10,8 @@ here; the baseline and every refit use the same prepared list.
    (:mod:`hybridsim.diagnosis.rank`).
 4. **Test and select** -- refits, the acceptance rule, a backward step
    (:mod:`hybridsim.diagnosis.select`).  Greedy: the search repeats once for a second effect.
+   Then, where a structured residual remains, the open vocabulary: a discovered term
+   (:mod:`hybridsim.diagnosis.discovery`), judged by the same rule.
    Optionally the peers (Bouc-Wen, Spencer) are fitted beside, with the same split (:mod:`hybridsim.peers`).
 5. **Report** -- ``diagnosis.json``, ``report.md`` and figures (:mod:`hybridsim.diagnosis.report`).
 """
@@ -19,6 +21,7 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 
+from hybridsim.diagnosis.discovery import run_discovery
 from hybridsim.diagnosis.locate import STRUCTURE_RATIO, locate, structure_ratio
 from hybridsim.diagnosis.progress import advance, say
 from hybridsim.diagnosis.rank import rank
@@ -46,6 +49,16 @@ def verdict_of(missing, final_ratio, location):
     return "no missing physics found"
 
 
+def structured_residual_remains(fit, prepared):
+    """Whether ``fit`` leaves a structured residual: its rms above the white floor's
+    :data:`STRUCTURE_RATIO`, or its energy concentrated in a regime (:func:`locate`'s mismatch).
+
+    An effect near the noise level in rms can still be all in one regime (free play: the locked
+    phase after each reversal); discovery's own cross-validation over recordings then judges it.
+    """
+    return structure_ratio(fit, prepared) > STRUCTURE_RATIO or bool(locate(fit, prepared)["mismatch"])
+
+
 def check_peer_names(peers):
     """``peers`` as a tuple of known, distinct peer names (a single name may be given as a string).
 
@@ -66,7 +79,8 @@ def _steps(shortlist, rounds, peers):
     return 2 + rounds * (1 + shortlist) + (1 if rounds >= 2 else 0) + len(peers)
 
 
-def diagnose(recordings, config, *, progress=False, quiet=False, shortlist=SHORTLIST, rounds=2, peers=()):
+def diagnose(recordings, config, *, progress=False, quiet=False, shortlist=SHORTLIST, rounds=2, peers=(),
+             discovery=True):
     """Run the whole diagnosis on a recording set (see the module docstring).
 
     Parameters
@@ -85,6 +99,10 @@ def diagnose(recordings, config, *, progress=False, quiet=False, shortlist=SHORT
     peers : sequence of str
         Phenomenological models to fit beside, with the same split
         (:data:`hybridsim.peers.PEERS`: ``"bouc_wen"``, ``"spencer"``); none by default.
+    discovery : bool or "always"
+        Look for a discovered term where a structured residual remains after the catalogue
+        (:func:`structured_residual_remains`); ``"always"``: whatever the residual (discovery's
+        cross-validation over recordings is then the only test of structure).
 
     Returns
     -------
@@ -95,14 +113,14 @@ def diagnose(recordings, config, *, progress=False, quiet=False, shortlist=SHORT
     if progress:
         with Progress(_steps(shortlist, rounds, peers), description="diagnose", unit="steps", quiet=quiet,
                       count_lines=False) as bar:
-            result = _diagnose(recordings, config, bar, shortlist, rounds, peers)
+            result = _diagnose(recordings, config, bar, shortlist, rounds, peers, discovery)
             bar.finish()  # a search that stopped early skipped the rest
     else:
-        result = _diagnose(recordings, config, False, shortlist, rounds, peers)
+        result = _diagnose(recordings, config, False, shortlist, rounds, peers, discovery)
     return replace(result, elapsed_s=time.perf_counter() - started)
 
 
-def _diagnose(recordings, config, progress, shortlist, rounds, peers):
+def _diagnose(recordings, config, progress, shortlist, rounds, peers, discovery):
     """:func:`diagnose`'s work; ``progress`` is false or a :class:`~hybridsim.progress.Progress`."""
     context = EffectContext.of(config)
     prepared = prepare_all(recordings)
@@ -123,6 +141,12 @@ def _diagnose(recordings, config, progress, shortlist, rounds, peers):
             break
     if len(selection.accepted) >= 2:
         selection.backward()
+    discovered, discovery_summary = [], {"ran": False}
+    if discovery not in (True, False, "always"):
+        raise InputError(f"discovery must be True, False or 'always', got {discovery!r}", key="discovery")
+    if discovery == "always" or (discovery and structured_residual_remains(selection.current, prepared)):
+        discovered, discovery_summary = run_discovery(selection, context=context, round_number=len(rankings) + 1,
+                                                      progress=progress)
     missing = list(selection.accepted)
     verdict = verdict_of(missing, structure_ratio(selection.current, prepared), location)
     say(progress, verdict)
@@ -141,7 +165,8 @@ def _diagnose(recordings, config, progress, shortlist, rounds, peers):
                       f"hold-out {fitted_peers[name].nrmse_holdout:.4f}")
     return Diagnosis(baseline=baseline, final=selection.current, location=location, rankings=rankings,
                      candidates=selection.candidates, missing_physics=missing, verdict=verdict, prepared=prepared,
-                     elapsed_s=0.0, peers=fitted_peers, peer_errors=peer_errors)
+                     elapsed_s=0.0, peers=fitted_peers, peer_errors=peer_errors,
+                     discovered=discovered, discovery=discovery_summary)
 
 
-__all__ = ["Diagnosis", "diagnose", "verdict_of", "write_report"]
+__all__ = ["Diagnosis", "diagnose", "structured_residual_remains", "verdict_of", "write_report"]

@@ -47,6 +47,11 @@ import math
 
 from hybridsim.kernels import layout, roots
 from hybridsim.kernels.hooks import (
+    control_of,
+    discovered_at_sample,
+    discovered_force,
+    discovered_on,
+    discovered_step_end,
     hook_flags,
     inertia_residual,
     parallel_force,
@@ -395,6 +400,44 @@ def damping_at_switch(damping_now, damping_reference, damping_commanded):
     return damping_now * (damping_commanded / damping_reference), damping_commanded
 
 
+@inline_kernel
+def state_at_field_switch(mode, v1, spring_now, yield_command, damping, hedstrom_loss, transition_speed, inertia, creep,
+                          slots):  # fmt: skip
+    """(mode, damper velocity m/s, restarted) once a field switch commands ``yield_command`` (N).
+
+    The algebraic state is re-solved under the new yield force: a locked damper whose spring
+    force ``spring_now`` (N) exceeds it unlocks, a flowing one takes the flow velocity of its
+    force or locks.  Only a fluid mass keeps the velocity continuous through a field step.
+    ``restarted``: the flow velocity was re-solved (the predictor's history no longer applies).
+    """
+    if mode == LOCKED:
+        if abs(spring_now) <= yield_command:
+            return mode, v1, False
+        new_mode = 1 if spring_now > 0.0 else -1
+        if not inertia:
+            v1 = new_mode * flow_speed_of(creep, abs(spring_now), yield_command, damping, hedstrom_loss,
+                                          transition_speed, slots)  # fmt: skip
+        return new_mode, v1, True
+    if inertia:
+        return mode, v1, False
+    if mode * spring_now > yield_command:
+        return mode, mode * flow_speed_of(creep, mode * spring_now, yield_command, damping, hedstrom_loss,
+                                          transition_speed, slots), True  # fmt: skip
+    return LOCKED, 0.0, False
+
+
+@inline_kernel
+def discovered_start(discovered, t, x, v, mode, yield_command, slots):
+    """The discovered force's state at the start (which counts as a piston reversal).
+
+    Returns (time of the last reversal s, last sample time s, lagged control, last sample's
+    force N, force rate N/s, discovered force N); zeros where the term is off.
+    """
+    control_lagged = control_of(yield_command, slots) if discovered else 0.0
+    extra = discovered_force(t, x, v, mode, 0.0, control_lagged, control_lagged, 0.0, slots) if discovered else 0.0
+    return t, t, control_lagged, 0.0, 0.0, extra
+
+
 @kernel
 def run_lock_logic(
     t_start, dt, motion_code, params, tt, xx, vv, aa,
@@ -456,7 +499,7 @@ def run_lock_logic(
     # The loop is inlined twice: once for any hook (the path decided at run time), once for the seed
     # model with every hook a constant zero, so the seed path carries none of the hooks' code.
     creep_on = slots[layout.PREYIELD_VISCOSITY_RATIO] > 0.0
-    hooked = parallel_on or slow_on or gas_on or fluid_mass > 0.0 or creep_on
+    hooked = parallel_on or slow_on or gas_on or fluid_mass > 0.0  or creep_on
     if hooked:
         return _step_loop(
             slow_on or gas_on or fluid_mass > 0.0 or creep_on, True, t_start, dt, motion_code, params, tt, xx, vv, aa,
@@ -494,6 +537,7 @@ def _step_loop(
     inertia = general and fluid_mass > 0.0
     # pre-yield flow (the locked damper creeps); a fluid mass keeps its own rigid stick
     creep = general and slots[layout.PREYIELD_VISCOSITY_RATIO] > 0.0 and not inertia
+    discovered = parallel_on and discovered_on(slots)
     x1 = x1_initial
     t = t_start
     x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
@@ -519,6 +563,8 @@ def _step_loop(
     x_a, v_a, a_a = x, v, a
     force_a = spring_a + mass * a_a
     parallel_a = parallel_force(x_a, v_a, slots) if parallel_on else 0.0
+    t_reversal, sample_t, control_lagged, sample_force, force_rate, extra_a = discovered_start(
+        discovered, t, x, v, mode, fy_command, slots)
     k1_full = 0.5 * k * dt
     inverse_k1_full = 1.0 / k1_full
     beta_full = damping * inverse_k1_full
@@ -539,22 +585,13 @@ def _step_loop(
                 # the algebraic state is re-solved under the new yield force (a lag moves it at step start)
                 x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
                 spring_now = spring_of(gas_on, x - x1, fy_command, k, slots)
-                if mode == LOCKED:
-                    if abs(spring_now) > fy_command:
-                        new_mode = 1 if spring_now > 0.0 else -1
-                        n_events = log_event(n_events, t, x1, mode, new_mode, layout.CAUSE_FIELD_STEP, events)
-                        mode = new_mode
-                        if not inertia:
-                            v1 = mode * flow_speed_of(creep, abs(spring_now), fy_command, c, hedstrom_loss, transition_speed, slots)
-                        excess_guess, history = 0.0, 0
-                elif not inertia:  # only a fluid mass keeps the velocity continuous through a field step
-                    if mode * spring_now > fy_command:
-                        v1 = mode * flow_speed_of(creep, mode * spring_now, fy_command, c, hedstrom_loss, transition_speed, slots)
-                        excess_guess, history = 0.0, 0
-                    else:
-                        n_events = log_event(n_events, t, x1, mode, LOCKED, layout.CAUSE_FIELD_STEP, events)
-                        mode = LOCKED
-                        v1 = 0.0
+                new_mode, v1, restarted = state_at_field_switch(mode, v1, spring_now, fy_command, c, hedstrom_loss,
+                                                                transition_speed, inertia, creep, slots)
+                if new_mode != mode:
+                    n_events = log_event(n_events, t, x1, mode, new_mode, layout.CAUSE_FIELD_STEP, events)
+                    mode = new_mode
+                if restarted:
+                    excess_guess, history = 0.0, 0
                 fy = fy_command
                 inverse_fy = 1.0 / fy if fy > 0.0 else 0.0
                 force_a = spring_of(gas_on, x - x1, fy, k, slots) + mass * a
@@ -564,6 +601,10 @@ def _step_loop(
                 force_now = spring_of(gas_on, x - x1, fy, k, slots) + mass * a
                 if parallel_on:
                     force_now += parallel_force(x, v, slots)
+                if discovered:
+                    force_now, sample_force, sample_t, force_rate = discovered_at_sample(
+                        t, x, v, mode, force_now, n_samples, sample_force, sample_t, t_reversal, fy_command,
+                        control_lagged, slots)  # fmt: skip
                 n_samples = record_sample(out, n_samples, t, x, v, a, x1, v1, force_now, fy, mode, work, dissipation)
             next_stop += 1
         if next_stop >= n_stops:
@@ -589,6 +630,7 @@ def _step_loop(
                 # a stale algebraic velocity is an O(dt) error per step (a jump as the lag goes to zero)
                 v1 = mode * flow_speed_of(creep, mode * spring_a, fy, c, hedstrom_loss, transition_speed, slots)
         dissipation_before = dissipation
+        v_step = v_a
 
         # ---- one step, possibly cut into pieces by events
         switches = 0
@@ -764,6 +806,9 @@ def _step_loop(
                 return CHATTERING, n_events, n_steps, t_piece
         if general:
             theta = temperature_after_step(theta, dissipation - dissipation_before, t_end - t, slots)
+        if discovered:
+            t_reversal, control_lagged, extra_a, work = discovered_step_end(
+                t, t_end, x_b, v_step, v_b, mode, t_reversal, fy_command, control_lagged, force_rate, extra_a, work, slots)
         t = t_end
         force_total = abs(force_a + parallel_a) if parallel_on else abs(force_a)
         if force_total > peak:

@@ -499,7 +499,8 @@ def run_lock_logic(
     # The loop is inlined twice: once for any hook (the path decided at run time), once for the seed
     # model with every hook a constant zero, so the seed path carries none of the hooks' code.
     creep_on = slots[layout.PREYIELD_VISCOSITY_RATIO] > 0.0
-    hooked = parallel_on or slow_on or gas_on or fluid_mass > 0.0  or creep_on
+    # the discovered force rides on the parallel hook's instantiation (its own flag inside)
+    hooked = parallel_on or slow_on or gas_on or fluid_mass > 0.0 or creep_on or discovered_on(slots)
     if hooked:
         return _step_loop(
             slow_on or gas_on or fluid_mass > 0.0 or creep_on, True, t_start, dt, motion_code, params, tt, xx, vv, aa,

@@ -114,7 +114,9 @@ def test_fit_shows_a_bar_only_in_a_terminal_without_quiet(one_recording, monkeyp
     assert ("evaluations" in text) == bar  # the bar's unit
     assert ("\rfit: evaluation 1, cost" in text) == (not bar)  # the line rewritten in place, as before
     assert ("fit: step 2, stiffness" in text) == (not bar)  # the updating procedure's lines
-    assert result.nfev >= 1
+    # the report changes nothing of the fit
+    silent = fit_recordings(one_recording, nominal_config(), holdout=[], max_nfev=4)
+    assert result.params == silent.params and result.nfev == silent.nfev >= 1
 
 
 def test_diagnose_shows_a_bar_only_in_a_terminal_without_quiet(one_recording, monkeypatch):

@@ -81,8 +81,8 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
     threads : int, optional
         Threads of the parallel batch.
     progress : bool
-        Report progress on stderr: in a terminal a bar of the evaluations (its total
-        ``max_nfev``, so its time left is an upper bound), else the ``fit:`` lines.
+        Report progress on stderr: in a terminal a bar of the residual evaluations (its
+        total ``max_nfev``, so its time left is an upper bound), else the ``fit:`` lines.
     quiet : bool
         With ``progress``, no bar even in a terminal (the lines instead).
     max_nfev : int

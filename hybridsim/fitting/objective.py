@@ -134,8 +134,9 @@ class Objective:
         residual = np.concatenate(residual_parts)
         jacobian = np.vstack(jacobian_parts) if with_jacobian else None
         self._last = (key, residual, jacobian)
-        if hasattr(self.progress, "update"):  # a bar (hybridsim.progress.Progress)
-            self.progress.update(1, status=f"cost {0.5 * residual @ residual:.6g}")
+        if hasattr(self.progress, "update"):  # a bar (hybridsim.progress.Progress) of max_nfev residuals
+            # the optimiser's max_nfev counts residual evaluations; a Jacobian only moves the note
+            self.progress.update(0 if with_jacobian else 1, status=f"cost {0.5 * residual @ residual:.6g}")
         elif self.progress:
             print(f"\rfit: evaluation {self.nfev}, cost {0.5 * residual @ residual:.6g}   ", end="", file=sys.stderr, flush=True)
         return residual, jacobian

@@ -62,8 +62,12 @@ def check_peer_names(peers):
 
 
 def _steps(shortlist, rounds, peers):
-    """Fits and passes a diagnosis makes at most (the bar's total): baseline, locate, each round's rank and refits, peers."""
-    return 2 + rounds * (1 + shortlist) + (1 if rounds >= 2 else 0) + len(peers)
+    """Fits and passes a diagnosis makes at most (the bar's total).
+
+    The baseline, locate, each round's ranking and refits, the backward step's refits (one per
+    accepted effect, at most ``rounds``, when two or more were accepted) and the peers.
+    """
+    return 2 + rounds * (1 + shortlist) + (rounds if rounds >= 2 else 0) + len(peers)
 
 
 def diagnose(recordings, config, *, progress=False, quiet=False, shortlist=SHORTLIST, rounds=2, peers=()):

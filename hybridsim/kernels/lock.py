@@ -323,7 +323,8 @@ def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x
 
 @kernel
 def creep_piece(t_piece, t_end, x1, x_a, v_a, a_a, spring_a, force_a, parallel_a, x_b, v_b, a_b, yield_force, damping,
-                stiffness, mass, locate_events, parallel_on, gas_on, slots, motion_code, params, tt, xx, vv, aa):  # fmt: skip
+                stiffness, mass, work, dissipation, locate_events, parallel_on, gas_on, slots,
+                motion_code, params, tt, xx, vv, aa):  # fmt: skip
     """One locked piece with pre-yield flow (the preyield hook): ``c_pre x1' = kappa(x - x1)``, ``c_pre = c / r``.
 
     The trapezoidal rule on the locked spring's ``2 k`` branch (linear: exact in closed form;
@@ -336,11 +337,12 @@ def creep_piece(t_piece, t_end, x1, x_a, v_a, a_a, spring_a, force_a, parallel_a
 
     Returns
     -------
-    (t, x1, v1, x, v, a, spring, force, parallel, work increment J, dissipation increment J) at the
-    piece end; ``t`` is NaN when the unlock could not be located.
+    (t, x1, v1, x, v, a, spring, force, parallel, work J, dissipation J) at the piece end, the
+    work and dissipation accumulated from the values passed in; ``t`` is NaN when the unlock
+    could not be located.
     """
     if yield_force <= 0.0:
-        return t_piece, x1, 0.0, x_a, v_a, a_a, spring_a, force_a, parallel_a, 0.0, 0.0
+        return t_piece, x1, 0.0, x_a, v_a, a_a, spring_a, force_a, parallel_a, work, dissipation
     preyield_damping = damping / slots[layout.PREYIELD_VISCOSITY_RATIO]
     tangent = 1.0 / spring_compliance(abs(spring_a), yield_force, stiffness, slots) if gas_on else 2.0 * stiffness
     corner = spring_extension(yield_force, yield_force, stiffness, slots) if gas_on else 0.5 * yield_force / stiffness
@@ -354,22 +356,23 @@ def creep_piece(t_piece, t_end, x1, x_a, v_a, a_a, spring_a, force_a, parallel_a
     if abs(x_b - x1_b) > corner:
         direction = 1.0 if x_b - x1_b > 0.0 else -1.0
         if direction * (x_a - x1) >= corner or locate_events == 0:
-            return t_piece, x1, v1_a, x_a, v_a, a_a, spring_a, force_a, parallel_a, 0.0, 0.0
+            return t_piece, x1, v1_a, x_a, v_a, a_a, spring_a, force_a, parallel_a, work, dissipation
         args = roots.pack(direction, t_piece, x1, w, corner, corner * rate)
         f_low = direction * (x_a - x1) - corner
         f_high = roots.position_residual(roots.ROOT_BAND, x_b, t_end, args)
         t_e = roots.locate_time(roots.ROOT_BAND, t_piece, t_end, f_low, f_high, args, motion_code, params,
                                 tt, xx, vv, aa, slots)
         if not (t_e == t_e):
-            return t_e, x1, v1_a, x_a, v_a, a_a, spring_a, force_a, parallel_a, 0.0, 0.0
+            return t_e, x1, v1_a, x_a, v_a, a_a, spring_a, force_a, parallel_a, work, dissipation
         x_e, v_e, a_e = motion_state(t_e, motion_code, params, tt, xx, vv, aa)
         x1_e = (x1 + 0.5 * (t_e - t_piece) * w + rate * (t_e - t_piece) * x_e) / (1.0 + rate * (t_e - t_piece))
     spring_e = spring_of(gas_on, x_e - x1_e, yield_force, stiffness, slots)
     force_e = spring_e + mass * a_e
     parallel_e = parallel_force(x_e, v_e, slots) if parallel_on else 0.0
     v1_e = spring_e / preyield_damping
-    work = 0.5 * (power(force_a, parallel_a, v_a, parallel_on) + power(force_e, parallel_e, v_e, parallel_on)) * (t_e - t_piece)
-    dissipation = 0.5 * (spring_a * v1_a + spring_e * v1_e) * (t_e - t_piece)
+    h = t_e - t_piece
+    work += 0.5 * (power(force_a, parallel_a, v_a, parallel_on) + power(force_e, parallel_e, v_e, parallel_on)) * h
+    dissipation += 0.5 * (spring_a * v1_a + spring_e * v1_e) * h
     return t_e, x1_e, v1_e, x_e, v_e, a_e, spring_e, force_e, parallel_e, work, dissipation
 
 
@@ -578,14 +581,12 @@ def _step_loop(
             if mode == LOCKED:
                 if creep:
                     # x1 creeps to the step end, or to the unlock (then taken below, at once)
-                    (t_piece, x1, v1, x_a, v_a, a_a, spring_a, force_a, parallel_a, work_piece,
-                     dissipation_piece) = creep_piece(
+                    (t_piece, x1, v1, x_a, v_a, a_a, spring_a, force_a, parallel_a, work, dissipation) = creep_piece(
                         t_piece, t_end, x1, x_a, v_a, a_a, spring_a, force_a, parallel_a, x_b, v_b, a_b, fy, c, k, mass,
-                        locate_events, parallel_on, gas_on, slots, motion_code, params, tt, xx, vv, aa)  # fmt: skip
+                        work, dissipation, locate_events, parallel_on, gas_on, slots,
+                        motion_code, params, tt, xx, vv, aa)  # fmt: skip
                     if not (t_piece == t_piece):
                         return EVENT_LOCATION_FAILED, n_events, n_steps, t_end
-                    work += work_piece
-                    dissipation += dissipation_piece
                     if t_piece >= t_end:
                         continue
                 corner = spring_extension(fy, fy, k, slots) if gas_on else 0.5 * fy / k

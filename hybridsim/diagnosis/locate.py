@@ -2,9 +2,10 @@
 
 The baseline residual's energy split by regime (locked, flow, near flow
 reversal, near piston reversal, after field steps, high velocity), by recording
-and by cycle (drift); structure told from noise by comparing the residual with
-a white-noise floor estimated from successive differences (docs/design.md,
-diagnosis, step 2).
+and by cycle (drift); structure told from noise against a coloured-noise model of
+the residual fitted per recording (:func:`hybridsim.diagnosis.noise.coloured_structure_ratio`);
+the white-noise floor estimated from successive differences is reported beside
+it (docs/design.md, diagnosis, step 2).
 """
 
 from __future__ import annotations
@@ -13,9 +14,11 @@ import math
 
 import numpy as np
 
+from hybridsim.diagnosis.noise import coloured_structure_ratio
 from hybridsim.diagnosis.progress import say
 
-#: A residual whose rms exceeds the white-noise floor by this factor is called structured.
+#: A residual whose whitened motion-synchronous rms exceeds its chance level under the residual's own
+#: AR noise by this factor is called structured (pure coloured noise: 1 +- ~0.03 on a ten-recording set).
 STRUCTURE_RATIO = 1.3
 #: Regimes reported when their share of residual energy exceeds their share of time by this factor.
 CONCENTRATION = 1.5
@@ -157,11 +160,14 @@ def locate(baseline, prepared, *, progress=False):
             drift[p.name] = cycle_drift
     mismatch = _mismatch(entries, sum(e["energy"] for e in by_recording.values()), total_samples)
     ratio = structure_ratio(baseline, prepared)
-    say(progress, f"residual rms is {ratio:.2f}x the white-noise floor; concentrated in "
+    coloured = coloured_structure_ratio(baseline, prepared)
+    say(progress, f"residual rms is {ratio:.2f}x the white-noise floor; its motion-synchronous part {coloured:.2f}x "
+                  "its chance level under the residual's own coloured (AR) noise; concentrated in "
                   + (", ".join(f"{m['regime']} ({m['share']:.0%} of the energy in {m['time_share']:.0%} of the time)"
                                for m in mismatch) or "no regime"))
     return {"mismatch": mismatch, "by_recording": by_recording, "drift": drift,
-            "structure": {"rms_to_white_floor": ratio, "structured": bool(ratio > STRUCTURE_RATIO)},
+            "structure": {"rms_to_white_floor": ratio, "synchronous_to_coloured_floor": coloured,
+                          "structured": bool(coloured > STRUCTURE_RATIO)},
             "phase_map": phase_map}
 
 

@@ -8,8 +8,8 @@ here; the baseline and every refit use the same prepared list.
 2. **Locate** -- where the residual concentrates (:mod:`hybridsim.diagnosis.locate`).
 3. **Hypothesise and rank** -- a score test of every catalogue effect
    (:mod:`hybridsim.diagnosis.rank`).
-4. **Test and select** -- refits, the acceptance rule, a backward step
-   (:mod:`hybridsim.diagnosis.select`).  Greedy: the search repeats once for a second effect.
+4. **Test and select** -- refits, the acceptance rule judged by cross-validation
+   (:mod:`hybridsim.diagnosis.crossval`), a backward step (:mod:`hybridsim.diagnosis.select`).  Greedy: the search repeats once for a second effect.
    Optionally the peers (Bouc-Wen, Spencer) are fitted beside, with the same split (:mod:`hybridsim.peers`).
 5. **Report** -- ``diagnosis.json``, ``report.md`` and figures (:mod:`hybridsim.diagnosis.report`).
 """
@@ -18,7 +18,8 @@ from __future__ import annotations
 
 import time
 
-from hybridsim.diagnosis.locate import STRUCTURE_RATIO, locate, structure_ratio
+from hybridsim.diagnosis.locate import STRUCTURE_RATIO, locate
+from hybridsim.diagnosis.noise import coloured_structure_ratio
 from hybridsim.diagnosis.progress import say
 from hybridsim.diagnosis.rank import rank
 from hybridsim.diagnosis.report import Diagnosis, write_report
@@ -31,16 +32,23 @@ from hybridsim.peers import PEERS, fit_peer
 
 
 def verdict_of(missing, final_ratio, location):
-    """The one-sentence answer: what was found, and whether a structured residual remains."""
+    """The one-sentence answer: what was found, and whether a structured residual remains.
+
+    ``final_ratio`` and the location's ``structured`` are judged against a coloured-noise model of
+    the residual (:func:`hybridsim.diagnosis.noise.coloured_structure_ratio`), so the sensor's own
+    coloured noise is not called structure.
+    """
     if missing:
         verdict = "missing physics found: " + ", ".join(missing)
         if final_ratio > STRUCTURE_RATIO:
-            verdict += f"; a structured residual remains ({final_ratio:.2f}x the white-noise floor) that no candidate explains"
+            verdict += (f"; a structured residual remains ({final_ratio:.2f}x the coloured-noise floor) "
+                        "that no candidate explains")
         return verdict
     if location["structure"]["structured"]:
         where = ", ".join(m["regime"] for m in location["mismatch"][:3]) or "no single regime"
-        return (f"a structured residual remains at {where} ({location['structure']['rms_to_white_floor']:.2f}x the "
-                "white-noise floor) that no candidate explains")
+        return (f"a structured residual remains at {where} "
+                f"({location['structure']['synchronous_to_coloured_floor']:.2f}x the coloured-noise floor) "
+                "that no candidate explains")
     return "no missing physics found"
 
 
@@ -100,7 +108,8 @@ def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=
     if len(selection.accepted) >= 2:
         selection.backward()
     missing = list(selection.accepted)
-    verdict = verdict_of(missing, structure_ratio(selection.current, prepared), location)
+    final_ratio = coloured_structure_ratio(selection.current, prepared)
+    verdict = verdict_of(missing, final_ratio, location)
     say(progress, verdict)
     fitted_peers, peer_errors = {}, {}
     for name in peers:
@@ -116,7 +125,9 @@ def diagnose(recordings, config, *, progress=False, shortlist=SHORTLIST, rounds=
                       f"hold-out {fitted_peers[name].nrmse_holdout:.4f}")
     return Diagnosis(baseline=baseline, final=selection.current, location=location, rankings=rankings,
                      candidates=selection.candidates, missing_physics=missing, verdict=verdict, prepared=prepared,
-                     elapsed_s=time.perf_counter() - started, peers=fitted_peers, peer_errors=peer_errors)
+                     elapsed_s=time.perf_counter() - started, peers=fitted_peers, peer_errors=peer_errors,
+                     cross_validation={"baseline": selection.baseline_cv, "final": selection.current_cv.summary(),
+                                       "folds": selection.folds, "final_synchronous_to_coloured_floor": final_ratio})
 
 
 __all__ = ["Diagnosis", "diagnose", "verdict_of", "write_report"]

@@ -8,6 +8,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from hybridsim import effects as registry
+from hybridsim.diagnosis.crossval import CV_GAIN, CV_SIGMAS, FORECAST_FRACTION
+
+#: The acceptance rule, as ``report.md`` states it.
+RULE = (f"An effect is accepted when it lowers the effective-sample BIC decisively and lowers the cross-validated "
+        f"error -- each recording predicted by a fit of the other folds, and the last {FORECAST_FRACTION:.0%} of every "
+        f"recording forecast by a fit of the rest -- by more than {CV_SIGMAS:g} standard deviations of the change "
+        f"that chance would give under an AR noise model of each recording's own residual, and by at least "
+        f"{CV_GAIN:.0%}. A second effect is judged the same way with the first already in the model, and an "
+        "accepted effect is dropped again if it no longer passes once another has joined.")
 
 
 @dataclass
@@ -33,6 +42,9 @@ class Diagnosis:
         ``{name: PeerFit}``, the phenomenological models fitted beside (may be empty).
     peer_errors : dict
         ``{name: message}`` of the peers that could not be fitted.
+    cross_validation : dict
+        CV figures of the baseline and final models, the folds, and the final residual's
+        synchronous-to-coloured-floor ratio (empty when not computed).
     """
 
     baseline: object
@@ -46,6 +58,7 @@ class Diagnosis:
     prepared: list = field(repr=False, default_factory=list)
     peers: dict = field(default_factory=dict)
     peer_errors: dict = field(default_factory=dict)
+    cross_validation: dict = field(default_factory=dict)
 
     def to_json(self):
         """The ``diagnosis.json`` mapping."""
@@ -60,6 +73,7 @@ class Diagnosis:
             "verdict": self.verdict,
             "final": self.final.summary(),
             "holdout": self.baseline.holdout,
+            "cross_validation": self.cross_validation,
             "elapsed_s": self.elapsed_s,
             "peers": {**{name: fit.to_json() for name, fit in self.peers.items()},
                       **{name: {"error": message} for name, message in self.peer_errors.items()}},
@@ -85,7 +99,9 @@ def _location_lines(location):
     structure = location["structure"]
     lines = ["## Where the recalibrated seed model and the recordings differ", "",
              f"The baseline residual's rms is {structure['rms_to_white_floor']:.2f} times the white-noise floor "
-             f"estimated from successive differences ({'structured' if structure['structured'] else 'noise-like'})."]
+             "estimated from successive differences; its part that repeats with the motion cycle is "
+             f"{structure.get('synchronous_to_coloured_floor', float('nan')):.2f} times what the residual's own "
+             f"coloured (AR) noise would put there by chance ({'structured' if structure['structured'] else 'noise-like'})."]
     if location["mismatch"]:
         lines += ["", "| regime | share of residual energy | share of time | recordings where it concentrates |", "|---|---|---|---|"]
         for m in location["mismatch"]:
@@ -96,18 +112,24 @@ def _location_lines(location):
 
 
 def _candidate_lines(candidates):
-    lines = ["## Candidates tested", "",
-             "| effect | round | score | NRMSE fit | NRMSE hold-out | effective-sample dBIC | accepted |", "|---|---|---|---|---|---|---|"]
+    lines = ["## Candidates tested", "", RULE, "",
+             "| effect | round | score | NRMSE fit | NRMSE hold-out | effective-sample dBIC | NRMSE CV (K-fold, forecast) "
+             "| CV gain / chance sigma | accepted |", "|---|---|---|---|---|---|---|---|---|"]
     for c in candidates:
+        cv = (f"{c['nrmse_cv']:.4f} ({c['nrmse_cv_kfold']:.4f}, {c['nrmse_cv_forecast']:.4f}) | "
+              f"{c['cv_gain'] / c['cv_sigma'] if c['cv_sigma'] > 0 else float('nan'):.1f} ({c['cv_relative_gain']:+.1%})"
+              if "nrmse_cv" in c else " | ")
         lines.append(f"| {c['name']} | {c['round']} | {c['score']:.3f} | {c['nrmse_fit']:.4f} | {c['nrmse_holdout']:.4f} | "
-                     f"{c['delta_bic']:.1f} | {'yes' if c['accepted'] else ('no: ' + c['dropped'] if 'dropped' in c else 'no')} |")
+                     f"{c['delta_bic']:.1f} | {cv} | "
+                     f"{'yes' if c['accepted'] else ('no: ' + c['dropped'] if 'dropped' in c else 'no')} |")
     return lines
 
 
 def _missing_lines(missing, final):
     lines = ["## What was left out", ""]
     if not missing:
-        return lines + ["Nothing passed both tests (a decisive information-criterion gain and a better hold-out error)."]
+        return lines + ["Nothing passed both tests (a decisive information-criterion gain and a cross-validated error "
+                        "lower beyond chance)."]
     for name in missing:
         effect = registry.get(name)
         errors = final.effect_stderr.get(name, {})
@@ -204,9 +226,11 @@ def write_report(diagnosis: Diagnosis, out):
     lines += _location_lines(diagnosis.location)
     lines += [""] + _candidate_lines(diagnosis.candidates)
     lines += [""] + _missing_lines(diagnosis.missing_physics, final)
-    lines += ["", "## Fit before and after", "", "| | NRMSE fit | NRMSE hold-out |", "|---|---|---|",
-              f"| recalibrated seed model | {base.nrmse_fit:.4f} | {base.nrmse_holdout:.4f} |",
-              f"| final model | {final.nrmse_fit:.4f} | {final.nrmse_holdout:.4f} |", "",
+    cv = diagnosis.cross_validation
+    cv_cells = [f" {cv[key]['nrmse_cv']:.4f} |" if key in cv else " |" for key in ("baseline", "final")]
+    lines += ["", "## Fit before and after", "", "| | NRMSE fit | NRMSE hold-out | NRMSE CV |", "|---|---|---|---|",
+              f"| recalibrated seed model | {base.nrmse_fit:.4f} | {base.nrmse_holdout:.4f} |{cv_cells[0]}",
+              f"| final model | {final.nrmse_fit:.4f} | {final.nrmse_holdout:.4f} |{cv_cells[1]}", "",
               f"Hold-out recordings (not used in any fit): {', '.join(base.holdout) or 'none'}.", "",
               "Figures: `figures/before_worst.png`, `figures/after_worst.png`, `figures/residual_map.png`.", ""]
     peer_lines = _peer_lines(diagnosis)

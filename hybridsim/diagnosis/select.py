@@ -2,8 +2,13 @@
 
 A candidate is accepted only if the information criterion improves decisively
 -- BIC on the *effective* sample size, since residuals of smoothed or coloured
-data are correlated -- **and** the hold-out error improves.  Greedy forward
-rounds, then a backward step (docs/design.md, diagnosis, step 4).
+data are correlated -- **and** the cross-validated error that every recording
+feeds falls beyond chance under a coloured-noise model of the residual
+(:mod:`hybridsim.diagnosis.crossval`: blocked K-fold over recordings and a
+forecast in time).  Greedy forward rounds, each candidate judged with the
+effects already accepted in the model, then a backward step (docs/design.md,
+diagnosis, step 4).  The hold-out error is still computed and reported; it no
+longer decides.
 """
 
 from __future__ import annotations
@@ -13,13 +18,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hybridsim.diagnosis.crossval import compare, cross_validate, recording_folds
 from hybridsim.diagnosis.progress import say
+from hybridsim.effects import EffectContext
 from hybridsim.fitting.calibration import fit_recordings
 
 #: Decisive evidence (Kass and Raftery): an effective-sample BIC lower by at least this.
 DECISIVE_DELTA_BIC = 10.0
-#: The hold-out NRMSE must fall by at least this fraction.
-HOLDOUT_GAIN = 0.02
 #: Candidates refitted per round.
 SHORTLIST = 3
 
@@ -55,9 +60,19 @@ def holdout_gain(fit, reference):
     return 1.0 - fit.nrmse_holdout / reference.nrmse_holdout if reference.nrmse_holdout > 0 else 0.0
 
 
-def decisive(delta_bic, gain):
-    """The acceptance rule: a decisive effective-sample BIC gain **and** a better hold-out error."""
-    return bool(delta_bic < -DECISIVE_DELTA_BIC and gain >= HOLDOUT_GAIN)
+def decisive(delta_bic, cv_test):
+    """The acceptance rule: a decisive effective-sample BIC gain **and** a CV gain beyond chance.
+
+    ``cv_test`` is :func:`hybridsim.diagnosis.crossval.compare`'s answer.
+    """
+    return bool(delta_bic < -DECISIVE_DELTA_BIC and cv_test["cv_passed"])
+
+
+def _cv_text(test):
+    """One progress line's CV part."""
+    return (f"CV NRMSE {test['nrmse_cv']:.4f} (K-fold {test['nrmse_cv_kfold']:.4f}, forecast "
+            f"{test['nrmse_cv_forecast']:.4f}), CV gain {test['cv_gain'] / max(test['cv_sigma'], 1e-300):.1f} sigma "
+            f"({test['cv_relative_gain']:+.1%})")
 
 
 @dataclass(frozen=True)
@@ -89,12 +104,20 @@ class Selection:
         self.progress = progress
         self.current = baseline
         self.current_bic, self.n_eff, _ = effective_bic(baseline, self.prepared)
+        self.context = EffectContext.of(refit.config)
+        self.folds = recording_folds(self.prepared)
+        self.current_cv = self._cross_validate(baseline)
+        self.baseline_cv = self.current_cv.summary()
         self.accepted = {}
         self.candidates = []
         self.tried = set()
 
+    def _cross_validate(self, fit):
+        """The fit's :class:`hybridsim.diagnosis.crossval.CrossValidation` on this selection's folds."""
+        return cross_validate(fit, self.prepared, context=self.context, folds=self.folds)
+
     def forward(self, ranking, round_number, *, shortlist=SHORTLIST):
-        """Refit the shortlist with all parameters free; accept the passing one of lowest BIC.
+        """Refit the shortlist with all parameters free; accept the passing one of largest CV gain.
 
         Returns
         -------
@@ -109,19 +132,22 @@ class Selection:
             bic, n_eff, rho = effective_bic(fit, self.prepared, n_eff=self.n_eff)
             delta = bic - self.current_bic
             gain = holdout_gain(fit, self.current)
-            passed = decisive(delta, gain)
+            cv = self._cross_validate(fit)
+            test = compare(self.current_cv, cv, name)
+            passed = decisive(delta, test)
             self.candidates.append({"name": name, "round": round_number, "score": score, "params": dict(fit.effects[name]),
                                     "stderr": dict(fit.effect_stderr.get(name, {})), "nrmse_fit": fit.nrmse_fit,
                                     "nrmse_holdout": fit.nrmse_holdout, "delta_bic": delta, "effective_samples": n_eff,
-                                    "residual_correlation": rho, "holdout_gain": gain, "accepted": False,
+                                    "residual_correlation": rho, "holdout_gain": gain, **test, "accepted": False,
                                     "passed": passed})
             say(self.progress, f"  {name}: NRMSE fit {fit.nrmse_fit:.4f}, hold-out {fit.nrmse_holdout:.4f} "
-                               f"({gain:+.1%}), effective-sample dBIC {delta:.1f} -> {'passes' if passed else 'rejected'}")
-            if passed and (best is None or bic < best[1]):
-                best = (name, bic, fit, len(self.candidates) - 1)
+                               f"({gain:+.1%}), effective-sample dBIC {delta:.1f}, {_cv_text(test)} "
+                               f"-> {'passes' if passed else 'rejected'}")
+            if passed and (best is None or test["cv_gain"] > best[1]):
+                best = (name, test["cv_gain"], fit, len(self.candidates) - 1, cv)
         if best is None:
             return False
-        name, _, self.current, index = best
+        name, _, self.current, index, self.current_cv = best
         self.candidates[index]["accepted"] = True
         self.current_bic, self.n_eff, _ = effective_bic(self.current, self.prepared)
         self.accepted[name] = dict(self.current.effects[name])
@@ -134,7 +160,8 @@ class Selection:
         A first effect can be accepted as a proxy for the true one (a thermal drift's
         falling damping also looks like a loss of yield at speed); once the true one
         has joined, the proxy no longer earns its place.  Each effect, first accepted
-        first, must still pass the acceptance test against the model without it.
+        first, must still pass the acceptance test -- the BIC and the CV rule -- against
+        the model without it.
         """
         for name in list(self.accepted):
             if len(self.accepted) < 2:
@@ -146,12 +173,15 @@ class Selection:
             full_bic, _, _ = effective_bic(self.current, self.prepared, n_eff=n_eff)
             delta = full_bic - reduced_bic
             gain = holdout_gain(self.current, reduced)
-            keep = decisive(delta, gain)
-            say(self.progress, f"  with {name} against without: dBIC {delta:.1f}, hold-out {gain:+.1%} "
-                               f"-> {'kept' if keep else 'dropped'}")
+            reduced_cv = self._cross_validate(reduced)
+            test = compare(reduced_cv, self.current_cv, name)
+            keep = decisive(delta, test)
+            say(self.progress, f"  with {name} against without: dBIC {delta:.1f}, hold-out {gain:+.1%}, "
+                               f"{_cv_text(test)} -> {'kept' if keep else 'dropped'}")
             if not keep:
-                self._drop(name, f"redundant once {', '.join(others)} joined (dBIC {delta:.1f}, hold-out {gain:+.1%})")
-                self.current = reduced
+                self._drop(name, f"redundant once {', '.join(others)} joined (dBIC {delta:.1f}, "
+                                 f"CV gain {test['cv_relative_gain']:+.1%}, hold-out {gain:+.1%})")
+                self.current, self.current_cv = reduced, reduced_cv
                 self.accepted = {k: dict(reduced.effects[k]) for k in others}
 
     def _drop(self, name, reason):

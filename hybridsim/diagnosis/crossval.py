@@ -1,0 +1,299 @@
+"""Cross-validation that every recording feeds, and the selection rule judged on it against coloured noise.
+
+Two splits (docs/design.md, diagnosis, step 4):
+
+* **Blocked K-fold over recordings.**  The recordings are dealt into
+  :data:`FOLDS` folds across control levels and frequencies; each recording is
+  predicted by a fit of the other folds.  A held-out recording's load-cell zero
+  is its own mean residual, as in the hold-out.
+* **Forecast in time.**  The fit sees the first part of every recording; the
+  last :data:`FORECAST_FRACTION` of each is predicted, its load-cell zero
+  carried over from the part fitted.  A drift over a run is judged as a
+  forecast, and an effect seen in one recording only (a field lag in the one
+  field-switching test) is judged on that recording's unseen part.
+
+**Refits, cheaply.**  Each fold's fit is one Gauss-Newton step from the full
+fit's parameters (a warm start), with the full fit's force sensitivities
+computed once on every recording (``p + 1`` simulations per recording) and
+restricted to the fold's rows; only the predictions at the fold's parameters are
+simulated again.  The full fit left every fold one small perturbation away, so
+one step is what a refit would move.  A parameter the fold's rows carry almost
+no information on (under :data:`MIN_INFORMATION_SHARE` of the whole set's --
+a field lag when the only switching test is held out) is not moved, and a
+candidate whose own parameters are so blind in a fold earns nothing and loses
+nothing there: its fit could not have learnt the effect, and the warm start
+would otherwise carry the held-out data's value in.
+
+**The rule** (:func:`compare`).  Per validated unit (one recording in the
+K-fold, one recording's tail in the forecast) the candidate changes the
+prediction by ``d`` and the squared error by ``2 r.d - d.d`` (``r`` the current
+model's validation residual), each recording normalised by its own squared
+force.  By chance -- ``d`` fitted to noise that the validation samples do not
+share -- ``2 r.d`` has variance ``4 d' Sigma d``, with ``Sigma`` the
+covariance of an AR(p) model fitted per unit to the validation residual of
+the better of the two models
+(:func:`hybridsim.diagnosis.noise.quadratic_form`): at lag-1 correlation 0.99
+that is ~200 times the white-noise figure for a smooth ``d``, the N_eff ~ N/300
+of real rigs.  A candidate passes when the mean gain over both splits exceeds
+:data:`CV_SIGMAS` such standard deviations **and** :data:`CV_GAIN` of the
+current CV error, and neither split gets worse beyond :data:`CV_SIGMAS` of its
+own.  A spread-over-folds t-test would not do: a gain confined to one unit of
+``n`` never has ``t > 1``, so a lag in the one switching test could never pass.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hybridsim.diagnosis.noise import NoiseModel, quadratic_form
+from hybridsim.fitting.objective import Objective
+from hybridsim.fitting.parameters import model_of, model_parameters
+
+#: Folds of the blocked K-fold over recordings (fewer when the set has fewer recordings).
+FOLDS = 5
+#: The forecast validates the last this fraction of every recording's used samples.
+FORECAST_FRACTION = 0.3
+#: Samples between the part fitted and the part forecast, as a fraction of the used samples: the
+#: coloured noise at the seam is shared by both, and would make the forecast look better than it is.
+FORECAST_GAP = 0.05
+#: A fold whose training rows hold less than this share of a parameter's information (sum of squared
+#: sensitivities, load-cell offsets projected out) does not move it.
+MIN_INFORMATION_SHARE = 0.2
+#: The CV gain must exceed this many chance standard deviations (3: one false alarm in ~700 per test
+#: under the noise model; a diagnosis runs about six tests).
+CV_SIGMAS = 3.0
+#: ... and this fraction of the current model's CV error (a gain too small to matter is not physics).
+CV_GAIN = 0.02
+#: Marquardt damping of the fold step, relative to the whole set's diagonal (numerical rank only).
+STEP_DAMPING = 1e-6
+#: A start this close to a bound (relative to the range) is moved inside it (as the calibration does).
+BOUND_MARGIN = 1e-12
+
+
+def recording_folds(prepared, folds=FOLDS):
+    """Names per fold: recordings sorted by control level (switching last), frequency and name, dealt in turn.
+
+    Returns
+    -------
+    list of list of str
+    """
+    def order(p):
+        level = p.control_level
+        return (level is None, 0.0 if level is None else abs(level), p.recording.frequency_Hz, p.name)
+
+    count = max(2, min(folds, len(prepared)))
+    ordered = sorted(prepared, key=order)
+    return [[p.name for p in ordered[k::count]] for k in range(count)]
+
+
+@dataclass(frozen=True)
+class Unit:
+    """One validated unit: measured and model force on its samples (N), shape (n,), and, per effect of the
+    model, the least share of its parameters' information the unit's fit had."""
+
+    measured_N: np.ndarray
+    model_N: np.ndarray
+    effect_share: dict
+
+    def blind_to(self, effect):
+        """Whether the fit that predicted this unit could not learn ``effect`` (see the module docstring)."""
+        return self.effect_share.get(effect, 1.0) < MIN_INFORMATION_SHARE
+
+    @property
+    def error(self):
+        """Squared error over squared measured force."""
+        residual = self.measured_N - self.model_N
+        return float(residual @ residual) / float(self.measured_N @ self.measured_N)
+
+
+@dataclass(frozen=True)
+class CrossValidation:
+    """A model's CV predictions: one :class:`Unit` per recording and split (``"kfold"``, ``"forecast"``)."""
+
+    units: dict
+    folds: list
+
+    def error(self, split):
+        """Mean per-recording normalised squared error of a split."""
+        return float(np.mean([unit.error for unit in self.units[split].values()]))
+
+    def nrmse(self, split=None):
+        """rms of the per-recording NRMSE over a split, or over both (each recording counts as one)."""
+        if split is None:
+            return math.sqrt(0.5 * (self.error("kfold") + self.error("forecast")))
+        return math.sqrt(self.error(split))
+
+    def summary(self):
+        """``{"nrmse_cv_kfold", "nrmse_cv_forecast", "nrmse_cv", "cv_by_recording"}``."""
+        return {"nrmse_cv_kfold": self.nrmse("kfold"), "nrmse_cv_forecast": self.nrmse("forecast"),
+                "nrmse_cv": self.nrmse(),
+                "cv_by_recording": {name: {split: math.sqrt(self.units[split][name].error) for split in self.units}
+                                    for name in self.units["kfold"]}}
+
+
+class FoldFitter:
+    """The cheap refits of one fitted model on every fold (see the module docstring).
+
+    Parameters
+    ----------
+    fit : FitResult
+        The full fit: its parameters are the warm start.
+    prepared : list of PreparedRecording
+        Every recording (fit and hold-out alike).
+    context : EffectContext
+    folds : list of list of str
+    threads : int, optional
+    """
+
+    def __init__(self, fit, prepared, *, context, folds, threads=None):
+        self.prepared = list(prepared)
+        self.context = context
+        self.folds = folds
+        self.threads = threads
+        self.damper = fit.damper
+        self.parameters = model_parameters(fit.damper, fit.free, fit.effects)
+        lower, upper = self.parameters.bounds()
+        margin = BOUND_MARGIN * (upper - lower)
+        self.bounds = (lower + margin, upper - margin)
+        self.vector = np.clip(self.parameters.vector(), *self.bounds)
+        self.objective = Objective(self.prepared, self.parameters, fit.damper, self.vector, context=context,
+                                   control_peak=max(p.schedule.max_abs_value for p in self.prepared),
+                                   force_offsets=False, threads=threads)
+        residual, jacobian = self.objective.evaluate(self.vector, with_jacobian=True)
+        self.rows = {}
+        start = 0
+        for p, weight in zip(self.prepared, self.objective.weights):
+            n = int(np.count_nonzero(p.mask))
+            # back to newtons: the objective weights each recording by 1 / (rms F sqrt n)
+            self.rows[p.name] = (residual[start:start + n] / weight, jacobian[start:start + n] / weight, weight)
+            start += n
+        self.information = sum(np.sum(((j - j.mean(axis=0)) * w) ** 2, axis=0) for _, j, w in self.rows.values())
+
+    def _step(self, pieces):
+        """The warm-started Gauss-Newton step on training ``pieces`` ``[(name, rows)]``, and the effects' shares.
+
+        Each piece is centred (its load-cell offset projected out) and weighted like the objective.
+        """
+        residuals, jacobians, totals = [], [], self.information
+        for name, rows in pieces:
+            residual, jacobian, weight = self.rows[name]
+            residuals.append((residual[rows] - residual[rows].mean()) * weight)
+            jacobians.append((jacobian[rows] - jacobian[rows].mean(axis=0)) * weight)
+        stacked_residual, stacked_jacobian = np.concatenate(residuals), np.vstack(jacobians)
+        share = np.sum(stacked_jacobian**2, axis=0) / np.where(totals > 0, totals, 1.0)
+        moving = np.flatnonzero((share >= MIN_INFORMATION_SHARE) & (totals > 0))
+        effect_share = {}
+        for j, parameter in enumerate(self.parameters.varying):
+            if parameter.effect is not None:
+                effect_share[parameter.effect] = min(effect_share.get(parameter.effect, 1.0), float(share[j]))
+        step = np.zeros(self.vector.size)
+        if moving.size:
+            columns = stacked_jacobian[:, moving]
+            damping = np.diag(np.sqrt(STEP_DAMPING * totals[moving]))
+            solution, *_ = np.linalg.lstsq(np.vstack([columns, damping]),
+                                           -np.concatenate([stacked_residual, np.zeros(moving.size)]), rcond=None)
+            step[moving] = solution
+        return self._inside(np.clip(self.vector + step, *self.bounds)), effect_share
+
+    def _inside(self, vector):
+        """``vector``, or the point halfway back to the full fit until the valve function is increasing."""
+        for _ in range(30):
+            if self.objective.inside(vector):
+                return vector
+            vector = 0.5 * (vector + self.vector)
+        return self.vector.copy()
+
+    def run(self):
+        """The model's :class:`CrossValidation` (one batch of simulations per recording).
+
+        Returns
+        -------
+        CrossValidation
+        """
+        fold_of = {name: k for k, names in enumerate(self.folds) for name in names}
+        fold_steps = []
+        for held in self.folds:
+            pieces = [(p.name, slice(None)) for p in self.prepared if p.name not in held]
+            fold_steps.append(self._step(pieces))
+        heads, tails = {}, {}
+        for p in self.prepared:
+            n = self.rows[p.name][0].size
+            tail = int(round(FORECAST_FRACTION * n))
+            heads[p.name] = slice(0, n - tail - int(round(FORECAST_GAP * n)))
+            tails[p.name] = slice(n - tail, n)
+        forecast_vector, forecast_share = self._step([(name, rows) for name, rows in heads.items()])
+        units = {"kfold": {}, "forecast": {}}
+        for p in self.prepared:
+            fold_vector, fold_share = fold_steps[fold_of[p.name]]
+            models = [model_of(self.parameters.with_vector(v), self.damper) for v in (fold_vector, forecast_vector)]
+            forces = p.simulate_forces(models, threads=self.threads, context=self.context)
+            measured = p.measured_N
+            held_out = forces[0][p.mask]
+            held_out = held_out + np.mean(measured - held_out)
+            forecast = forces[1][p.mask]
+            head, tail = heads[p.name], tails[p.name]
+            forecast = forecast + np.mean(measured[head] - forecast[head])
+            units["kfold"][p.name] = Unit(measured, held_out, fold_share)
+            units["forecast"][p.name] = Unit(measured[tail], forecast[tail], forecast_share)
+        return CrossValidation(units=units, folds=self.folds)
+
+
+def cross_validate(fit, prepared, *, context, folds=None, threads=None):
+    """:class:`CrossValidation` of ``fit`` on ``prepared`` (default folds :func:`recording_folds`)."""
+    folds = recording_folds(prepared) if folds is None else folds
+    return FoldFitter(fit, prepared, context=context, folds=folds, threads=threads).run()
+
+
+def _split_gain(current, candidate, split, effect):
+    """Mean normalised gain of a split, its chance standard deviation, and the per-recording gains."""
+    gains, variances, by_recording = [], [], {}
+    for name, base in current.units[split].items():
+        unit = candidate.units[split][name]
+        scale = float(base.measured_N @ base.measured_N)
+        if unit.blind_to(effect):
+            gain, variance = 0.0, 0.0
+        else:
+            residual = base.measured_N - base.model_N
+            change = unit.model_N - base.model_N
+            gain = (2.0 * float(residual @ change) - float(change @ change)) / scale
+            # the noise is at most what the better of the two models leaves: fitting the noise model to the
+            # worse one's residual would count the very structure under test as noise
+            better = residual if base.error <= unit.error else residual - change
+            variance = 4.0 * quadratic_form(NoiseModel.fit(better), change) / scale**2
+        gains.append(gain)
+        variances.append(variance)
+        by_recording[name] = gain
+    count = len(gains)
+    return float(np.mean(gains)), math.sqrt(sum(variances)) / count, by_recording
+
+
+def compare(current, candidate, effect):
+    """The CV test of ``candidate`` against ``current`` (both :class:`CrossValidation` on the same folds).
+
+    ``candidate`` is ``current`` with ``effect`` added; a unit whose fit was blind to ``effect``
+    counts as no gain and no loss.
+
+    Returns
+    -------
+    dict
+        ``cv_gain`` (the fall of the mean normalised squared error, both splits), ``cv_sigma``
+        (its chance standard deviation under the AR noise model), ``cv_relative_gain``, the same
+        per split, the per-recording gains, the candidate's CV NRMSE figures and ``cv_passed``.
+    """
+    gains, sigmas, by_split = {}, {}, {}
+    for split in ("kfold", "forecast"):
+        gains[split], sigmas[split], by_split[split] = _split_gain(current, candidate, split, effect)
+    gain = 0.5 * (gains["kfold"] + gains["forecast"])
+    # the two splits share samples (a recording's tail is in both): their deviations are added, not pooled
+    sigma = 0.5 * (sigmas["kfold"] + sigmas["forecast"])
+    reference = 0.5 * (current.error("kfold") + current.error("forecast"))
+    relative = gain / reference if reference > 0 else 0.0
+    worse = any(gains[split] < -CV_SIGMAS * sigmas[split] for split in gains)
+    passed = bool(gain > CV_SIGMAS * sigma and relative >= CV_GAIN and not worse)
+    return {**candidate.summary(), "cv_gain": gain, "cv_sigma": sigma, "cv_relative_gain": relative,
+            "cv_gain_kfold": gains["kfold"], "cv_sigma_kfold": sigmas["kfold"],
+            "cv_gain_forecast": gains["forecast"], "cv_sigma_forecast": sigmas["forecast"],
+            "cv_gain_by_recording": by_split, "cv_passed": passed}

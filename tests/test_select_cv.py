@@ -1,0 +1,137 @@
+"""Cross-validated selection (blocked K-fold over recordings and a forecast in time) judged against coloured noise.
+
+The diagnosis tests use hand-built sets of the independent truth generator (tests/cv_sets.py): ten
+short recordings at 1 kHz, one of them field-switching.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.signal import lfilter
+
+from cv_sets import plan, write_lag_set
+from hybridsim.diagnosis import diagnose
+from hybridsim.diagnosis.crossval import recording_folds
+from hybridsim.diagnosis.noise import NoiseModel, quadratic_form, synchronous_energy
+from hybridsim.fitting.preparation import prepare_all
+from hybridsim.fitting.recordings import read_recording_set
+from hybridsim.model.config import load_config
+
+SWITCHING = plan()[-1].name
+
+
+def _ar1(rng, size, correlation):
+    return lfilter([1.0], [1.0, -correlation], rng.standard_normal(size))
+
+
+def test_the_quadratic_form_is_the_ar_covariance_applied():
+    # d' Sigma d from the spectrum against the dense Toeplitz matrix of the model's own autocovariance
+    from scipy.linalg import toeplitz
+
+    rng = np.random.default_rng(3)
+    model = NoiseModel.fit(_ar1(rng, 20000, 0.97) + 0.2 * rng.standard_normal(20000))
+    assert model.lag1_correlation == pytest.approx(0.97, abs=0.01)
+    n = 600
+    grid = 1 << 16
+    autocovariance = np.real(np.fft.ifft(model.spectrum(np.arange(grid) / grid)))[:n]
+    change = np.sin(np.arange(n) / 40.0) + 0.3 * rng.standard_normal(n)
+    assert quadratic_form(model, change) == pytest.approx(change @ toeplitz(autocovariance) @ change, rel=1e-6)
+    # a smooth change sees the colour: far above the white-noise figure var * |d|^2
+    smooth = np.sin(np.arange(n) / 40.0)
+    assert quadratic_form(model, smooth) > 20.0 * autocovariance[0] * (smooth @ smooth)
+
+
+@pytest.mark.parametrize("correlation", [0.0, 0.95, 0.99])
+def test_coloured_noise_is_not_called_structure_and_a_cycle_repeating_error_is(correlation):
+    rng = np.random.default_rng(7)
+    period = 333.3  # samples per motion cycle
+    ratios, with_friction = [], []
+    for _ in range(10):  # ten recordings of twelve cycles, pooled as the diagnosis pools them
+        noise = _ar1(rng, 4000, correlation)
+        noise /= noise.std()
+        square = 0.2 * np.sign(np.sin(2 * np.pi * np.arange(4000) / period))
+        ratios.append(synchronous_energy(noise, 1.0 / period))
+        with_friction.append(synchronous_energy(noise + square, 1.0 / period))
+    pooled = math.sqrt(sum(e for e, _ in ratios) / sum(c for _, c in ratios))
+    assert 0.9 < pooled < 1.1
+    # the same square wave (a Coulomb friction's shape) at 0.2 of the noise rms: plain to see in white
+    # noise; under strongly coloured noise the harmonics where the noise is weak still show it
+    pooled_friction = math.sqrt(sum(e for e, _ in with_friction) / sum(c for _, c in with_friction))
+    assert pooled_friction > (1.3 if correlation < 0.99 else 1.05)
+
+
+def test_folds_cover_every_recording_once_and_spread_the_control_levels(tmp_path):
+    class Fake:
+        def __init__(self, name, level, frequency):
+            self.name, self.control_level = name, level
+            self.recording = type("R", (), {"frequency_Hz": frequency})()
+
+    recordings = [Fake(f"{level}_{f}", level, f) for level in (0.0, 1.0, 2.0) for f in (1.0, 2.0, 3.0)]
+    recordings.append(Fake("switching", None, 2.5))
+    folds = recording_folds(recordings, 5)
+    assert len(folds) == 5
+    assert sorted(name for fold in folds for name in fold) == sorted(r.name for r in recordings)
+    # no fold holds every recording of one control level
+    for level in (0.0, 1.0, 2.0):
+        assert all(sum(name.startswith(f"{level}_") for name in fold) < 3 for fold in folds)
+
+
+@pytest.fixture(scope="module")
+def lag_diagnosis(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("cv") / "lag"
+    config = write_lag_set(folder, lag_s=5e-3, correlation=0.95)
+    recordings = read_recording_set(folder, config=config)
+    return diagnose(recordings, config, shortlist=2, rounds=2)
+
+
+def test_a_5ms_lag_in_the_one_switching_test_of_ten_is_named_field_lag(lag_diagnosis):
+    result = lag_diagnosis
+    # the default hold-out cannot see the lag: it holds out constant-field tests only
+    assert SWITCHING not in result.baseline.holdout
+    assert result.missing_physics == ["field_lag"]
+    assert result.final.params["effects.field_lag.time_constant_s"] == pytest.approx(5e-3, rel=0.2)
+    lag = next(c for c in result.candidates if c["name"] == "field_lag")
+    assert lag["accepted"] and lag["cv_passed"]
+    # the K-fold fit that held the switching test out could not learn a lag: no credit there ...
+    assert lag["cv_gain_by_recording"]["kfold"][SWITCHING] == 0.0
+    # ... and the evidence is the forecast of that test's unseen last part
+    forecast = lag["cv_gain_by_recording"]["forecast"]
+    assert forecast[SWITCHING] > 0.9 * sum(forecast.values())
+    assert lag["cv_gain"] > 3.0 * lag["cv_sigma"]
+    assert result.cross_validation["final"]["nrmse_cv"] < 0.5 * result.cross_validation["baseline"]["nrmse_cv"]
+
+
+def test_nothing_concealed_under_strongly_coloured_noise_names_nothing(tmp_path):
+    folder = tmp_path / "null"
+    config = write_lag_set(folder, lag_s=None, correlation=0.99, seed=2)
+    result = diagnose(read_recording_set(folder, config=config), config, shortlist=2, rounds=2)
+    assert result.missing_physics == []
+    assert result.verdict == "no missing physics found"
+    # the white-noise view would have called this noise structure
+    assert result.location["structure"]["rms_to_white_floor"] > 1.3
+    assert not result.location["structure"]["structured"]
+
+
+def test_the_cv_refits_reuse_the_prepared_recordings(tmp_path):
+    # fold fits are warm-started steps on the prepared list: no recording is prepared again
+    from hybridsim.diagnosis.crossval import cross_validate
+    from hybridsim.effects import EffectContext
+    from hybridsim.fitting import preparation
+    from hybridsim.fitting.calibration import fit_recordings
+
+    folder = tmp_path / "small"
+    config = write_lag_set(folder, lag_s=None, correlation=0.9, seed=3)
+    prepared = prepare_all(read_recording_set(folder, config=config)[:4])
+    fit = fit_recordings(prepared, config, max_nfev=5)
+    calls = []
+    original = preparation.prepare_recording
+    preparation.prepare_recording = lambda *a, **k: calls.append(1) or original(*a, **k)
+    try:
+        cv = cross_validate(fit, prepared, context=EffectContext.of(config))
+    finally:
+        preparation.prepare_recording = original
+    assert calls == []
+    assert set(cv.units["kfold"]) == {p.name for p in prepared}
+    # the warm-started fold fits predict unseen data at about the fit's own error, never better than noise allows
+    assert 0.5 * fit.nrmse_fit < cv.nrmse("kfold") < 3.0 * fit.nrmse_fit

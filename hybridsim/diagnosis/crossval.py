@@ -15,8 +15,9 @@ Two splits (docs/design.md, diagnosis, step 4):
 **Refits, cheaply.**  Each fold's fit is one Gauss-Newton step from the full
 fit's parameters (a warm start), with the full fit's force sensitivities
 computed once on every recording (``p + 1`` simulations per recording) and
-restricted to the fold's rows; only the predictions at the fold's parameters are
-simulated again.  The full fit left every fold one small perturbation away, so
+restricted to the fold's rows; the step is kept if it lowers the fold's own
+training cost, else the fold keeps the warm start (one batch of ``K + 1``
+simulations per recording: the predictions come out of the same runs).  The full fit left every fold one small perturbation away, so
 one step is what a refit would move.  A parameter the fold's rows carry almost
 no information on (under :data:`MIN_INFORMATION_SHARE` of the whole set's --
 a field lag when the only switching test is held out) is not moved, and a
@@ -67,6 +68,9 @@ MIN_INFORMATION_SHARE = 0.2
 CV_SIGMAS = 3.0
 #: ... and this fraction of the current model's CV error (a gain too small to matter is not physics).
 CV_GAIN = 0.02
+#: Fractions of each fold's Gauss-Newton step tried beside the warm start itself; the one of lowest training
+#: cost is the fold's fit (each fraction costs one simulation of every recording per split).
+STEP_FRACTIONS = (1.0,)
 #: Marquardt damping of the fold step, relative to the whole set's diagonal (numerical rank only).
 STEP_DAMPING = 1e-6
 #: A start this close to a bound (relative to the range) is moved inside it (as the calibration does).
@@ -170,19 +174,21 @@ class FoldFitter:
             # back to newtons: the objective weights each recording by 1 / (rms F sqrt n)
             self.rows[p.name] = (residual[start:start + n] / weight, jacobian[start:start + n] / weight, weight)
             start += n
+        self.measured = {p.name: p.measured_N for p in self.prepared}
         self.information = sum(np.sum(((j - j.mean(axis=0)) * w) ** 2, axis=0) for _, j, w in self.rows.values())
 
     def _step(self, pieces):
-        """The warm-started Gauss-Newton step on training ``pieces`` ``[(name, rows)]``, and the effects' shares.
+        """The warm-started Gauss-Newton step on training ``pieces`` ``{name: rows}``, and the effects' shares.
 
         Each piece is centred (its load-cell offset projected out) and weighted like the objective.
         """
-        residuals, jacobians, totals = [], [], self.information
-        for name, rows in pieces:
+        residuals, jacobians = [], []
+        for name, rows in pieces.items():
             residual, jacobian, weight = self.rows[name]
             residuals.append((residual[rows] - residual[rows].mean()) * weight)
             jacobians.append((jacobian[rows] - jacobian[rows].mean(axis=0)) * weight)
         stacked_residual, stacked_jacobian = np.concatenate(residuals), np.vstack(jacobians)
+        totals = self.information
         share = np.sum(stacked_jacobian**2, axis=0) / np.where(totals > 0, totals, 1.0)
         moving = np.flatnonzero((share >= MIN_INFORMATION_SHARE) & (totals > 0))
         effect_share = {}
@@ -196,7 +202,7 @@ class FoldFitter:
             solution, *_ = np.linalg.lstsq(np.vstack([columns, damping]),
                                            -np.concatenate([stacked_residual, np.zeros(moving.size)]), rcond=None)
             step[moving] = solution
-        return self._inside(np.clip(self.vector + step, *self.bounds)), effect_share
+        return step, effect_share
 
     def _inside(self, vector):
         """``vector``, or the point halfway back to the full fit until the valve function is increasing."""
@@ -206,38 +212,60 @@ class FoldFitter:
             vector = 0.5 * (vector + self.vector)
         return self.vector.copy()
 
+    def _training_cost(self, pieces, forces):
+        """The objective's cost of a split's training ``pieces`` for model ``forces`` ``{name: force_N[mask]}``."""
+        cost = 0.0
+        for name, rows in pieces.items():
+            weight = self.rows[name][2]
+            part = forces[name][rows] - self.measured[name][rows]
+            part = (part - part.mean()) * weight
+            cost += float(part @ part)
+        return cost
+
     def run(self):
         """The model's :class:`CrossValidation` (one batch of simulations per recording).
+
+        Each split's step is tried at :data:`STEP_FRACTIONS` (far from a quadratic cost the
+        Gauss-Newton step can overshoot) beside the warm start itself, and the one of lowest
+        training cost is the split's fit.
 
         Returns
         -------
         CrossValidation
         """
-        fold_of = {name: k for k, names in enumerate(self.folds) for name in names}
-        fold_steps = []
-        for held in self.folds:
-            pieces = [(p.name, slice(None)) for p in self.prepared if p.name not in held]
-            fold_steps.append(self._step(pieces))
         heads, tails = {}, {}
         for p in self.prepared:
             n = self.rows[p.name][0].size
             tail = int(round(FORECAST_FRACTION * n))
             heads[p.name] = slice(0, n - tail - int(round(FORECAST_GAP * n)))
             tails[p.name] = slice(n - tail, n)
-        forecast_vector, forecast_share = self._step([(name, rows) for name, rows in heads.items()])
-        units = {"kfold": {}, "forecast": {}}
+        splits = [{p.name: slice(None) for p in self.prepared if p.name not in held} for held in self.folds] + [heads]
+        steps = [self._step(pieces) for pieces in splits]
+        vectors = [[self._inside(np.clip(self.vector + fraction * step, *self.bounds)) for fraction in STEP_FRACTIONS]
+                   for step, _ in steps]
+        models = [model_of(self.parameters.with_vector(v), self.damper) for row in vectors for v in row]
+        # forces[(split, fraction index)][name]; index -1 is the warm start, whose forces the Jacobian run gave
+        forces = {}
         for p in self.prepared:
-            fold_vector, fold_share = fold_steps[fold_of[p.name]]
-            models = [model_of(self.parameters.with_vector(v), self.damper) for v in (fold_vector, forecast_vector)]
-            forces = p.simulate_forces(models, threads=self.threads, context=self.context)
-            measured = p.measured_N
-            held_out = forces[0][p.mask]
+            simulated = p.simulate_forces(models, threads=self.threads, context=self.context)
+            for index, trace in enumerate(simulated):
+                forces.setdefault(divmod(index, len(STEP_FRACTIONS)), {})[p.name] = trace[p.mask]
+        warm = {name: residual + self.measured[name] for name, (residual, _, _) in self.rows.items()}
+        chosen = []
+        for split, pieces in enumerate(splits):
+            tried = [warm] + [forces[(split, f)] for f in range(len(STEP_FRACTIONS))]
+            chosen.append(min(tried, key=lambda candidate: self._training_cost(pieces, candidate)))
+        units = {"kfold": {}, "forecast": {}}
+        fold_of = {name: k for k, names in enumerate(self.folds) for name in names}
+        for p in self.prepared:
+            measured = self.measured[p.name]
+            held_out = chosen[fold_of[p.name]][p.name]
             held_out = held_out + np.mean(measured - held_out)
-            forecast = forces[1][p.mask]
+            forecast = chosen[-1][p.name]
             head, tail = heads[p.name], tails[p.name]
             forecast = forecast + np.mean(measured[head] - forecast[head])
-            units["kfold"][p.name] = Unit(measured, held_out, fold_share)
-            units["forecast"][p.name] = Unit(measured[tail], forecast[tail], forecast_share)
+            units["kfold"][p.name] = Unit(measured, held_out, steps[fold_of[p.name]][1])
+            units["forecast"][p.name] = Unit(measured[tail], forecast[tail], steps[-1][1])
         return CrossValidation(units=units, folds=self.folds)
 
 

@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hybridsim.diagnosis.crossval import compare
 from hybridsim.diagnosis.progress import say
 from hybridsim.diagnosis.select import decisive, effective_bic, holdout_gain
 from hybridsim.diagnosis.sensitivity import sensitivities
@@ -410,20 +411,25 @@ def propose(fit, prepared, *, context=None, active=None, progress=False):
 def judge(selection, fit):
     """The acceptance rule for a refit with the discovered term, against the selection's current model.
 
-    The one place discovery calls the rule (:func:`hybridsim.diagnosis.select.decisive` on the
-    effective-sample BIC and the hold-out gain): switch it here when the selection's rule changes.
+    The one place discovery calls the rule (:func:`hybridsim.diagnosis.select.decisive`: the
+    effective-sample BIC and the cross-validation test of :func:`hybridsim.diagnosis.crossval.compare`),
+    the same rule as every catalogue effect.
 
     Returns
     -------
     passed : bool
     evidence : dict
-        ``delta_bic``, ``effective_samples``, ``residual_correlation``, ``holdout_gain``.
+        ``delta_bic``, ``effective_samples``, ``residual_correlation``, ``holdout_gain`` and the CV figures.
+    cross_validation : CrossValidation
+        The refit's cross-validation (the selection's current one if it is accepted).
     """
     bic, n_eff, rho = effective_bic(fit, selection.prepared, n_eff=selection.n_eff)
     delta = bic - selection.current_bic
     gain = holdout_gain(fit, selection.current)
-    return decisive(delta, gain), {"delta_bic": delta, "effective_samples": n_eff, "residual_correlation": rho,
-                                   "holdout_gain": gain}
+    cross_validation = selection.cross_validate(fit)
+    test = compare(selection.current_cv, cross_validation, "discovered")
+    return decisive(delta, test), {"delta_bic": delta, "effective_samples": n_eff, "residual_correlation": rho,
+                                   "holdout_gain": gain, **test}, cross_validation
 
 
 def try_discovered(selection, proposal, *, round_number, progress=False):
@@ -434,7 +440,7 @@ def try_discovered(selection, proposal, *, round_number, progress=False):
     """
     say(progress, f"discovery: refitting with the discovered term ({', '.join(proposal.terms)}; all parameters free)")
     fit = selection.refit({**selection.accepted, "discovered": proposal.values()}, selection.current.damper)
-    passed, evidence = judge(selection, fit)
+    passed, evidence, cross_validation = judge(selection, fit)
     values = {term: fit.effects["discovered"][term] for term in proposal.terms}
     entry = {"name": "discovered", "round": round_number, "score": proposal.cv_gain, "terms": list(proposal.terms),
              "params": values, "stderr": {k: v for k, v in fit.effect_stderr.get("discovered", {}).items() if k in values},
@@ -445,7 +451,7 @@ def try_discovered(selection, proposal, *, round_number, progress=False):
                   f"({evidence['holdout_gain']:+.1%}), effective-sample dBIC {evidence['delta_bic']:.1f} "
                   f"-> {'accepted' if passed else 'rejected'}")
     if passed:
-        selection.current = fit
+        selection.current, selection.current_cv = fit, cross_validation
         selection.current_bic, selection.n_eff, _ = effective_bic(fit, selection.prepared)
         selection.accepted["discovered"] = dict(fit.effects["discovered"])
     return entry, fit

@@ -380,3 +380,91 @@ def test_generator_shares_no_code_with_the_catalogue():
             names = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module] if isinstance(node, ast.ImportFrom) else []
             for name in names:
                 assert not name.startswith("hybridsim") or name in allowed, (module.__name__, name)
+
+
+# --- the fluid mass split in two ---------------------------------------------------------------
+
+
+SPLIT = T.SplitFluidMass(valve_mass_kg=1.5, joint_stiffness_N_m=2.5e6, joint_damping_N_s_m=250.0)
+
+
+def _split_twin(test, sample_times):
+    """The split-mass chain written out again (state x1, y, y'), by solve_ivp (DOP853, rtol 1e-10)."""
+    omega = 2 * math.pi * test.frequency_Hz
+
+    def rod(t):
+        angle = omega * t + test.phase_rad
+        return (test.amplitude_m * math.sin(angle), test.amplitude_m * omega * math.cos(angle),
+                -test.amplitude_m * omega**2 * math.sin(angle))
+
+    def joint(t, state):
+        x, v, _ = rod(t)
+        return SPLIT.joint_stiffness_N_m * (x - state[1]) + SPLIT.joint_damping_N_s_m * (v - state[2])
+
+    def rhs(t, state, yield_force):
+        spring = _twin_spring(state[1] - state[0], yield_force, None)
+        return [_twin_inverse(spring, yield_force, BASE.damping_N_s_m, None), state[2],
+                (joint(t, state) - spring) / SPLIT.valve_mass_kg]
+
+    x0, v0, _ = rod(0.0)
+    state = [x0, x0, v0]
+    force = np.empty(sample_times.size)
+    edges = [0.0, *test.switch_times_s[1:], float(sample_times[-1])]
+    for a, b in zip(edges[:-1], edges[1:]):
+        yield_force = float(BASE.yield_force(test.field_at(a + 1e-12)))
+        solution = solve_ivp(rhs, (a, b), state, method="DOP853", rtol=1e-10, atol=[1e-14, 1e-14, 1e-11],
+                             dense_output=True, args=(yield_force,), max_step=2e-4)
+        inside = (sample_times >= a) & ((sample_times < b) | (b == edges[-1]))
+        for i in np.flatnonzero(inside):
+            t = float(sample_times[i])
+            force[i] = joint(t, solution.sol(t)) + BASE.mass_kg * rod(t)[2]
+        state = list(solution.y[:, -1])
+    return force
+
+
+def test_split_fluid_mass_is_the_two_mass_chain():
+    # a field step (3 -> 1 kV/mm) rings the valve mass against the joint and the locked spring
+    test = _test(values=(3.0, 1.0), times=(0.0, 0.3), duration=0.5)
+    times = np.arange(0, 2001) / 4000.0
+    trace = _run(T.TruthModel(BASE, (SPLIT,)), test, rate=4000.0)
+    twin = _split_twin(test, times)
+    peak = np.max(np.abs(twin))
+    assert np.max(np.abs(trace.force_N - twin)) < 1e-6 * peak
+    # and it is not the lumped model: the valve mass's own force is visible against the seed's
+    plain = _run(T.TruthModel(BASE), test, rate=4000.0)
+    assert np.max(np.abs(trace.force_N - plain.force_N)) > 1e-3 * peak
+
+
+def test_split_fluid_mass_locked_is_the_closed_form_oscillator():
+    # small motion at a high field: the valve stays locked (x1 = x1(0)), so the chain is the linear oscillator
+    # m_v z'' + c_j z' + K z = k_j u + c_j u' with z = y - x1(0), u = x - x1(0), K = k_j + 2 k; its closed form
+    # (steady state by the complex transfer function, plus the free ringing from z(0) = 0, z'(0) = v(0))
+    test = _test(field=4.0, amplitude=2e-5, frequency=3.0, phase=0.4, duration=0.1)
+    rate = 20000.0
+    trace = _run(T.TruthModel(BASE, (SPLIT,)), test, rate=rate)
+    t = trace.t_s
+    m, c, kj = SPLIT.valve_mass_kg, SPLIT.joint_damping_N_s_m, SPLIT.joint_stiffness_N_m
+    stiffness = kj + 2 * BASE.stiffness_N_m
+    omega, amplitude, phase = 2 * math.pi * test.frequency_Hz, test.amplitude_m, test.phase_rad
+    x1 = amplitude * math.sin(phase)
+    gain = (kj + 1j * omega * c) / (stiffness - m * omega**2 + 1j * omega * c)
+    steady = np.imag(gain * amplitude * np.exp(1j * (omega * t + phase))) - kj * x1 / stiffness
+    steady_rate = np.real(gain * amplitude * omega * np.exp(1j * (omega * t + phase)))
+    natural = math.sqrt(stiffness / m)
+    zeta = c / (2 * m * natural)
+    damped = natural * math.sqrt(1 - zeta**2)
+    z0 = -steady[0]
+    dz0 = amplitude * omega * math.cos(phase) - steady_rate[0]
+    envelope = np.exp(-zeta * natural * t)
+    ring_b = (dz0 + zeta * natural * z0) / damped
+    free = envelope * (z0 * np.cos(damped * t) + ring_b * np.sin(damped * t))
+    free_rate = envelope * ((-zeta * natural * z0 + damped * ring_b) * np.cos(damped * t)
+                            + (-zeta * natural * ring_b - damped * z0) * np.sin(damped * t))
+    z, dz = steady + free, steady_rate + free_rate
+    u = amplitude * np.sin(omega * t + phase) - x1
+    du = amplitude * omega * np.cos(omega * t + phase)
+    expected = kj * (u - z) + c * (du - dz) - BASE.mass_kg * amplitude * omega**2 * np.sin(omega * t + phase)
+    assert np.max(np.abs(trace.x1_velocity_m_s)) == 0.0  # locked throughout
+    # the ringing is a real part of the answer: its force is ~1 % of the peak, 1e5 times the tolerance below
+    assert np.max(np.abs(kj * free + c * free_rate)) > 1e-3 * np.max(np.abs(expected))
+    assert np.max(np.abs(trace.force_N - expected)) < 1e-7 * np.max(np.abs(expected))

@@ -49,6 +49,8 @@ FORCE_FULL_SCALE_N = 1e4
 DISPLACEMENT_FULL_SCALE_M = 0.02
 CONVERTER_BITS = 16
 MIN_SWITCH_INTERVAL_S = 0.02
+#: Largest omega dt of the valve mass's ringing: RK4's phase error per step is ~(omega dt)^5 / 120, 3e-6 at 0.2.
+RING_STEP_LIMIT = 0.2
 
 
 def _require(condition, kind, name, text):
@@ -258,6 +260,33 @@ class ChannelDelay(_Effect):
 
 
 @dataclass(frozen=True)
+class SplitFluidMass(_Effect):
+    """The fluid's mass in two parts: a port mass on the piston and a valve mass behind a compliance.
+
+    The port mass is the base's ``mass_kg`` (it moves with the piston).  The
+    valve mass ``m_v`` at ``y`` is joined to the piston by a linear compliance
+    ``k_j`` (a share of the column's) with a small loss ``c_j``, and drives the
+    column spring: ``m_v y'' = k_j (x_p - y) + c_j (v_p - y') - kappa(y - x1)``;
+    the rod carries ``m a_p + k_j (x_p - y) + c_j (v_p - y')``.  The catalogue's
+    ``fluid_inertia`` puts one mass between the spring and the valve instead.
+    """
+
+    valve_mass_kg: float
+    joint_stiffness_N_m: float
+    joint_damping_N_s_m: float
+
+    kind: ClassVar[str] = "split_fluid_mass"
+    catalogue_name: ClassVar[str] = "fluid_inertia"
+    catalogue_size: ClassVar[tuple] = ("fluid_mass_kg", "valve_mass_kg")
+    slots: ClassVar[dict] = {"valve_mass_kg": kernel.P_SPLIT_MASS, "joint_stiffness_N_m": kernel.P_SPLIT_STIFFNESS,
+                             "joint_damping_N_s_m": kernel.P_SPLIT_DAMPING}
+
+    def ring_rate_rad_s(self, stiffness_N_m):
+        """Angular frequency of the valve mass against the joint and the locked column spring (``2 k``), rad/s."""
+        return math.sqrt((self.joint_stiffness_N_m + 2.0 * stiffness_N_m) / self.valve_mass_kg)
+
+
+@dataclass(frozen=True)
 class FreePlay(_Effect):
     """Backlash in the linkage: the piston follows the rod through a play operator of total gap ``gap_m``.
 
@@ -293,7 +322,8 @@ class StrokeEndFriction(_Effect):
 
 
 EFFECT_KINDS = {cls.kind: cls for cls in (StribeckFriction, SlewLimitedFieldLag, PolytropicAir, TwoNodeThermal,
-                                          ExponentialYieldLoss, ChannelDelay, FreePlay, StrokeEndFriction)}
+                                          ExponentialYieldLoss, ChannelDelay, FreePlay, StrokeEndFriction,
+                                          SplitFluidMass)}
 
 #: Pairs that occur together on real rigs (drawn when a set conceals two effects).
 EFFECT_PAIRS = (
@@ -306,6 +336,7 @@ EFFECT_PAIRS = (
     ("slew_limited_field_lag", "stribeck_friction"),
     ("polytropic_air", "two_node_thermal"),
     ("free_play", "stribeck_friction"),
+    ("split_fluid_mass", "polytropic_air"),
 )
 
 
@@ -341,6 +372,9 @@ class TruthModel:
                 raise InputError(f"unknown effect {effect!r} (known: {', '.join(EFFECT_KINDS)})", key="effects")
         if len(set(kinds)) != len(kinds):
             raise InputError("an effect kind appears twice", key="effects")
+        if "split_fluid_mass" in kinds and "free_play" in kinds:
+            # the joint's loss needs the piston's velocity, which the play operator makes a step function
+            raise InputError("a split fluid mass and free play are not simulated together", key="effects")
 
     def effect(self, kind):
         """The effect of ``kind``, or None."""
@@ -572,6 +606,8 @@ def simulate_truth(model, test, *, sample_times_s, max_step_s=MAX_STEP_S, settle
     state = np.zeros(kernel.N_STATE)
     state[kernel.S_X1] = piston_start  # the spring relaxed at the start (as the calibration assumes)
     state[kernel.S_YIELD] = yield_commands[0]
+    state[kernel.S_VALVE_POS] = piston_start  # the valve mass starts at rest against the piston: the joint relaxed
+    state[kernel.S_VALVE_VEL] = test.amplitude_m * params[kernel.P_OMEGA] * math.cos(params[kernel.P_OMEGA] * t_start + test.phase_rad)
     out = np.empty((breakpoints.size, kernel.N_OUT))
     status, steps = kernel.run_truth(breakpoints, yield_commands, params, float(max_step_s), state, piston_start, out,
                                      np.zeros((6, kernel.N_STATE)))
@@ -584,10 +620,14 @@ def simulate_truth(model, test, *, sample_times_s, max_step_s=MAX_STEP_S, settle
     ratio = model.base.stiffness_N_m * max_step_s / min(slope_min, damping_min)
     if ratio > STABILITY_LIMIT:
         raise RuntimeError(f"true-model step {max_step_s:g} s breaks RK4's stability bound (k dt / c = {ratio:.3g} > {STABILITY_LIMIT})")
+    split = model.effect("split_fluid_mass")
+    if split is not None and split.ring_rate_rad_s(model.base.stiffness_N_m) * max_step_s > RING_STEP_LIMIT:
+        raise RuntimeError(f"true-model step {max_step_s:g} s is too coarse for the valve mass's ringing "
+                           f"(omega dt = {split.ring_rate_rad_s(model.base.stiffness_N_m) * max_step_s:.3g} > {RING_STEP_LIMIT})")
     at = out[sample_rows]
     delayed = out[force_rows]
     friction = model.output_force_N(delayed[:, kernel.O_XP], delayed[:, kernel.O_VP])
-    force = delayed[:, kernel.O_SPRING] + model.base.mass_kg * delayed[:, kernel.O_AP] + friction
+    force = delayed[:, kernel.O_JOINT] + model.base.mass_kg * delayed[:, kernel.O_AP] + friction
     return TrueTrace(
         t_s=samples, x_m=at[:, kernel.O_X].copy(), piston_m=at[:, kernel.O_XP].copy(),
         piston_velocity_m_s=at[:, kernel.O_VP].copy(), x1_m=at[:, kernel.O_X1].copy(),
@@ -721,6 +761,13 @@ def _draw_effect(kind, rng, base, geometry, field_max, speed_max):
         return ChannelDelay(delay_s=float(rng.choice([-1.0, 1.0]) * rng.uniform(5e-4, 3e-3)))
     if kind == "free_play":
         return FreePlay(gap_m=float(rng.uniform(3e-5, 1e-4)))
+    if kind == "split_fluid_mass":
+        # about the catalogue generator's 2 kg in all, ringing at 150-400 Hz with a lightly damped joint
+        valve_mass = float(rng.uniform(0.8, 3.0))
+        joint = base.stiffness_N_m * float(rng.uniform(1.5, 4.0))
+        damping_ratio = float(rng.uniform(0.05, 0.15))
+        return SplitFluidMass(valve_mass_kg=valve_mass, joint_stiffness_N_m=joint,
+                              joint_damping_N_s_m=2.0 * damping_ratio * math.sqrt((joint + 2.0 * base.stiffness_N_m) * valve_mass))
     if kind == "stroke_end_friction":
         return StrokeEndFriction(end_force_N=float(rng.uniform(80.0, 250.0)), stroke_end_m=float(rng.uniform(0.013, 0.018)),
                                  exponent=float(rng.uniform(3.0, 6.0)), regularising_speed_m_s=float(rng.uniform(5e-4, 2e-3)))

@@ -31,6 +31,12 @@ parameters (``P_*`` slots; a zero size switches an effect off):
   in ``c |u|`` for a given ``F_y,eff``) is solved for ``|u|`` by safeguarded
   Newton iteration on the bracket ``[0, |F| / c]``.
 * field lag with a slew-rate limit: ``F_y' = clip((F_cmd - F_y) / tau, -S, S)``.
+* fluid mass split in two (``P_SPLIT_MASS > 0``): the port mass moves with the
+  piston (it is the base's ``m``); a valve mass ``m_v`` at ``y`` is joined to the
+  piston by a linear compliance ``k_j`` with a small loss ``c_j`` and drives the
+  column spring: ``m_v y'' = k_j (x_p - y) + c_j (v_p - y') - kappa(y - x1)``,
+  and the spring's stretch is ``y - x1`` instead of ``x_p - x1``.  The rod then
+  carries the joint force ``k_j (x_p - y) + c_j (v_p - y')`` (``O_JOINT``).
 * two-node thermal path: ``C_f theta_f' = P - G_fh (theta_f - theta_h)``,
   ``C_h theta_h' = G_fh (theta_f - theta_h) - G_ha theta_h``,
   ``c = c0 exp(-b theta_f)``, ``P = kappa x1'`` the damper's dissipation.
@@ -73,14 +79,19 @@ P_FLUID_HOUSING = 18   # G_fh, W/K
 P_HOUSING_AMBIENT = 19  # G_ha, W/K
 P_LOSS_FRACTION = 20   # d, 1 (0: ideal Bingham)
 P_LOSS_SPEED = 21      # u_c, m/s
-N_PARAMS = 22
+P_SPLIT_MASS = 22      # m_v, kg (0: the fluid mass all at the piston head)
+P_SPLIT_STIFFNESS = 23  # k_j, N/m
+P_SPLIT_DAMPING = 24   # c_j, N s/m
+N_PARAMS = 25
 
 # --- state -----------------------------------------------------------------------------------------
 S_X1 = 0               # damper displacement, m
 S_YIELD = 1            # lagged yield force, N (only integrated with a lag)
 S_FLUID_TEMP = 2       # fluid temperature rise, K
 S_HOUSING_TEMP = 3     # housing temperature rise, K
-N_STATE = 4
+S_VALVE_POS = 4        # valve mass position y, m (only integrated with a split mass)
+S_VALVE_VEL = 5        # valve mass velocity y', m/s
+N_STATE = 6
 
 # --- outputs per breakpoint ------------------------------------------------------------------------
 O_X = 0
@@ -96,7 +107,8 @@ O_YIELD = 9
 O_FLUID_TEMP = 10
 O_HOUSING_TEMP = 11
 O_DAMPING = 12
-N_OUT = 13
+O_JOINT = 13           # force the rod carries into the fluid: the spring's, or the split mass's joint force
+N_OUT = 14
 
 STATUS_OK = 0
 STATUS_NONFINITE = 1
@@ -308,11 +320,21 @@ def piston_position(x, anchor, gap):
 # --- right-hand side and the integrator --------------------------------------------------------------
 
 
+@_inline
+def joint_force(t, state, params):
+    """Force (N) of the compliance joining the piston to the valve mass (no free play with a split mass)."""
+    x, v, _ = rod_motion(t, params)
+    return params[P_SPLIT_STIFFNESS] * (x - state[S_VALVE_POS]) + params[P_SPLIT_DAMPING] * (v - state[S_VALVE_VEL])
+
+
 @_jit
 def right_hand_side(t, state, anchor, yield_command, params, derivative):
     """Fill ``derivative`` at ``(t, state)``; return (spring force N, damper velocity m/s, damping N s/m)."""
     x, _, _ = rod_motion(t, params)
     xp = piston_position(x, anchor, params[P_GAP])
+    split = params[P_SPLIT_MASS] > 0.0
+    if split:
+        xp = state[S_VALVE_POS]  # the spring is driven by the valve mass, not the piston
     lagged = params[P_LAG_TIME] > 0.0
     yield_force = state[S_YIELD] if lagged else yield_command
     if yield_force < 0.0:
@@ -336,6 +358,12 @@ def right_hand_side(t, state, anchor, yield_command, params, derivative):
     else:
         derivative[S_FLUID_TEMP] = 0.0
         derivative[S_HOUSING_TEMP] = 0.0
+    if split:
+        derivative[S_VALVE_POS] = state[S_VALVE_VEL]
+        derivative[S_VALVE_VEL] = (joint_force(t, state, params) - force) / params[P_SPLIT_MASS]
+    else:
+        derivative[S_VALVE_POS] = 0.0
+        derivative[S_VALVE_VEL] = 0.0
     return force, speed, damping
 
 
@@ -361,6 +389,7 @@ def _record(row, t, state, anchor, yield_command, params, scratch, out):
     out[row, O_FLUID_TEMP] = state[S_FLUID_TEMP]
     out[row, O_HOUSING_TEMP] = state[S_HOUSING_TEMP]
     out[row, O_DAMPING] = damping
+    out[row, O_JOINT] = joint_force(t, state, params) if params[P_SPLIT_MASS] > 0.0 else force
     return math.isfinite(force) and math.isfinite(speed)
 
 

@@ -1,4 +1,7 @@
-"""hybridsim synth: every effect and none, deterministic bytes, the truth kept outside the set."""
+"""hybridsim synth --generator catalogue: every effect and none, deterministic bytes, the truth kept outside the set.
+
+The truth generator (the default since it was wired in) is tested in tests/test_prove.py.
+"""
 
 import hashlib
 import json
@@ -18,7 +21,7 @@ def digest(folder):
 @pytest.mark.parametrize("effect", ["none"] + effects.names())
 def test_synth_writes_a_readable_set_and_the_truth_beside_it(tmp_path, effect):
     out = tmp_path / "set"
-    assert main(["synth", "--effect", effect, "--seed", "5", "--out", str(out), "--no-check"]) == 0
+    assert main(["synth", "--generator", "catalogue", "--effect", effect, "--seed", "5", "--out", str(out), "--no-check"]) == 0
     truth_path = tmp_path / "set.truth.json"
     truth = json.loads(truth_path.read_text())
     assert truth["effect"] == effect and truth["seed"] == 5
@@ -37,16 +40,16 @@ def test_synth_writes_a_readable_set_and_the_truth_beside_it(tmp_path, effect):
 
 def test_synth_is_deterministic_for_a_seed(tmp_path):
     for name in ("a", "b"):
-        assert main(["synth", "--effect", "field_lag", "--seed", "9", "--out", str(tmp_path / name), "--no-check"]) == 0
+        assert main(["synth", "--generator", "catalogue", "--effect", "field_lag", "--seed", "9", "--out", str(tmp_path / name), "--no-check"]) == 0
     assert digest(tmp_path / "a") == digest(tmp_path / "b")
     assert (tmp_path / "a.truth.json").read_bytes() == (tmp_path / "b.truth.json").read_bytes()
-    assert main(["synth", "--effect", "field_lag", "--seed", "10", "--out", str(tmp_path / "c"), "--no-check"]) == 0
+    assert main(["synth", "--generator", "catalogue", "--effect", "field_lag", "--seed", "10", "--out", str(tmp_path / "c"), "--no-check"]) == 0
     assert digest(tmp_path / "a") != digest(tmp_path / "c")
 
 
 def test_synth_reports_plausibility_against_the_noise_floor(tmp_path, capsys):
     out = tmp_path / "set"
-    assert main(["synth", "--effect", "seal_friction", "--seed", "1", "--out", str(out), "--truth", str(tmp_path / "t.json")]) == 0
+    assert main(["synth", "--generator", "catalogue", "--effect", "seal_friction", "--seed", "1", "--out", str(out), "--truth", str(tmp_path / "t.json")]) == 0
     truth = json.loads((tmp_path / "t.json").read_text())
     check = truth["baseline_check"]
     # the recalibrated seed model looks plausible overall (within a few noise floors), not perfect

@@ -332,12 +332,19 @@ def _command_synth(args):
     from hybridsim.model.config import load_config
     from hybridsim.fitting.recordings import read_recording_set
     from hybridsim.synthetic.generator import write_set
+    from hybridsim.synthetic.proof import effects_of
+    from hybridsim.synthetic.truth import write_truth_set
 
-    if args.effect != "none" and args.effect not in effects.names():
-        raise InputError(f"unknown effect {args.effect!r} (known: none, {', '.join(effects.names())})", key="--effect")
     out = Path(args.out)
-    args.stage(f"generation of the {args.effect} set (seed {args.seed})")
-    truth, truth_path = write_set(args.effect, args.seed, out, truth_path=args.truth)
+    if args.generator == "truth":
+        kinds = effects_of(args.effect)  # truth kinds, or the catalogue names of their forms
+        args.stage(f"generation of the {args.effect} set (seed {args.seed}, truth generator)")
+        truth, truth_path = write_truth_set(args.seed, out, truth_path=args.truth, effects=kinds or "none")
+    else:
+        if args.effect != "none" and args.effect not in effects.names():
+            raise InputError(f"unknown effect {args.effect!r} (known: none, {', '.join(effects.names())})", key="--effect")
+        args.stage(f"generation of the {args.effect} set (seed {args.seed})")
+        truth, truth_path = write_set(args.effect, args.seed, out, truth_path=args.truth)
     print(f"synth: {len(truth['recordings'])} recordings with {args.effect} concealed (seed {args.seed}) in {out}; truth in {truth_path}")
     if not args.no_check:
         # how plausible does the recalibrated seed model look?  (the report the issue asks for)
@@ -388,8 +395,9 @@ def _peer_names(text):
 def _command_prove(args):
     from hybridsim.synthetic.proof import run_proof
 
-    args.stage(f"proof over {args.seeds} seed(s)")
-    return run_proof(seeds=args.seeds, out=args.out)
+    args.stage(f"proof over {args.seeds} seed(s), {args.generator} generator")
+    selection = None if args.kinds is None else [entry for entry in args.kinds.split(",") if entry.strip()]
+    return run_proof(seeds=args.seeds, out=args.out, generator=args.generator, selection=selection, resume=args.resume)
 
 
 def _command_demo(args):
@@ -423,7 +431,11 @@ def build_parser():
     fit.add_argument("--out", required=True, help="output folder: fit.json, fitted.toml, figures/")
     fit.set_defaults(handler=_command_fit)
     synth = sub.add_parser("synth", help="write a synthetic recording set with one effect (or none) concealed")
-    synth.add_argument("--effect", required=True, help="a catalogue name or 'none'")
+    synth.add_argument("--effect", required=True,
+                       help="'none', a catalogue name, or (truth generator) a truth kind or two joined by '+'")
+    synth.add_argument("--generator", choices=("truth", "catalogue"), default="truth",
+                       help="truth: the independent generator with drawn rates, plans and effect forms (default); "
+                            "catalogue: the catalogue's own effect laws on the fixed 11-test plan")
     synth.add_argument("--seed", type=int, default=0, help="seed of the generator (same seed, same bytes)")
     synth.add_argument("--out", required=True, help="folder for the recordings and the nominal config.toml")
     synth.add_argument("--truth", help="where the truth goes (default DIR.truth.json, beside DIR)")
@@ -440,6 +452,12 @@ def build_parser():
     prove = sub.add_parser("prove", help="diagnose synthetic sets with each effect (and none) concealed: the confusion table")
     prove.add_argument("--seeds", type=int, default=1, help="sets per effect (default 1)")
     prove.add_argument("--out", default="hybridsim-prove", help="output folder (default ./hybridsim-prove)")
+    prove.add_argument("--generator", choices=("truth", "catalogue"), default="truth",
+                       help="truth: independent generator, singles, pairs and nulls (default); catalogue: each catalogue effect")
+    prove.add_argument("--kinds", default=None,
+                       help="comma-separated sets to run (truth generator): nulls, singles, pairs, outside, all, none, "
+                            "none/white, none/coloured, a kind or catalogue name, or 'a+b' (default nulls,singles,pairs)")
+    prove.add_argument("--resume", action="store_true", help="keep the finished runs of OUT/prove.json and run the rest")
     prove.set_defaults(handler=_command_prove)
     demo = sub.add_parser("demo", help="the whole story on built-in data")
     demo.add_argument("--out", default="hybridsim-demo", help="output folder (default ./hybridsim-demo)")

@@ -158,7 +158,7 @@ def _pooled_floor(energies, names):
     """The noise floor pooled like the NRMSE: sqrt(sum of noise energy / sum of force energy) over ``names``."""
     names = [n for n in names if n in energies]
     if not names:
-        return math.nan
+        return None
     return math.sqrt(sum(energies[n]["noise_energy_offset_removed_N2"] for n in names)
                      / sum(energies[n]["force_energy_N2"] for n in names))
 
@@ -188,13 +188,13 @@ def _score(case, result, truth):
         "nrmse_fit_before": result.baseline.nrmse_fit, "nrmse_fit_after": result.final.nrmse_fit,
         "nrmse_holdout_before": result.baseline.nrmse_holdout, "nrmse_holdout_after": result.final.nrmse_holdout,
         "noise_floor": floor, "noise_floor_fit": floor_fit,
-        "holdout_after_to_floor": result.final.nrmse_holdout / floor if floor > 0 else math.nan,
-        "fit_after_to_floor": result.final.nrmse_fit / floor_fit if floor_fit > 0 else math.nan,
+        "holdout_after_to_floor": result.final.nrmse_holdout / floor if floor else None,
+        "fit_after_to_floor": result.final.nrmse_fit / floor_fit if floor_fit else None,
         "holdout": held, "cross_validation": _cross_validation_figures(data), "elapsed_s": result.elapsed_s,
     }
     floor_all = _pooled_floor(energies, list(energies))
     for key, value in run["cross_validation"].items():
-        if isinstance(value, (int, float)) and not isinstance(value, bool) and "nrmse" in key and floor_all > 0:
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and "nrmse" in key and floor_all:
             run[f"{key}_to_floor"] = value / floor_all
     sizes = {}
     for record in truth["effects"]:
@@ -205,7 +205,7 @@ def _score(case, result, truth):
             if fitted_value is not None:
                 # the forms differ, so this compares the nearest parameters in meaning, roughly
                 sizes[name] = {"parameter": parameter, "fitted": fitted_value, "true": true_value,
-                               "error": fitted_value / true_value - 1.0 if true_value else math.nan}
+                               "error": fitted_value / true_value - 1.0 if true_value else None}
     run["sizes"] = sizes
     if len(sizes) == 1 and case.category == "single":
         (only,) = sizes.values()
@@ -236,7 +236,8 @@ def _summary(runs, *, generator, seeds, labels, planned, started):
         rates[category] = {"exact": exact, "total": len(chosen), "rate": exact / len(chosen) if chosen else None}
     nulls = [r for r in runs if r["category"] == "null"]
     rates["null"]["false_alarms"] = sum(1 for r in nulls if r["named"])
-    right = [r["holdout_after_to_floor"] for r in runs if r.get("exact") and math.isfinite(r.get("holdout_after_to_floor", math.nan))]
+    right = [r["holdout_after_to_floor"] for r in runs
+             if r.get("exact") and r.get("holdout_after_to_floor") is not None and math.isfinite(r["holdout_after_to_floor"])]
     return {"generator": generator, "seeds": seeds, "cases": labels, "planned": planned, "total": len(runs),
             "complete": len(runs) == planned, "correct": sum(1 for r in runs if r.get("exact")),
             "errors": sum(1 for r in runs if "error" in r), "rates": rates,
@@ -247,18 +248,9 @@ def _summary(runs, *, generator, seeds, labels, planned, started):
 
 
 def _write_json(path, data):
-    """Write ``data`` as JSON through a temporary file, so a reader never sees half a file (NaN as null)."""
-    def clean(value):
-        if isinstance(value, dict):
-            return {k: clean(v) for k, v in value.items()}
-        if isinstance(value, (list, tuple)):
-            return [clean(v) for v in value]
-        if isinstance(value, float) and not math.isfinite(value):
-            return None
-        return value
-
+    """Write ``data`` as JSON through a temporary file, so a reader never sees half a file."""
     temporary = path.with_suffix(".json.part")
-    temporary.write_text(json.dumps(clean(data), indent=2, default=float) + "\n", encoding="utf-8")
+    temporary.write_text(json.dumps(data, indent=2, default=float) + "\n", encoding="utf-8")
     temporary.replace(path)
 
 
@@ -279,7 +271,12 @@ def _run_line(index, planned, run):
     mark = "exact" if run["exact"] else "WRONG"
     return (f"{head} -> named {_named_set(run['named']):36s} expected {_named_set(run['expected']):36s} {mark}; "
             f"hold-out {run['nrmse_holdout_before']:.4f} -> {run['nrmse_holdout_after']:.4f} "
-            f"({run['holdout_after_to_floor']:.2f}x floor {run['noise_floor']:.4f}); {run['elapsed_s']:.0f} s")
+            f"({_number(run['holdout_after_to_floor'], '.2f')}x floor {_number(run['noise_floor'], '.4f')}); "
+            f"{run['elapsed_s']:.0f} s")
+
+
+def _number(value, spec):
+    return "n/a" if value is None else format(value, spec)
 
 
 def _print_table(summary):

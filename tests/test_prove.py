@@ -87,7 +87,7 @@ def test_prove_on_a_tiny_coloured_null_writes_the_contract(tiny_sets, tmp_path, 
     assert summary["rates"]["null"]["total"] == 1
     assert summary["rates"]["null"]["false_alarms"] == (1 if run["named"] else 0)
     for key in ("nrmse_fit_before", "nrmse_fit_after", "nrmse_holdout_before", "nrmse_holdout_after",
-                "noise_floor", "holdout_after_to_floor", "verdict", "cross_validation", "sample_hz", "recordings"):
+                "noise_floor", "holdout_after_to_floor", "verdict", "cross_validation", "candidates", "sample_hz", "recordings"):
         assert key in run
     assert run["recordings"] == 4 and run["sample_hz"] == 500.0
     assert 0.0 < run["noise_floor"] < 0.05 and run["holdout_after_to_floor"] > 0.5

@@ -62,6 +62,12 @@ def _add_simulation_options(parser):
     parser.add_argument("--plot", dest="plot_path", help="write the figure (PNG) here")
 
 
+def _add_config_and_out(parser, out_help, *, config="nominal config"):
+    """``--config`` (optional, the nominal rig preset by default) and the required ``--out``."""
+    parser.add_argument("--config", help=f"{config} (default: the nominal rig preset)")
+    parser.add_argument("--out", required=True, help=out_help)
+
+
 def _add_quiet_option(parser):
     parser.add_argument("--quiet", action="store_true", help="no progress bar (the plain progress lines stay)")
 
@@ -425,15 +431,13 @@ def build_parser():
     comp.set_defaults(handler=_command_compare)
     sw = sub.add_parser("sweep", help="run a grid of parameter sets (technique 1, parallel), one table row per set")
     sw.add_argument("ranges", help="RANGES.toml: [ranges] dotted config keys -> list or {start, stop, num}; optional [job]")
-    sw.add_argument("--config", help="base rig config (default: the nominal rig preset)")
-    sw.add_argument("--out", required=True, help="output table (.csv, or .parquet with pyarrow)")
+    _add_config_and_out(sw, "output table (.csv, or .parquet with pyarrow)", config="base rig config")
     sw.add_argument("--scheduler", help="dask.distributed scheduler address: run the chunks on its workers")
     _add_quiet_option(sw)
     sw.set_defaults(handler=_command_sweep)
     fit = sub.add_parser("fit", help="calibrate the seed model to a recording set (seed section 7)")
     fit.add_argument("directory", help="folder of recordings (.csv or .mat)")
-    fit.add_argument("--config", help="nominal config (default: the nominal rig preset)")
-    fit.add_argument("--out", required=True, help="output folder: fit.json, fitted.toml, figures/")
+    _add_config_and_out(fit, "output folder: fit.json, fitted.toml, figures/")
     _add_quiet_option(fit)
     fit.set_defaults(handler=_command_fit)
     synth = sub.add_parser("synth", help="write a synthetic recording set with one effect (or none) concealed")
@@ -449,8 +453,7 @@ def build_parser():
     synth.set_defaults(handler=_command_synth)
     diag = sub.add_parser("diagnose", help="locate the mismatch, name the missing physics, model it, show the fit improve")
     diag.add_argument("directory", help="folder of recordings (.csv or .mat)")
-    diag.add_argument("--config", help="nominal config (default: the nominal rig preset)")
-    diag.add_argument("--out", required=True, help="output folder: diagnosis.json, report.md, figures/")
+    _add_config_and_out(diag, "output folder: diagnosis.json, report.md, figures/")
     diag.add_argument("--peers", default="bouc_wen,spencer",
                       help="phenomenological models fitted beside with the same split: comma-separated names from "
                            "bouc_wen, spencer, or 'none' (default: both)")

@@ -371,3 +371,24 @@ def test_functions_stay_short_and_the_step_loop_shorter_than_before():
     assert not too_long, report(too_long)
     loop = [lines for module, function, lines in lengths if (module, function) == STEP_LOOP]
     assert loop and loop[0] <= MAX_STEP_LOOP_LINES, loop
+
+
+def test_kernel_caches_are_dropped_when_any_kernel_source_changes(tmp_path):
+    import hybridsim
+
+    kernels = tmp_path / "kernels"
+    cache = kernels / "__pycache__"
+    cache.mkdir(parents=True)
+    (kernels / "lock.py").write_text("A = 1\n")
+    (kernels / "batch.py").write_text("B = 1\n")
+    hybridsim._drop_stale_kernel_caches(kernels)
+    compiled = [cache / "batch.run_lock_batch-17.py311.nbi", cache / "batch.run_lock_batch-17.py311.1.nbc"]
+    for path in compiled:
+        path.write_bytes(b"compiled")
+    hybridsim._drop_stale_kernel_caches(kernels)  # nothing changed: the caches stay
+    assert all(path.exists() for path in compiled)
+    # an edit of another kernel's file (which numba does not see from batch.py) drops them all
+    (kernels / "lock.py").write_text("A = 2\n")
+    hybridsim._drop_stale_kernel_caches(kernels)
+    assert not any(path.exists() for path in compiled)
+    assert (cache / "kernel_sources.sha256").exists()

@@ -30,13 +30,14 @@ The candidate physics enter this one loop through the hooks of
 :mod:`hybridsim.kernels.hooks` (``docs/design.md``, "Kernel hooks"): parallel
 piston forces add to the force and the work of every piece; the slow states
 (lagged yield force, fluid temperature) are stepped at step start; a gas-laden
-spring, a changing yield force or damping, a fluid mass, or pre-yield flow (the
-locked damper creeping, :func:`creep_piece`) switch the flow step to the
-*general path* -- a bracketed solve in the force magnitude (or, with a fluid
-mass, in the fluid velocity, with stick and slip located inside the step),
+spring, a changing yield force or damping, or a fluid mass switch the flow step
+to the *general path* -- a bracketed solve in the force magnitude (or, with a
+fluid mass, in the fluid velocity, with stick and slip located inside the step),
 events on the extension, the motion evaluated directly -- while the stops, lock
 and unlock, flow reversal, event log and work stay the same code.  With every
-slot zero the loop is the seed model to the last bit.  Events in steps where the
+slot zero the loop is the seed model to the last bit.  Pre-yield flow replaces
+the rigid lock by a creeping one (:func:`creep_piece`) and runs either flow
+solve on the Bingham part of the velocity.  Events in steps where the
 yield force or the damping changes use the step-start values (first order in the
 event time where a lag or heating is active).
 """
@@ -344,6 +345,7 @@ def creep_piece(t_piece, t_end, x1, x_a, v_a, a_a, spring_a, force_a, parallel_a
     if yield_force <= 0.0:
         return t_piece, x1, 0.0, x_a, v_a, a_a, spring_a, force_a, parallel_a, work, dissipation
     preyield_damping = damping / slots[layout.PREYIELD_VISCOSITY_RATIO]
+    spring_a = spring_of(gas_on, x_a - x1, yield_force, stiffness, slots)  # the caller's may be stale
     tangent = 1.0 / spring_compliance(abs(spring_a), yield_force, stiffness, slots) if gas_on else 2.0 * stiffness
     corner = spring_extension(yield_force, yield_force, stiffness, slots) if gas_on else 0.5 * yield_force / stiffness
     v1_a = spring_a / preyield_damping
@@ -445,7 +447,7 @@ def run_lock_logic(
     hooked = parallel_on or slow_on or gas_on or fluid_mass > 0.0 or creep_on
     if hooked:
         return _step_loop(
-            slow_on or gas_on or fluid_mass > 0.0 or creep_on, True, t_start, dt, motion_code, params, tt, xx, vv, aa,
+            slow_on or gas_on or fluid_mass > 0.0, True, t_start, dt, motion_code, params, tt, xx, vv, aa,
             stop_t, stop_code, stop_yield_force, yield_force_initial, damping, stiffness, mass, hedstrom_loss,
             transition_speed, x1_initial, max_switches_per_step, locate_events, slots, out, events, summary)  # fmt: skip
     return _step_loop(False, False, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code,
@@ -476,8 +478,9 @@ def _step_loop(
     slow_on = general and slow_on
     gas_on = general and gas_on
     inertia = general and fluid_mass > 0.0
-    # pre-yield flow (the locked damper creeps); a fluid mass keeps its own rigid stick
-    creep = general and slots[layout.PREYIELD_VISCOSITY_RATIO] > 0.0 and not inertia
+    # pre-yield flow (the locked damper creeps), on the seed's flow solver or the general one;
+    # a fluid mass keeps its own rigid stick
+    creep = parallel_on and slots[layout.PREYIELD_VISCOSITY_RATIO] > 0.0 and not inertia
     x1 = x1_initial
     t = t_start
     x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
@@ -660,7 +663,6 @@ def _step_loop(
                     magnitude, speed, iterations = solve_flow_general(
                         mode, x_b, x1 + mode * creep_speed * h, v1 - mode * creep_speed, h, fy, c, k, hedstrom_loss,
                         transition_speed, slots, motion_code, params, tt, xx, vv, aa)  # fmt: skip
-                    speed += creep_speed
                     if iterations == -2:
                         return SOLVE_FAILED, n_events, n_steps, t_piece
                     flowing = iterations > 0
@@ -674,7 +676,7 @@ def _step_loop(
                         k1 = 0.5 * k * h
                         inverse_k1 = 1.0 / k1
                         beta = damping * inverse_k1
-                    driving = mode * (k * (x_b - x1 - 0.5 * h * v1)) + 0.5 * fy
+                    driving = mode * (k * (x_b - x1 - 0.5 * h * (v1 + mode * creep_speed if creep else v1))) + 0.5 * fy
                     flowing = driving > fy
                     if flowing:
                         if sequential and history >= 3:
@@ -695,7 +697,7 @@ def _step_loop(
                 if flowing:
                     newton_total += iterations
                     flow_solves += 1
-                    v1_b = mode * speed
+                    v1_b = mode * (speed + creep_speed) if creep else mode * speed
                     x1_b = x1 + 0.5 * h * (v1 + v1_b)
                     spring_b = mode * magnitude
                     force_b = spring_b + mass * a_b
@@ -714,7 +716,7 @@ def _step_loop(
                         if general:
                             args = roots.pack(mode, t_piece, x1, v1 + mode * creep_speed, spring_extension(fy, fy, k, slots))
                         else:
-                            args = roots.pack(mode, t_piece, x1, v1, k, fy)
+                            args = roots.pack(mode, t_piece, x1, v1 + mode * creep_speed if creep else v1, k, fy)
                         f_low = roots.event_residual(kind, t_piece, args, motion_code, params, tt, xx, vv, aa)
                         if f_low <= 0.0:
                             t_event = t_piece

@@ -135,3 +135,28 @@ def test_the_cv_refits_reuse_the_prepared_recordings(tmp_path):
     assert set(cv.units["kfold"]) == {p.name for p in prepared}
     # the warm-started fold fits predict unseen data at about the fit's own error, never better than noise allows
     assert 0.5 * fit.nrmse_fit < cv.nrmse("kfold") < 3.0 * fit.nrmse_fit
+
+
+def test_a_set_of_one_recording_is_cross_validated_without_a_crash(tmp_path):
+    """One recording: its K-fold fold has nothing to train on, so it is predicted by the full fit
+    itself (blind to every effect: no gain, no loss there); the forecast split still fits its head."""
+    from hybridsim.diagnosis.crossval import cross_validate
+    from hybridsim.effects import EffectContext
+    from hybridsim.fitting.calibration import fit_recordings
+    from hybridsim import nominal_config
+
+    folder = tmp_path / "set"
+    folder.mkdir()
+    lines = ["# hybridsim recording v1", "t_s,x_m,F_N,E_kV_per_mm"]
+    lines += [f"{i / 500:.3f},{8e-3 * math.sin(4 * math.pi * i / 500):.9f},{1500 * math.cos(4 * math.pi * i / 500):.3f},2.0"
+              for i in range(750)]
+    (folder / "rec.csv").write_text("\n".join(lines) + "\n")
+    prepared = prepare_all(read_recording_set(folder))
+    assert sorted(map(len, recording_folds(prepared))) == [0, 1]
+    fit = fit_recordings(prepared, nominal_config(), holdout=[], max_nfev=3, effects={"seal_friction": {}})
+    cv = cross_validate(fit, prepared, context=EffectContext.of(nominal_config()))
+    (name,) = [p.name for p in prepared]
+    unit = cv.units["kfold"][name]
+    assert unit.model_N.shape == unit.measured_N.shape and np.all(np.isfinite(unit.model_N))
+    assert unit.effect_share == {"seal_friction": 0.0} and unit.blind_to("seal_friction")
+    assert not cv.units["forecast"][name].blind_to("seal_friction")

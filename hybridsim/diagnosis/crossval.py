@@ -187,6 +187,10 @@ class FoldFitter:
             residual, jacobian, weight = self.rows[name]
             residuals.append((residual[rows] - residual[rows].mean()) * weight)
             jacobians.append((jacobian[rows] - jacobian[rows].mean(axis=0)) * weight)
+        if not residuals:
+            # nothing to learn from (a set of one recording, whose only fold holds it out): the full
+            # fit predicts it, blind to every effect, so no candidate gains or loses there
+            return np.zeros(self.vector.size), {p.effect: 0.0 for p in self.parameters.varying if p.effect is not None}
         stacked_residual, stacked_jacobian = np.concatenate(residuals), np.vstack(jacobians)
         totals = self.information
         share = np.sum(stacked_jacobian**2, axis=0) / np.where(totals > 0, totals, 1.0)

@@ -507,7 +507,7 @@ def run_lock_logic(
     # the discovered force rides on the parallel hook's instantiation (its own flag inside)
     hooked = parallel_on or slow_on or gas_on or fluid_mass > 0.0 or creep_on or discovered_on(slots)
     if hooked:
-        return _hooked_loop(slow_on or gas_on or fluid_mass > 0.0, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,
+        return _step_loop(slow_on or gas_on or fluid_mass > 0.0, True, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,
         yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial, max_switches_per_step,
         locate_events, slots, out, events, summary)  # fmt: skip
     return _seed_loop(t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,
@@ -515,24 +515,14 @@ def run_lock_logic(
         locate_events, slots, out, events, summary)  # fmt: skip
 
 
-# The two instantiations of the loop are compiled as functions of their own: inlined side by side
-# into one function, the hooks' copy (grown with every hook) cost the seed copy ~25 % per step.
+# The seed instantiation of the loop is compiled as a function of its own: inlined beside the hooks'
+# copy (grown with every hook) in one function, it ran ~25 % slower per step.
 @kernel
 def _seed_loop(t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,
         yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial, max_switches_per_step,
         locate_events, slots, out, events, summary):  # fmt: skip
     """The step loop with every hook a constant zero: the seed model."""
     return _step_loop(False, False, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,
-        yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial, max_switches_per_step,
-        locate_events, slots, out, events, summary)  # fmt: skip
-
-
-@kernel
-def _hooked_loop(general, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,
-        yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial, max_switches_per_step,
-        locate_events, slots, out, events, summary):  # fmt: skip
-    """The step loop with the hooks on (``general``: the general flow path)."""
-    return _step_loop(general, True, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,
         yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial, max_switches_per_step,
         locate_events, slots, out, events, summary)  # fmt: skip
 

@@ -18,6 +18,8 @@ from hybridsim.diagnosis.discovery import (
     stlsq,
     stlsq_gram,
 )
+from hybridsim.diagnosis.locate import structure_ratio
+from hybridsim.diagnosis.pipeline import structured_residual_remains
 from hybridsim.diagnosis.select import Refit, Selection
 from hybridsim.effects import EffectContext
 from hybridsim.effects.discovered import UNITS
@@ -155,12 +157,14 @@ def _short_diagnosis(tmp_path, seed, kind):
     prepared = prepare_all(read_recording_set(folder, config=config))
     baseline = fit_recordings(prepared, config)
     selection = Selection(Refit(prepared, config, baseline.holdout), baseline)
+    gate = structured_residual_remains(baseline, prepared), structure_ratio(baseline, prepared)
     discovered, summary = run_discovery(selection, context=EffectContext.of(config), round_number=1)
-    return baseline, selection, discovered, summary
+    return baseline, selection, discovered, summary, gate
 
 
 def test_free_play_truth_set_gives_an_accepted_discovered_term_in_the_right_regime(tmp_path):
-    baseline, selection, discovered, summary = _short_diagnosis(tmp_path, 1, "free_play")
+    baseline, selection, discovered, summary, (structured, _) = _short_diagnosis(tmp_path, 1, "free_play")
+    assert structured  # the pipeline's gate opens discovery here
     assert summary["accepted"] and list(selection.accepted) == ["discovered"]
     (entry,) = discovered
     read = " ".join(r["reading"] for r in entry["readings"])
@@ -171,5 +175,8 @@ def test_free_play_truth_set_gives_an_accepted_discovered_term_in_the_right_regi
 
 
 def test_no_discovered_term_on_a_null_set(tmp_path):
-    _, selection, discovered, summary = _short_diagnosis(tmp_path, 2, "none")  # AR(1) force noise
+    _, selection, discovered, summary, (structured, white_ratio) = _short_diagnosis(tmp_path, 2, "none")  # AR(1) noise
+    # the gate judges against the coloured noise: this null's rms is far above a white floor (4.3x
+    # when measured), a gate on that would have opened discovery on noise alone
+    assert white_ratio > 2.0 and not structured
     assert discovered == [] and not summary["accepted"] and "discovered" not in selection.accepted

@@ -23,7 +23,7 @@ import time
 from dataclasses import replace
 
 from hybridsim.diagnosis.discovery import run_discovery
-from hybridsim.diagnosis.locate import STRUCTURE_RATIO, locate, structure_ratio
+from hybridsim.diagnosis.locate import STRUCTURE_RATIO, locate
 from hybridsim.diagnosis.noise import coloured_structure_ratio
 from hybridsim.diagnosis.progress import advance, say
 from hybridsim.diagnosis.rank import rank
@@ -59,13 +59,17 @@ def verdict_of(missing, final_ratio, location):
 
 
 def structured_residual_remains(fit, prepared):
-    """Whether ``fit`` leaves a structured residual: its rms above the white floor's
-    :data:`STRUCTURE_RATIO`, or its energy concentrated in a regime (:func:`locate`'s mismatch).
+    """Whether ``fit`` leaves a structured residual: its motion-synchronous part above
+    :data:`STRUCTURE_RATIO` times its chance level under the residual's own coloured noise
+    (:func:`hybridsim.diagnosis.noise.coloured_structure_ratio`), the same measure the verdict uses.
 
-    An effect near the noise level in rms can still be all in one regime (free play: the locked
-    phase after each reversal); discovery's own cross-validation over recordings then judges it.
+    Neither the rms against a white floor nor :func:`locate`'s regime concentration is used: on
+    coloured noise alone the first reaches 3.7 to 6.9 and the second names a regime in 8 of 10
+    truth-generator nulls, while the coloured measure stays at 0.96 to 1.15 there and reaches 1.34
+    to 1.89 on the out-of-catalogue sets that discovery reads (docs/notes.md, 2026-12-16, third
+    session).  Discovery's own cross-validation over recordings then judges any term.
     """
-    return structure_ratio(fit, prepared) > STRUCTURE_RATIO or bool(locate(fit, prepared)["mismatch"])
+    return coloured_structure_ratio(fit, prepared) > STRUCTURE_RATIO
 
 
 def check_peer_names(peers):

@@ -346,7 +346,15 @@ def _command_synth(args):
     from hybridsim.synthetic.truth import write_truth_set
 
     out = Path(args.out)
-    if args.generator == "truth":
+    if args.generator == "white_noise":
+        from hybridsim.synthetic.white_noise import WhiteNoisePlan, write_white_noise_set
+
+        if args.effect not in ("field_lag", "none"):
+            raise InputError(f"the white_noise generator conceals field_lag or none, got {args.effect!r}", key="--effect")
+        plan = WhiteNoisePlan() if args.effect == "field_lag" else WhiteNoisePlan(lag_time_constant_s=0.0)
+        args.stage(f"generation of the white-noise {args.effect} set (seed {args.seed})")
+        truth, truth_path = write_white_noise_set(args.seed, out, truth_path=args.truth, plan=plan)
+    elif args.generator == "truth":
         kinds = effects_of(args.effect)  # truth kinds, or the catalogue names of their forms
         args.stage(f"generation of the {args.effect} set (seed {args.seed}, truth generator)")
         truth, truth_path = write_truth_set(args.seed, out, truth_path=args.truth, effects=kinds or "none")
@@ -443,9 +451,11 @@ def build_parser():
     synth = sub.add_parser("synth", help="write a synthetic recording set with one effect (or none) concealed")
     synth.add_argument("--effect", required=True,
                        help="'none', a catalogue name, or (truth generator) a truth kind or two joined by '+'")
-    synth.add_argument("--generator", choices=("truth", "catalogue"), default="truth",
+    synth.add_argument("--generator", choices=("truth", "catalogue", "white_noise"), default="truth",
                        help="truth: the independent generator with drawn rates, plans and effect forms (default); "
-                            "catalogue: the catalogue's own effect laws on the fixed 11-test plan")
+                            "catalogue: the catalogue's own effect laws on the fixed 11-test plan; "
+                            "white_noise: four 6 s white-noise tests of an MR damper at 3 kHz with a noisy "
+                            "on/off command in volts (--effect field_lag or none)")
     synth.add_argument("--seed", type=int, default=0, help="seed of the generator (same seed, same bytes)")
     synth.add_argument("--out", required=True, help="folder for the recordings and the nominal config.toml")
     synth.add_argument("--truth", help="where the truth goes (default DIR.truth.json, beside DIR)")

@@ -167,29 +167,37 @@ def spring_compliance(magnitude, yield_force, stiffness, slots):
     return column_compliance(magnitude - 0.5 * yield_force, stiffness, slots)
 
 
+@inline_kernel
+def spring_tangent(extension, force, yield_force, stiffness, slots):
+    """d kappa / d d (N/m) at extension ``extension`` (m) where the spring carries ``force`` (N)."""
+    if slots[layout.SPRING_GAS_FRACTION] > 0.0:
+        return 1.0 / spring_compliance(abs(force), yield_force, stiffness, slots)
+    return 2.0 * stiffness if abs(extension) <= 0.5 * yield_force / stiffness else stiffness
+
+
 @kernel
 def gas_spring_force(extension, yield_force, stiffness, slots):
-    """kappa(d) with entrained gas: :func:`spring_extension` inverted by bracketed Newton, N."""
+    """kappa(d) with entrained gas: :func:`spring_extension` inverted, N.
+
+    The branch is known from the corner's extension ``d_col(F_y / 2)``, so one column's
+    ``d_col(f) = |d|`` is inverted (``|F| = 2 f`` within, ``f + F_y / 2`` beyond).  ``d_col``
+    is increasing and concave, so Newton from the lower bound ``|d| / d_col'(0)`` (the softest
+    compliance) climbs monotonically to the root: 3 to 5 iterations, no bracket (the bilinear
+    kink, where the two branches meet, is never inside the solve).
+    """
     magnitude_d = abs(extension)
     if magnitude_d == 0.0:
         return 0.0
-    low = 0.0
-    high = 2.0 * stiffness * magnitude_d + yield_force  # the gas only softens: the liquid bound is above
-    g = min(high, 2.0 * stiffness * magnitude_d / (1.0 + 4.0 * slots[layout.SPRING_GAS_FRACTION]))
+    within = magnitude_d <= column_extension(0.5 * yield_force, stiffness, slots)
+    f = magnitude_d / column_compliance(0.0, stiffness, slots)
     for _ in range(MAX_ITER):
-        r = spring_extension(g, yield_force, stiffness, slots) - magnitude_d
-        if r > 0.0:
-            high = g
-        else:
-            low = g
-        step = r / spring_compliance(g, yield_force, stiffness, slots)
-        g_next = g - step
-        if not (low < g_next < high):
-            g_next = 0.5 * (low + high)
-        if abs(g_next - g) <= 1e-15 * g_next or high - low <= 1e-15 * high:
-            return math.copysign(g_next, extension)
-        g = g_next
-    return math.copysign(g, extension)
+        step = (column_extension(f, stiffness, slots) - magnitude_d) / column_compliance(f, stiffness, slots)
+        f -= step
+        # Newton's error after a step this small is ~ step^2: below rounding (a tighter test can
+        # dither on rounding noise, the residual's floor being ~2 eps f here)
+        if abs(step) <= 1e-15 * f:
+            break
+    return math.copysign(2.0 * f if within else f + 0.5 * yield_force, extension)
 
 
 @inline_kernel

@@ -62,13 +62,14 @@ from hybridsim.kernels.hooks import (
     spring_compliance,
     spring_extension,
     spring_of,
+    spring_tangent,
     temperature_after_step,
 )
 from hybridsim.kernels.jit import inline_kernel, kernel
 from hybridsim.kernels.layout import CHATTERING, EVENT_LOCATION_FAILED, LOCKED, NONFINITE, SOLVE_FAILED, SUCCESS
 from hybridsim.kernels.motion import MOTION_SINE, motion_state, sine_advance, sine_state
 from hybridsim.kernels.steps import log_event, next_step_end, record_sample, record_window, stop_cursor
-from hybridsim.kernels.valve import damper_force, damper_force_slope, damper_speed_newton
+from hybridsim.kernels.valve import damper_force, damper_speed_newton, damper_velocity_exact
 
 MAX_NEWTON = 60
 MAX_BISECTIONS = 200
@@ -103,32 +104,7 @@ def solve_flow_step(driving, stiffness_half_step, inverse_k1, beta, yield_force,
         speed = driving / (damping + k1)
         return driving - k1 * speed, speed, 0.0, 0
     if hedstrom_loss > 0.0:
-        # chi(v) + K1 v = driving, chi increasing: bracketed Newton in v
-        low = 0.0
-        high = driving / k1
-        # start from the force the predictor expects (G = F_y (1 + guess), v = (driving - G) / K1):
-        # a cold start in mid-bracket took ~10x the iterations, each a nested cubic solve
-        v = yield_force * (driving * inverse_yield - 1.0 - guess) * inverse_k1
-        if not (low < v < high):
-            v = high * 0.5
-        for it in range(MAX_BISECTIONS):
-            chi = damper_force(v, yield_force, damping, hedstrom_loss, transition_speed)
-            residual = chi + k1 * v - driving
-            if residual > 0.0:
-                high = v
-            else:
-                low = v
-            slope = damper_force_slope(v, yield_force, damping, hedstrom_loss, transition_speed) + k1
-            v_next = v - residual / slope
-            if not (low < v_next < high):
-                v_next = 0.5 * (low + high)
-            # converged when the step is below rounding of v or of the residual (~eps * driving / slope):
-            # asking for 4e-16 v alone left Newton dithering on rounding noise and bisecting to the end
-            if abs(v_next - v) <= 4e-16 * v_next + 4e-16 * driving / slope or high - low <= 4e-16 * high:
-                magnitude = damper_force(v_next, yield_force, damping, hedstrom_loss, transition_speed)
-                return magnitude, v_next, magnitude / yield_force - 1.0, it + 1
-            v = v_next
-        return 0.0, 0.0, 0.0, -1
+        return flow_step_with_yield_loss(driving, k1, yield_force, damping, hedstrom_loss, transition_speed, guess)
     # Ideal Bingham plastic.  With v = (driving - G) / K1 the cubic
     # G^3 - (c v + 1.5 F_y) G^2 + 0.5 F_y^3 = 0 becomes, in y = G / F_y - 1 and
     # e = driving / F_y - 1, beta = c / K1:
@@ -184,6 +160,58 @@ def solve_flow_step(driving, stiffness_half_step, inverse_k1, beta, yield_force,
 
 
 @kernel
+def flow_step_with_yield_loss(driving, stiffness_half_step, yield_force, damping, hedstrom_loss, transition_speed,
+                              guess):  # fmt: skip
+    """:func:`solve_flow_step` with the dynamic-Hedstrom yield loss: one Newton on the joint residual.
+
+    The end speed ``v`` and the pressure ratio ``w = G / F_e(v)`` (``F_e`` the effective
+    yield force) meet the trapezoidal step ``F_e w + K1 v = driving`` and the cubic
+    ``c v / F_e = w - 1.5 + 0.5 / w^2``.  The first gives ``w`` explicitly in ``v``; put into
+    the second (times ``F_e``), the step is one scalar residual with no nested cubic solve:
+    ``R(v) = (c + K1) v - driving + 1.5 F_e - 0.5 F_e^3 / G^2``, ``G = driving - K1 v``.
+    ``R(0) < 0`` (``driving > F_y``) and ``R > 0`` where ``G`` reaches ``F_e`` (``w = 1``); in
+    between ``R / F_e`` increases (``F_e`` falls with speed), so the root is unique.  Bracketed
+    Newton from the predictor's guess; the rounding floor of ``R`` is ``~eps driving``, as for
+    the residual ``chi(v) + K1 v - driving`` this replaces (same conditioning near yield).
+    Returns (G, v, G / F_y - 1, iterations), iterations -1 when it failed.
+    """
+    k1 = stiffness_half_step
+    low = 0.0
+    high = driving / k1
+    v = (driving - yield_force * (1.0 + guess)) / k1
+    if not (low < v < high):
+        v = (driving - yield_force) / (k1 + damping)  # the Newtonian step beyond yield: below the root
+    loss_rate = -yield_force * hedstrom_loss / transition_speed
+    for it in range(MAX_BISECTIONS):
+        ratio = 1.0 + v / transition_speed
+        effective = yield_force * (1.0 - hedstrom_loss + hedstrom_loss / ratio)
+        effective_slope = loss_rate / (ratio * ratio)
+        magnitude = driving - k1 * v
+        if magnitude <= effective:
+            high = v  # w <= 1: past the root
+            v_next = 0.5 * (low + high)
+        else:
+            inverse_w2 = effective * effective / (magnitude * magnitude)
+            residual = (damping + k1) * v - driving + effective * (1.5 - 0.5 * inverse_w2)
+            if residual > 0.0:
+                high = v
+            else:
+                low = v
+            slope = damping + k1 + 1.5 * effective_slope * (1.0 - inverse_w2) - k1 * inverse_w2 * effective / magnitude
+            v_next = v - residual / slope if slope > 0.0 else 0.5 * (low + high)
+            if not (low < v_next < high):
+                v_next = 0.5 * (low + high)
+            if abs(v_next - v) <= 4e-16 * v_next + 4e-16 * driving / slope:
+                magnitude = driving - k1 * v_next
+                return magnitude, v_next, magnitude / yield_force - 1.0, it + 1
+        if high - low <= 4e-16 * high:
+            magnitude = driving - k1 * v_next
+            return magnitude, v_next, magnitude / yield_force - 1.0, it + 1
+        v = v_next
+    return 0.0, 0.0, 0.0, -1
+
+
+@kernel
 def flow_velocity_for_force(magnitude, yield_force, damping, hedstrom_loss, transition_speed):
     """Speed ``v >= 0`` with ``chi(v) = magnitude`` (where the algebraic state restarts: start, field switches)."""
     if magnitude <= yield_force:
@@ -203,7 +231,7 @@ def flow_speed_of(creep, magnitude, yield_force, damping, hedstrom_loss, transit
 
 
 @kernel
-def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffness, loss, speed_c, slots,
+def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffness, loss, speed_c, guess, slots,
                        motion_code, params, tt, xx, vv, aa):  # fmt: skip
     """Force magnitude ``G`` and end speed of a trapezoidal flow step with a general spring (the spring hook).
 
@@ -211,11 +239,17 @@ def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffn
     the trapezoidal rule; the residual ``chi(u(G)) - G`` decreases in ``G`` on the bracket
     ``[F_y, G_hi]`` with ``u(G_hi) <= 0``.  Returns (G, u, iterations), or (nan, nan, -1)
     when the step has no flowing solution (``u(F_y) <= 0``: flow reversal inside the
-    step), or iterations -2 when the solve failed.
+    step), or iterations -2 when the solve failed.  ``guess`` (N): a force near the root (the
+    step start's), from which :func:`flow_force_newton` starts; the bracketed solve is the fallback.
     """
     u_low = roots.flow_speed(yield_force, direction, x_end, x1, v1, h, yield_force, stiffness, slots)
     if u_low <= 0.0:
         return math.nan, math.nan, -1
+    if loss <= 0.0 and yield_force > 0.0:
+        g, iterations = flow_force_newton(direction * 2.0 * (x_end - x1) / h - direction * v1, h, yield_force, damping,
+                                          stiffness, guess, slots)  # fmt: skip
+        if iterations > 0:
+            return g, max(roots.flow_speed(g, direction, x_end, x1, v1, h, yield_force, stiffness, slots), 0.0), iterations
     f_low = damper_force(u_low, yield_force, damping, loss, speed_c) - yield_force  # > 0
     # G_hi: where the speed falls to zero (chi(0+) = F_y < G_hi): expand until u < 0
     high = yield_force + max(yield_force, 1.0)
@@ -231,6 +265,47 @@ def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffn
         return math.nan, math.nan, -2
     u = roots.flow_speed(g, direction, x_end, x1, v1, h, yield_force, stiffness, slots)
     return g, max(u, 0.0), iterations
+
+
+@kernel
+def flow_force_newton(reach, h, yield_force, damping, stiffness, guess, slots):
+    """Force magnitude ``G`` (N) of a general flow step by Newton with the valve's inverse in closed form.
+
+    In ``y = G / F_y - 1`` the step's end speed from the spring, ``reach - 2 d(G) / h``
+    (``reach = s (2 (x_end - x1) / h - v1)``, m/s), meets the ideal valve's
+    Buckingham-Reiner speed ``F_y y^2 (y + 1.5) / (c (1 + y)^2)``: the difference decreases
+    in ``y``, one simple root, and no nested solve (neither the cubic nor the spring's
+    inverse).  Newton from ``guess``, kept inside the bracket it learns (``y = 0`` is below
+    the root); returns (G, iterations), iterations -1 when it did not converge in 40 (the
+    caller then takes the bracketed solve).
+    """
+    low = 0.0
+    high = 1e300  # no upper bound yet (finite: the width test below must not read inf <= inf)
+    y = guess / yield_force - 1.0
+    if not (y > 0.0):
+        y = 1e-3
+    for it in range(40):
+        force = yield_force * (1.0 + y)
+        w = 1.0 + y
+        residual = (reach - 2.0 * spring_extension(force, yield_force, stiffness, slots) / h
+                    - yield_force * y * y * (y + 1.5) / (damping * w * w))  # fmt: skip
+        if residual > 0.0:
+            low = y
+        else:
+            high = y
+        slope = (2.0 * yield_force * spring_compliance(force, yield_force, stiffness, slots) / h
+                 + yield_force * y * (y * y + 3.0 * y + 3.0) / (damping * w * w * w))  # -dR/dy, > 0
+        step = residual / slope
+        # Newton's error after a step this small is ~ step^2 / y: below rounding
+        if abs(step) <= 1e-15 * w + 4e-16 * abs(reach) / slope:
+            return yield_force * (1.0 + y + step), it + 1
+        y_next = y + step
+        if not (low < y_next < high):
+            y_next = 0.5 * (low + high)
+        if high - low <= 4e-16 * w:
+            return yield_force * (1.0 + y_next), it + 1
+        y = y_next
+    return math.nan, -1
 
 
 @kernel
@@ -269,6 +344,51 @@ def solve_inertia_step(v1, force_a, chi_a, x_end, x1, h, fluid_mass, yield_force
 
 
 @kernel
+def inertia_slip_newton(direction, v1, spring_a, chi_a, x_end, x1, h, fluid_mass, yield_force, damping, stiffness,
+                        slots):  # fmt: skip
+    """End velocity of a step slipping in ``direction`` with the ideal valve: Newton, no nested solve.
+
+    In ``y = G / F_y - 1`` (``G`` the valve force's magnitude at the step end) the speed is
+    Buckingham-Reiner's ``u = F_y y^2 (y + 1.5) / (c (1 + y)^2)``, so ``s R`` of
+    :func:`inertia_residual` is explicit in ``y`` and increases (its slope
+    ``u' (m_f + h^2 kappa' / 4) + h F_y / 2 > 0``); ``s R(0) < 0`` where the step slips
+    (the caller's test).  Newton from the step start's valve force ``chi_a``, inside the
+    bracket it learns.  Returns (v, iterations); iterations -1 when it did not converge in 40
+    (the caller then takes the bracketed solve).
+    """
+    low = 0.0
+    high = 1e300  # no upper bound yet (finite: the width test below must not read inf <= inf)
+    y = max(direction * chi_a / yield_force - 1.0, 1e-6)
+    for it in range(40):
+        w = 1.0 + y
+        speed = yield_force * y * y * (y + 1.5) / (damping * w * w)
+        speed_slope = yield_force * y * (y * y + 3.0 * y + 3.0) / (damping * w * w * w)
+        extension = x_end - x1 - 0.5 * h * (v1 + direction * speed)
+        spring_end = spring(extension, yield_force, stiffness, slots)
+        residual = (fluid_mass * (speed - direction * v1)
+                    - 0.5 * h * (direction * (spring_a - chi_a + spring_end) - yield_force * w))  # fmt: skip
+        if residual < 0.0:
+            low = y
+        else:
+            high = y
+        slope = speed_slope * (fluid_mass + 0.25 * h * h * spring_tangent(extension, spring_end, yield_force,
+                                                                            stiffness, slots)) + 0.5 * h * yield_force
+        step = residual / slope
+        # rounding of the residual (~eps of its largest term) sets the floor of the step
+        floor = 4e-16 * (fluid_mass * (speed + abs(v1)) + h * (abs(spring_a) + abs(chi_a) + abs(spring_end))) / slope
+        if abs(step) <= 4e-16 * y + floor:
+            y -= step
+            return direction * yield_force * y * y * (y + 1.5) / (damping * (1.0 + y) * (1.0 + y)), it + 1
+        y_next = y - step
+        if not (low < y_next < high):
+            y_next = 0.5 * (low + high)
+        if high - low <= 4e-16 * high:
+            return direction * yield_force * y_next * y_next * (y_next + 1.5) / (damping * (1.0 + y_next) ** 2), it + 1
+        y = y_next
+    return math.nan, -1
+
+
+@kernel
 def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, v_b, a_b,
                   yield_force, damping, stiffness, mass, loss, speed_c, fluid_mass, locate_events, parallel_on,
                   slots, motion_code, params, tt, xx, vv, aa):  # fmt: skip
@@ -293,8 +413,13 @@ def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x
     # (a rounding-level q_end >= 0 on a sliver of a step after an unlock is no stop)
     resting_push = v1 == 0.0 and mode * spring(x_b - x1, yield_force, stiffness, slots) > yield_force
     if q_end < 0.0 or resting_push:
-        v_end, iterations = solve_inertia_step(v1, spring_a, chi_a, x_b, x1, h, fluid_mass, yield_force, damping,
-                                               stiffness, loss, speed_c, slots, motion_code, params, tt, xx, vv, aa)
+        iterations = -1
+        if q_end < 0.0 and loss <= 0.0 and yield_force > 0.0:
+            v_end, iterations = inertia_slip_newton(mode, v1, spring_a, chi_a, x_b, x1, h, fluid_mass, yield_force,
+                                                    damping, stiffness, slots)  # fmt: skip
+        if iterations < 0:
+            v_end, iterations = solve_inertia_step(v1, spring_a, chi_a, x_b, x1, h, fluid_mass, yield_force, damping,
+                                                   stiffness, loss, speed_c, slots, motion_code, params, tt, xx, vv, aa)
         if mode * v_end < 0.0:
             v_end = 0.0  # the residual's jump at v = 0: the root sits at the jump itself
         x1_b = x1 + 0.5 * h * (v1 + v_end)
@@ -429,6 +554,33 @@ def state_at_field_switch(mode, v1, spring_now, yield_command, damping, hedstrom
         return mode, mode * flow_speed_of(creep, mode * spring_now, yield_command, damping, hedstrom_loss,
                                           transition_speed, slots), True  # fmt: skip
     return LOCKED, 0.0, False
+
+
+@inline_kernel
+def general_step_start(h, yield_force, yield_command, damping_reference, theta, mode, x_a, a_a, x1, v1, force_a,
+                       stiffness, mass, hedstrom_loss, transition_speed, slow_on, gas_on, inertia, creep, slots):  # fmt: skip
+    """(F_y, c, spring force, piston force, v1) at a general step's start, after the slow states' step.
+
+    The slow states are stepped outside the flow solve: the lag exactly (exponential over the
+    step), the temperature explicitly from the last step's heat; both time constants are
+    >> dt (ms to minutes against dt <= 1e-4 s), so holding them over one step is an
+    O(dt / tau) error per step, the order the event times already have.  The algebraic
+    velocity follows the new F_y and c (a stale one is an O(dt) error per step, a jump as the
+    lag goes to zero) -- in closed form for the ideal valve, no bracketed solve.  With a gas
+    spring alone nothing moved, so the spring force is the piston force's (no nested solve).
+    """
+    yield_force, damping = slow_states_at_step_start(h, yield_force, yield_command, damping_reference, theta, slots)
+    if gas_on and not slow_on:
+        return yield_force, damping, force_a - mass * a_a, force_a, v1
+    spring_a = spring_of(gas_on, x_a - x1, yield_force, stiffness, slots)
+    if slow_on and mode != LOCKED and not inertia:
+        magnitude = mode * spring_a
+        if hedstrom_loss <= 0.0:
+            speed = damper_velocity_exact(magnitude, yield_force, damping) if magnitude > yield_force else 0.0
+            v1 = mode * (speed + preyield_creep_speed(yield_force, damping, slots) if creep else speed)
+        else:
+            v1 = mode * flow_speed_of(creep, magnitude, yield_force, damping, hedstrom_loss, transition_speed, slots)
+    return yield_force, damping, spring_a, spring_a + mass * a_a, v1
 
 
 @inline_kernel
@@ -570,7 +722,7 @@ def _step_loop(
     y_1 = 0.0
     y_2 = 0.0
     y_3 = 0.0
-    rotate = motion_code == MOTION_SINE and not general
+    rotate = motion_code == MOTION_SINE
     cos_step = math.cos(params[1] * dt) if rotate else 1.0
     sin_step = math.sin(params[1] * dt) if rotate else 0.0
     sin_phase = math.sin(params[1] * t + params[2]) if rotate else 0.0
@@ -638,13 +790,9 @@ def _step_loop(
         else:
             x_b, v_b, a_b = motion_state(t_end, motion_code, params, tt, xx, vv, aa)
         if general:
-            # ---- slow states at step start; the force follows the (new) yield force and damping
-            fy, c = slow_states_at_step_start(t_end - t, fy, fy_command, damping, theta, slots)
-            spring_a = spring_of(gas_on, x_a - x1, fy, k, slots)
-            force_a = spring_a + mass * a_a
-            if slow_on and mode != LOCKED and not inertia:
-                # a stale algebraic velocity is an O(dt) error per step (a jump as the lag goes to zero)
-                v1 = mode * flow_speed_of(creep, mode * spring_a, fy, c, hedstrom_loss, transition_speed, slots)
+            fy, c, spring_a, force_a, v1 = general_step_start(
+                t_end - t, fy, fy_command, damping, theta, mode, x_a, a_a, x1, v1, force_a, k, mass, hedstrom_loss,
+                transition_speed, slow_on, gas_on, inertia, creep, slots)  # fmt: skip
         dissipation_before = dissipation
         v_step = v_a
 
@@ -732,7 +880,7 @@ def _step_loop(
                     # with pre-yield flow the Bingham part u = v1 - s v_y: x1 also moves s v_y h
                     magnitude, speed, iterations = solve_flow_general(
                         mode, x_b, x1 + mode * creep_speed * h, v1 - mode * creep_speed, h, fy, c, k, hedstrom_loss,
-                        transition_speed, slots, motion_code, params, tt, xx, vv, aa)  # fmt: skip
+                        transition_speed, mode * spring_a, slots, motion_code, params, tt, xx, vv, aa)  # fmt: skip
                     if iterations == -2:
                         return SOLVE_FAILED, n_events, n_steps, t_piece
                     flowing = iterations > 0

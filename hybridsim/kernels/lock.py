@@ -245,7 +245,7 @@ def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffn
     u_low = roots.flow_speed(yield_force, direction, x_end, x1, v1, h, yield_force, stiffness, slots)
     if u_low <= 0.0:
         return math.nan, math.nan, -1
-    if loss <= 0.0 and yield_force > 0.0:
+    if loss <= 0.0:
         g, iterations = flow_force_newton(direction * 2.0 * (x_end - x1) / h - direction * v1, h, yield_force, damping,
                                           stiffness, guess, slots)  # fmt: skip
         if iterations > 0:
@@ -271,39 +271,59 @@ def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffn
 def flow_force_newton(reach, h, yield_force, damping, stiffness, guess, slots):
     """Force magnitude ``G`` (N) of a general flow step by Newton with the valve's inverse in closed form.
 
-    In ``y = G / F_y - 1`` the step's end speed from the spring, ``reach - 2 d(G) / h``
-    (``reach = s (2 (x_end - x1) / h - v1)``, m/s), meets the ideal valve's
-    Buckingham-Reiner speed ``F_y y^2 (y + 1.5) / (c (1 + y)^2)``: the difference decreases
-    in ``y``, one simple root, and no nested solve (neither the cubic nor the spring's
-    inverse).  Newton from ``guess``, kept inside the bracket it learns (``y = 0`` is below
-    the root); returns (G, iterations), iterations -1 when it did not converge in 40 (the
-    caller then takes the bracketed solve).
+    The step's end speed from the spring, ``reach - 2 d(G) / h`` (``reach = s (2 (x_end - x1)
+    / h - v1)``, m/s), meets the ideal valve's Buckingham-Reiner speed: in ``y = G / F_y - 1``,
+    ``(F_y / c) y^2 (y + 1.5) / (1 + y)^2`` (without field, ``y = G`` and ``G / c``).  The
+    difference decreases in ``y``: one simple root, no nested solve (neither the cubic nor, on
+    the bilinear spring, ``d = (G - F_y / 2) / k``, any spring inverse).  Newton from ``guess``
+    (the step start's force), kept inside the bracket it learns (``y = 0`` is below the root);
+    returns (G, iterations), iterations -1 when it did not converge in 40 (the caller then
+    takes the bracketed solve).
     """
+    gas_on = slots[layout.SPRING_GAS_FRACTION] > 0.0
+    field = yield_force > 0.0
+    if not (field or gas_on):
+        return damping * reach / (1.0 + 2.0 * damping / (stiffness * h)), 1  # linear in G: exact
+    scale = yield_force if field else 1.0  # G = offset + scale y
+    offset = yield_force if field else 0.0
+    valve_ratio = yield_force / damping if field else 1.0 / damping
+    spring_rate = 2.0 * scale / h
+    linear_rate = spring_rate / stiffness  # d(spring speed)/dy on the bilinear spring beyond yield
     low = 0.0
     high = 1e300  # no upper bound yet (finite: the width test below must not read inf <= inf)
-    y = guess / yield_force - 1.0
+    y = (guess - offset) / scale
     if not (y > 0.0):
-        y = 1e-3
+        y = 1e-3 if field else 0.5 * damping * reach
     for it in range(40):
-        force = yield_force * (1.0 + y)
-        w = 1.0 + y
-        residual = (reach - 2.0 * spring_extension(force, yield_force, stiffness, slots) / h
-                    - yield_force * y * y * (y + 1.5) / (damping * w * w))  # fmt: skip
+        force = offset + scale * y
+        if gas_on:
+            spring_speed = reach - 2.0 * spring_extension(force, yield_force, stiffness, slots) / h
+            spring_slope = spring_rate * spring_compliance(force, yield_force, stiffness, slots)
+        else:
+            spring_speed = reach - linear_rate * (y + 0.5)
+            spring_slope = linear_rate
+        if field:
+            inverse_w = 1.0 / (1.0 + y)
+            valve_speed = valve_ratio * y * y * (y + 1.5) * inverse_w * inverse_w
+            valve_slope = valve_ratio * y * (y * y + 3.0 * y + 3.0) * inverse_w * inverse_w * inverse_w
+        else:
+            valve_speed = valve_ratio * y
+            valve_slope = valve_ratio
+        residual = spring_speed - valve_speed
         if residual > 0.0:
             low = y
         else:
             high = y
-        slope = (2.0 * yield_force * spring_compliance(force, yield_force, stiffness, slots) / h
-                 + yield_force * y * (y * y + 3.0 * y + 3.0) / (damping * w * w * w))  # -dR/dy, > 0
+        slope = spring_slope + valve_slope  # -dR/dy > 0
         step = residual / slope
         # Newton's error after a step this small is ~ step^2 / y: below rounding
-        if abs(step) <= 1e-15 * w + 4e-16 * abs(reach) / slope:
-            return yield_force * (1.0 + y + step), it + 1
+        if abs(step) <= 1e-15 * (y + offset / scale) + 4e-16 * abs(reach) / slope:
+            return offset + scale * (y + step), it + 1
         y_next = y + step
         if not (low < y_next < high):
             y_next = 0.5 * (low + high)
-        if high - low <= 4e-16 * w:
-            return yield_force * (1.0 + y_next), it + 1
+        if high - low <= 4e-16 * (y + offset / scale):
+            return offset + scale * y_next, it + 1
         y = y_next
     return math.nan, -1
 
@@ -346,46 +366,53 @@ def solve_inertia_step(v1, force_a, chi_a, x_end, x1, h, fluid_mass, yield_force
 @kernel
 def inertia_slip_newton(direction, v1, spring_a, chi_a, x_end, x1, h, fluid_mass, yield_force, damping, stiffness,
                         slots):  # fmt: skip
-    """End velocity of a step slipping in ``direction`` with the ideal valve: Newton, no nested solve.
+    """End velocity and valve force of a step slipping in ``direction``, ideal valve: Newton, no nested solve.
 
     In ``y = G / F_y - 1`` (``G`` the valve force's magnitude at the step end) the speed is
-    Buckingham-Reiner's ``u = F_y y^2 (y + 1.5) / (c (1 + y)^2)``, so ``s R`` of
-    :func:`inertia_residual` is explicit in ``y`` and increases (its slope
-    ``u' (m_f + h^2 kappa' / 4) + h F_y / 2 > 0``); ``s R(0) < 0`` where the step slips
+    Buckingham-Reiner's ``u = F_y y^2 (y + 1.5) / (c (1 + y)^2)`` (without field ``y = u``,
+    ``G = c u``), so ``s R`` of :func:`inertia_residual` is explicit in ``y`` and increases
+    (slope ``u' (m_f + h^2 kappa' / 4) + h G' / 2 > 0``); ``s R(0) < 0`` where the step slips
     (the caller's test).  Newton from the step start's valve force ``chi_a``, inside the
-    bracket it learns.  Returns (v, iterations); iterations -1 when it did not converge in 40
-    (the caller then takes the bracketed solve).
+    bracket it learns.  Returns (v m/s, chi(v) N, iterations); iterations -1 when it did not
+    converge in 40 (the caller then takes the bracketed solve).
     """
+    field = yield_force > 0.0
     low = 0.0
     high = 1e300  # no upper bound yet (finite: the width test below must not read inf <= inf)
-    y = max(direction * chi_a / yield_force - 1.0, 1e-6)
+    y = max(direction * chi_a / yield_force - 1.0, 1e-6) if field else max(direction * v1, 1e-9)
     for it in range(40):
-        w = 1.0 + y
-        speed = yield_force * y * y * (y + 1.5) / (damping * w * w)
-        speed_slope = yield_force * y * (y * y + 3.0 * y + 3.0) / (damping * w * w * w)
+        if field:
+            inverse_w = 1.0 / (1.0 + y)
+            speed = yield_force / damping * y * y * (y + 1.5) * inverse_w * inverse_w
+            speed_slope = yield_force / damping * y * (y * y + 3.0 * y + 3.0) * inverse_w * inverse_w * inverse_w
+            valve, valve_slope = yield_force * (1.0 + y), yield_force
+        else:
+            speed, speed_slope, valve, valve_slope = y, 1.0, damping * y, damping
         extension = x_end - x1 - 0.5 * h * (v1 + direction * speed)
         spring_end = spring(extension, yield_force, stiffness, slots)
         residual = (fluid_mass * (speed - direction * v1)
-                    - 0.5 * h * (direction * (spring_a - chi_a + spring_end) - yield_force * w))  # fmt: skip
+                    - 0.5 * h * (direction * (spring_a - chi_a + spring_end) - valve))  # fmt: skip
         if residual < 0.0:
             low = y
         else:
             high = y
         slope = speed_slope * (fluid_mass + 0.25 * h * h * spring_tangent(extension, spring_end, yield_force,
-                                                                            stiffness, slots)) + 0.5 * h * yield_force
+                                                                            stiffness, slots)) + 0.5 * h * valve_slope
         step = residual / slope
         # rounding of the residual (~eps of its largest term) sets the floor of the step
         floor = 4e-16 * (fluid_mass * (speed + abs(v1)) + h * (abs(spring_a) + abs(chi_a) + abs(spring_end))) / slope
-        if abs(step) <= 4e-16 * y + floor:
-            y -= step
-            return direction * yield_force * y * y * (y + 1.5) / (damping * (1.0 + y) * (1.0 + y)), it + 1
+        if abs(step) <= 4e-16 * y + floor or high - low <= 4e-16 * high:
+            if high - low > 4e-16 * high:
+                y -= step
+            if field:
+                return direction * yield_force / damping * y * y * (y + 1.5) / ((1.0 + y) * (1.0 + y)), \
+                    direction * yield_force * (1.0 + y), it + 1  # fmt: skip
+            return direction * y, direction * damping * y, it + 1
         y_next = y - step
         if not (low < y_next < high):
             y_next = 0.5 * (low + high)
-        if high - low <= 4e-16 * high:
-            return direction * yield_force * y_next * y_next * (y_next + 1.5) / (damping * (1.0 + y_next) ** 2), it + 1
         y = y_next
-    return math.nan, -1
+    return math.nan, math.nan, -1
 
 
 @kernel
@@ -414,19 +441,19 @@ def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x
     resting_push = v1 == 0.0 and mode * spring(x_b - x1, yield_force, stiffness, slots) > yield_force
     if q_end < 0.0 or resting_push:
         iterations = -1
-        if q_end < 0.0 and loss <= 0.0 and yield_force > 0.0:
-            v_end, iterations = inertia_slip_newton(mode, v1, spring_a, chi_a, x_b, x1, h, fluid_mass, yield_force,
-                                                    damping, stiffness, slots)  # fmt: skip
+        if q_end < 0.0 and loss <= 0.0:
+            v_end, chi_b, iterations = inertia_slip_newton(mode, v1, spring_a, chi_a, x_b, x1, h, fluid_mass,
+                                                           yield_force, damping, stiffness, slots)  # fmt: skip
         if iterations < 0:
             v_end, iterations = solve_inertia_step(v1, spring_a, chi_a, x_b, x1, h, fluid_mass, yield_force, damping,
                                                    stiffness, loss, speed_c, slots, motion_code, params, tt, xx, vv, aa)
-        if mode * v_end < 0.0:
-            v_end = 0.0  # the residual's jump at v = 0: the root sits at the jump itself
+            if mode * v_end < 0.0:
+                v_end = 0.0  # the residual's jump at v = 0: the root sits at the jump itself
+            chi_b = damper_force(v_end, yield_force, damping, loss, speed_c)
         x1_b = x1 + 0.5 * h * (v1 + v_end)
         spring_b = spring(x_b - x1_b, yield_force, stiffness, slots)
         force_b = spring_b + mass * a_b
         parallel_b = parallel_force(x_b, v_b, slots) if parallel_on else 0.0
-        chi_b = damper_force(v_end, yield_force, damping, loss, speed_c)
         work = 0.5 * ((force_a + parallel_a) * v_a + (force_b + parallel_b) * v_b) * h
         dissipation = 0.5 * (chi_a * v1 + chi_b * v_end) * h
         return iterations, t_end, x1_b, v_end, mode, spring_b, force_b, parallel_b, x_b, v_b, a_b, work, dissipation, 0

@@ -104,11 +104,16 @@ def preyield_creep_speed(yield_force, damping, slots):
 
 
 @inline_kernel
-def slow_states_at_step_start(h, yield_force, yield_command, damping_reference, theta, slots):
-    """Yield force (N) and damping (N s/m) for a step of length ``h`` (s) from the slow states."""
+def slow_states_at_step_start(h, lag_decay, yield_force, yield_command, damping_reference, theta, slots):
+    """Yield force (N) and damping (N s/m) for a step of length ``h`` (s) from the slow states.
+
+    ``lag_decay``: ``exp(-h / tau)`` where the caller has it (a full step's, computed once), else
+    negative (then it is computed here).
+    """
     lag = slots[layout.SLOW_FIELD_LAG]
     if lag > 0.0:
-        yield_force = yield_command + (yield_force - yield_command) * math.exp(-h / lag)
+        decay = lag_decay if lag_decay >= 0.0 else math.exp(-h / lag)
+        yield_force = yield_command + (yield_force - yield_command) * decay
     coefficient = slots[layout.SLOW_THERMAL_COEFF]
     damping = damping_reference
     if coefficient > 0.0:
@@ -179,25 +184,27 @@ def spring_tangent(extension, force, yield_force, stiffness, slots):
 def gas_spring_force(extension, yield_force, stiffness, slots):
     """kappa(d) with entrained gas: :func:`spring_extension` inverted, N.
 
-    The branch is known from the corner's extension ``d_col(F_y / 2)``, so one column's
-    ``d_col(f) = |d|`` is inverted (``|F| = 2 f`` within, ``f + F_y / 2`` beyond).  ``d_col``
-    is increasing and concave, so Newton from the lower bound ``|d| / d_col'(0)`` (the softest
-    compliance) climbs monotonically to the root: 3 to 5 iterations, no bracket (the bilinear
-    kink, where the two branches meet, is never inside the solve).
+    Both branches carry one column at ``f`` with ``d_col(f) = |d|`` (``|F| = 2 f`` within the
+    corner, ``f + F_y / 2`` beyond), so one inversion serves both and the branch is
+    ``f <= F_y / 2``.  ``d_col`` is increasing and concave, so Newton from the lower bound
+    ``|d| / d_col'(0)`` (the softest compliance) climbs monotonically to the root: 2 to 4
+    iterations, no bracket, each step's error after it estimated from the curvature.
     """
     magnitude_d = abs(extension)
     if magnitude_d == 0.0:
         return 0.0
-    within = magnitude_d <= column_extension(0.5 * yield_force, stiffness, slots)
     f = magnitude_d / column_compliance(0.0, stiffness, slots)
+    # d_col'' = -gas / (A p0 + f)^2, so Newton's next error is ~ gas step^2 / (2 d_col' (A p0 + f)^2)
+    gas = slots[layout.SPRING_GAS_FRACTION] * slots[layout.SPRING_COLUMN] / (slots[layout.SPRING_POLYTROPIC]
+                                                                              * slots[layout.SPRING_AREA])  # fmt: skip
+    pressure_force = slots[layout.SPRING_AREA] * slots[layout.SPRING_GAS_PRESSURE]
     for _ in range(MAX_ITER):
-        step = (column_extension(f, stiffness, slots) - magnitude_d) / column_compliance(f, stiffness, slots)
+        compliance = column_compliance(f, stiffness, slots)
+        step = (column_extension(f, stiffness, slots) - magnitude_d) / compliance
         f -= step
-        # Newton's error after a step this small is ~ step^2: below rounding (a tighter test can
-        # dither on rounding noise, the residual's floor being ~2 eps f here)
-        if abs(step) <= 1e-15 * f:
+        if gas * step * step <= 2e-16 * f * compliance * (pressure_force + f) ** 2:
             break
-    return math.copysign(2.0 * f if within else f + 0.5 * yield_force, extension)
+    return math.copysign(2.0 * f if f <= 0.5 * yield_force else f + 0.5 * yield_force, extension)
 
 
 @inline_kernel

@@ -54,7 +54,6 @@ from hybridsim.kernels.hooks import (
     discovered_on,
     discovered_step_end,
     hook_flags,
-    inertia_residual,
     parallel_force,
     preyield_creep_speed,
     slow_states_at_step_start,
@@ -199,11 +198,13 @@ def flow_step_with_yield_loss(driving, stiffness_half_step, yield_force, damping
                 low = v
             slope = damping + k1 + 1.5 * effective_slope * (1.0 - inverse_w2) - k1 * inverse_w2 * effective / magnitude
             v_next = v - residual / slope if slope > 0.0 else 0.5 * (low + high)
-            if not (low < v_next < high):
-                v_next = 0.5 * (low + high)
+            # converged on the raw Newton step (tested before the bracket: at an exact zero of R the
+            # step is 0 and v sits on the bracket's end)
             if abs(v_next - v) <= 4e-16 * v_next + 4e-16 * driving / slope:
                 magnitude = driving - k1 * v_next
                 return magnitude, v_next, magnitude / yield_force - 1.0, it + 1
+            if not (low < v_next < high):
+                v_next = 0.5 * (low + high)
         if high - low <= 4e-16 * high:
             magnitude = driving - k1 * v_next
             return magnitude, v_next, magnitude / yield_force - 1.0, it + 1
@@ -231,8 +232,7 @@ def flow_speed_of(creep, magnitude, yield_force, damping, hedstrom_loss, transit
 
 
 @kernel
-def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffness, loss, speed_c, guess, slots,
-                       motion_code, params, tt, xx, vv, aa):  # fmt: skip
+def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffness, loss, speed_c, guess, slots):
     """Force magnitude ``G`` and end speed of a trapezoidal flow step with a general spring (the spring hook).
 
     The extension ``d(G)`` is explicit, so ``x1`` and the end speed ``u(G)`` follow from
@@ -242,14 +242,14 @@ def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffn
     step), or iterations -2 when the solve failed.  ``guess`` (N): a force near the root (the
     step start's), from which :func:`flow_force_newton` starts; the bracketed solve is the fallback.
     """
+    if loss <= 0.0:
+        g, u, iterations = flow_force_newton(direction * (2.0 * (x_end - x1) / h - v1), h, yield_force, damping,
+                                             stiffness, guess, slots)  # fmt: skip
+        if iterations != -2:
+            return g, u, iterations
     u_low = roots.flow_speed(yield_force, direction, x_end, x1, v1, h, yield_force, stiffness, slots)
     if u_low <= 0.0:
         return math.nan, math.nan, -1
-    if loss <= 0.0:
-        g, iterations = flow_force_newton(direction * 2.0 * (x_end - x1) / h - direction * v1, h, yield_force, damping,
-                                          stiffness, guess, slots)  # fmt: skip
-        if iterations > 0:
-            return g, max(roots.flow_speed(g, direction, x_end, x1, v1, h, yield_force, stiffness, slots), 0.0), iterations
     f_low = damper_force(u_low, yield_force, damping, loss, speed_c) - yield_force  # > 0
     # G_hi: where the speed falls to zero (chi(0+) = F_y < G_hi): expand until u < 0
     high = yield_force + max(yield_force, 1.0)
@@ -259,8 +259,10 @@ def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffn
         high = yield_force + 2.0 * (high - yield_force)
     f_high = -(high - yield_force)  # chi(u <= 0) treated as F_y: residual <= F_y - high < 0
     args = roots.pack(direction, x_end, x1, v1, h, yield_force, damping, stiffness, loss, speed_c)
-    g, iterations = roots.illinois(roots.ROOT_FLOW_FORCE, yield_force, high, f_low, f_high, args, motion_code, params,
-                                   tt, xx, vv, aa, slots, 2e-15, 0.0, MAX_ITER, 60, roots.ANSWER_LAST)
+    # the flow-force residual never reads the motion: slots stands in for its arrays, so the step
+    # loop's call passes one array, not seven
+    g, iterations = roots.illinois(roots.ROOT_FLOW_FORCE, yield_force, high, f_low, f_high, args, 0, slots,
+                                   slots, slots, slots, slots, slots, 2e-15, 0.0, MAX_ITER, 60, roots.ANSWER_LAST)
     if iterations < 0:
         return math.nan, math.nan, -2
     u = roots.flow_speed(g, direction, x_end, x1, v1, h, yield_force, stiffness, slots)
@@ -276,19 +278,24 @@ def flow_force_newton(reach, h, yield_force, damping, stiffness, guess, slots):
     ``(F_y / c) y^2 (y + 1.5) / (1 + y)^2`` (without field, ``y = G`` and ``G / c``).  The
     difference decreases in ``y``: one simple root, no nested solve (neither the cubic nor, on
     the bilinear spring, ``d = (G - F_y / 2) / k``, any spring inverse).  Newton from ``guess``
-    (the step start's force), kept inside the bracket it learns (``y = 0`` is below the root);
-    returns (G, iterations), iterations -1 when it did not converge in 40 (the caller then
-    takes the bracketed solve).
+    (the step start's force), kept inside the bracket it learns (``y = 0`` is below the root).
+    Returns (G, the end speed m/s, iterations) as :func:`solve_flow_general` does; iterations
+    -2 when it did not converge in 40 (the caller then takes the bracketed solve).
     """
     gas_on = slots[layout.SPRING_GAS_FRACTION] > 0.0
     field = yield_force > 0.0
     if not (field or gas_on):
-        return damping * reach / (1.0 + 2.0 * damping / (stiffness * h)), 1  # linear in G: exact
+        speed = reach / (1.0 + 2.0 * damping / (stiffness * h))  # linear in G: exact
+        return (damping * speed, speed, 1) if reach > 0.0 else (math.nan, math.nan, -1)
     scale = yield_force if field else 1.0  # G = offset + scale y
     offset = yield_force if field else 0.0
     valve_ratio = yield_force / damping if field else 1.0 / damping
     spring_rate = 2.0 * scale / h
     linear_rate = spring_rate / stiffness  # d(spring speed)/dy on the bilinear spring beyond yield
+    # at y = 0 the valve's speed is 0: the step flows where the spring's is positive there
+    if (reach - 2.0 * spring_extension(offset, yield_force, stiffness, slots) / h if gas_on
+            else reach - 0.5 * linear_rate) <= 0.0:
+        return math.nan, math.nan, -1
     low = 0.0
     high = 1e300  # no upper bound yet (finite: the width test below must not read inf <= inf)
     y = (guess - offset) / scale
@@ -317,15 +324,14 @@ def flow_force_newton(reach, h, yield_force, damping, stiffness, guess, slots):
         slope = spring_slope + valve_slope  # -dR/dy > 0
         step = residual / slope
         # Newton's error after a step this small is ~ step^2 / y: below rounding
-        if abs(step) <= 1e-15 * (y + offset / scale) + 4e-16 * abs(reach) / slope:
-            return offset + scale * (y + step), it + 1
+        if abs(step) <= 1e-15 * (y + offset / scale) + 4e-16 * abs(reach) / slope or high - low <= 4e-16 * (y + 1.0):
+            # the spring's speed at the root, from this evaluation (exact on the bilinear spring)
+            return offset + scale * (y + step), max(spring_speed - spring_slope * step, 0.0), it + 1
         y_next = y + step
         if not (low < y_next < high):
             y_next = 0.5 * (low + high)
-        if high - low <= 4e-16 * (y + offset / scale):
-            return offset + scale * y_next, it + 1
         y = y_next
-    return math.nan, -1
+    return math.nan, math.nan, -2
 
 
 @kernel
@@ -377,14 +383,15 @@ def inertia_slip_newton(direction, v1, spring_a, chi_a, x_end, x1, h, fluid_mass
     converge in 40 (the caller then takes the bracketed solve).
     """
     field = yield_force > 0.0
+    valve_ratio = yield_force / damping
     low = 0.0
     high = 1e300  # no upper bound yet (finite: the width test below must not read inf <= inf)
     y = max(direction * chi_a / yield_force - 1.0, 1e-6) if field else max(direction * v1, 1e-9)
     for it in range(40):
         if field:
             inverse_w = 1.0 / (1.0 + y)
-            speed = yield_force / damping * y * y * (y + 1.5) * inverse_w * inverse_w
-            speed_slope = yield_force / damping * y * (y * y + 3.0 * y + 3.0) * inverse_w * inverse_w * inverse_w
+            speed = valve_ratio * y * y * (y + 1.5) * inverse_w * inverse_w
+            speed_slope = valve_ratio * y * (y * y + 3.0 * y + 3.0) * inverse_w * inverse_w * inverse_w
             valve, valve_slope = yield_force * (1.0 + y), yield_force
         else:
             speed, speed_slope, valve, valve_slope = y, 1.0, damping * y, damping
@@ -398,14 +405,15 @@ def inertia_slip_newton(direction, v1, spring_a, chi_a, x_end, x1, h, fluid_mass
             high = y
         slope = speed_slope * (fluid_mass + 0.25 * h * h * spring_tangent(extension, spring_end, yield_force,
                                                                             stiffness, slots)) + 0.5 * h * valve_slope
-        step = residual / slope
+        inverse_slope = 1.0 / slope
+        step = residual * inverse_slope
         # rounding of the residual (~eps of its largest term) sets the floor of the step
-        floor = 4e-16 * (fluid_mass * (speed + abs(v1)) + h * (abs(spring_a) + abs(chi_a) + abs(spring_end))) / slope
+        floor = 4e-16 * (fluid_mass * (speed + abs(v1)) + h * (abs(spring_a) + abs(chi_a) + abs(spring_end))) * inverse_slope
         if abs(step) <= 4e-16 * y + floor or high - low <= 4e-16 * high:
             if high - low > 4e-16 * high:
                 y -= step
             if field:
-                return direction * yield_force / damping * y * y * (y + 1.5) / ((1.0 + y) * (1.0 + y)), \
+                return direction * valve_ratio * y * y * (y + 1.5) / ((1.0 + y) * (1.0 + y)), \
                     direction * yield_force * (1.0 + y), it + 1  # fmt: skip
             return direction * y, direction * damping * y, it + 1
         y_next = y - step
@@ -434,8 +442,9 @@ def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x
     """
     h = t_end - t_piece
     chi_a = damper_force(v1, yield_force, damping, loss, speed_c) if v1 != 0.0 else mode * yield_force
-    q_end = mode * inertia_residual(mode * 1e-300, v1, spring_a, chi_a, x_b, x1, h, fluid_mass, yield_force, damping,
-                                    stiffness, loss, speed_c, slots)
+    # s R(s 0+) of inertia_residual, with chi(s 0+) = s F_y written out (no cubic solve at 1e-300)
+    spring_slip = spring(x_b - x1 - 0.5 * h * (v1 + mode * 1e-300), yield_force, stiffness, slots)
+    q_end = mode * (fluid_mass * (mode * 1e-300 - v1) - 0.5 * h * (spring_a - chi_a + spring_slip - mode * yield_force))
     # from rest with the spring still above yield at the piece end, the fluid keeps slipping
     # (a rounding-level q_end >= 0 on a sliver of a step after an unlock is no stop)
     resting_push = v1 == 0.0 and mode * spring(x_b - x1, yield_force, stiffness, slots) > yield_force
@@ -584,9 +593,12 @@ def state_at_field_switch(mode, v1, spring_now, yield_command, damping, hedstrom
 
 
 @inline_kernel
-def general_step_start(h, yield_force, yield_command, damping_reference, theta, mode, x_a, a_a, x1, v1, force_a,
-                       stiffness, mass, hedstrom_loss, transition_speed, slow_on, gas_on, inertia, creep, slots):  # fmt: skip
+def general_step_start(h, lag_decay, yield_force, yield_command, damping_reference, theta, mode, x_a, a_a, x1, v1,
+                       force_a, stiffness, mass, hedstrom_loss, transition_speed, slow_on, gas_on, inertia, creep,
+                       slots):  # fmt: skip
     """(F_y, c, spring force, piston force, v1) at a general step's start, after the slow states' step.
+
+    ``lag_decay``: the lag's ``exp(-h / tau)`` where the caller knows it (a full step's), else negative.
 
     The slow states are stepped outside the flow solve: the lag exactly (exponential over the
     step), the temperature explicitly from the last step's heat; both time constants are
@@ -596,7 +608,8 @@ def general_step_start(h, yield_force, yield_command, damping_reference, theta, 
     lag goes to zero) -- in closed form for the ideal valve, no bracketed solve.  With a gas
     spring alone nothing moved, so the spring force is the piston force's (no nested solve).
     """
-    yield_force, damping = slow_states_at_step_start(h, yield_force, yield_command, damping_reference, theta, slots)
+    yield_force, damping = slow_states_at_step_start(h, lag_decay, yield_force, yield_command, damping_reference, theta,
+                                                     slots)  # fmt: skip
     if gas_on and not slow_on:
         return yield_force, damping, force_a - mass * a_a, force_a, v1
     spring_a = spring_of(gas_on, x_a - x1, yield_force, stiffness, slots)
@@ -761,6 +774,7 @@ def _step_loop(
     t_reversal, sample_t, control_lagged, sample_force, force_rate, extra_a = discovered_start(
         discovered, t, x, v, mode, fy_command, slots)
     k1_full = 0.5 * k * dt
+    lag_decay = math.exp(-dt / slots[layout.SLOW_FIELD_LAG]) if slow_on else 1.0  # a full step's (0 without a lag)
     inverse_k1_full = 1.0 / k1_full
     beta_full = damping * inverse_k1_full
     inverse_fy = 1.0 / fy if fy > 0.0 else 0.0
@@ -818,8 +832,8 @@ def _step_loop(
             x_b, v_b, a_b = motion_state(t_end, motion_code, params, tt, xx, vv, aa)
         if general:
             fy, c, spring_a, force_a, v1 = general_step_start(
-                t_end - t, fy, fy_command, damping, theta, mode, x_a, a_a, x1, v1, force_a, k, mass, hedstrom_loss,
-                transition_speed, slow_on, gas_on, inertia, creep, slots)  # fmt: skip
+                t_end - t, lag_decay if full_step else -1.0, fy, fy_command, damping, theta, mode, x_a, a_a, x1, v1,
+                force_a, k, mass, hedstrom_loss, transition_speed, slow_on, gas_on, inertia, creep, slots)  # fmt: skip
         dissipation_before = dissipation
         v_step = v_a
 
@@ -907,7 +921,7 @@ def _step_loop(
                     # with pre-yield flow the Bingham part u = v1 - s v_y: x1 also moves s v_y h
                     magnitude, speed, iterations = solve_flow_general(
                         mode, x_b, x1 + mode * creep_speed * h, v1 - mode * creep_speed, h, fy, c, k, hedstrom_loss,
-                        transition_speed, mode * spring_a, slots, motion_code, params, tt, xx, vv, aa)  # fmt: skip
+                        transition_speed, mode * spring_a, slots)  # fmt: skip
                     if iterations == -2:
                         return SOLVE_FAILED, n_events, n_steps, t_piece
                     flowing = iterations > 0

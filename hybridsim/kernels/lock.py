@@ -336,35 +336,35 @@ def flow_force_newton(reach, h, yield_force, damping, stiffness, guess, slots):
 
 @kernel
 def solve_inertia_step(v1, force_a, chi_a, x_end, x1, h, fluid_mass, yield_force, damping, stiffness, loss, speed_c,
-                       slots, motion_code, params, tt, xx, vv, aa):  # fmt: skip
+                       slots):  # fmt: skip
     """End velocity of a slipping trapezoidal step with fluid inertia, and the iterations.
 
     The residual increases with the velocity; the bracket grows from ``v1`` until it
     holds the root.  The residual jumps at ``v = 0`` (chi changes sign), so an
     absolute floor of STOPPED_SPEED lets the bracket close there; a bracket that
     does not close in 400 evaluations ends at its midpoint (then a non-finite state
-    is caught by the caller).
+    is caught by the caller).  The residual never reads the motion: ``slots`` stands in for its arrays.
     """
     args = roots.pack(v1, force_a, chi_a, x_end, x1, h, fluid_mass, yield_force, damping, stiffness, loss, speed_c)
     kind = roots.ROOT_INERTIA_VELOCITY
     scale = abs(v1) + 0.5 * h * (abs(force_a) + abs(chi_a) + yield_force) / fluid_mass + 1e-9
     low = v1 - scale
     high = v1 + scale
-    f_low = roots.residual(kind, low, args, motion_code, params, tt, xx, vv, aa, slots)
+    f_low = roots.residual(kind, low, args, 0, slots, slots, slots, slots, slots, slots)
     for _ in range(60):
         if f_low < 0.0:
             break
         low -= 2.0 * scale
         scale *= 2.0
-        f_low = roots.residual(kind, low, args, motion_code, params, tt, xx, vv, aa, slots)
-    f_high = roots.residual(kind, high, args, motion_code, params, tt, xx, vv, aa, slots)
+        f_low = roots.residual(kind, low, args, 0, slots, slots, slots, slots, slots, slots)
+    f_high = roots.residual(kind, high, args, 0, slots, slots, slots, slots, slots, slots)
     for _ in range(60):
         if f_high > 0.0:
             break
         high += 2.0 * scale
         scale *= 2.0
-        f_high = roots.residual(kind, high, args, motion_code, params, tt, xx, vv, aa, slots)
-    v, iterations = roots.illinois(kind, low, high, f_low, f_high, args, motion_code, params, tt, xx, vv, aa, slots,
+        f_high = roots.residual(kind, high, args, 0, slots, slots, slots, slots, slots, slots)
+    v, iterations = roots.illinois(kind, low, high, f_low, f_high, args, 0, slots, slots, slots, slots, slots, slots,
                                    4e-16, STOPPED_SPEED, 2 * MAX_ITER, 60, roots.ANSWER_LAST)
     return v, iterations if iterations >= 0 else 2 * MAX_ITER
 
@@ -423,7 +423,7 @@ def inertia_slip_newton(direction, v1, spring_a, chi_a, x_end, x1, h, fluid_mass
     return math.nan, math.nan, -1
 
 
-@kernel
+@inline_kernel
 def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, v_b, a_b,
                   yield_force, damping, stiffness, mass, loss, speed_c, fluid_mass, locate_events, parallel_on,
                   slots, motion_code, params, tt, xx, vv, aa):  # fmt: skip
@@ -432,7 +432,10 @@ def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x
     The trapezoidal residual R(v) increases with v, so the piece can end still
     slipping in direction s exactly when s R(s 0+) < 0; where that quantity crosses
     zero inside the piece the fluid sticks (a simple root, unlike the fluid velocity
-    itself, which touches zero tangentially as it follows chi^-1).
+    itself, which touches zero tangentially as it follows chi^-1).  The slip, every
+    step's case, is :func:`inertia_slip_piece`, which takes no motion arrays (passing
+    them cost every step more than its solve); only a stick, located on the motion,
+    calls :func:`inertia_stick_piece` with them.
 
     Returns
     -------
@@ -440,11 +443,33 @@ def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x
     work increment, dissipation increment, stuck) -- iterations < 0 when the solve failed;
     ``stuck`` 1 when the piece ended at a stick (an event, logged by the caller).
     """
+    piece = inertia_slip_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, v_b, a_b,
+                               yield_force, damping, stiffness, mass, loss, speed_c, fluid_mass, parallel_on, slots)
+    if piece[13] >= 0:
+        return piece
+    return inertia_stick_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, yield_force,
+                               damping, stiffness, mass, loss, speed_c, fluid_mass, locate_events, parallel_on, slots,
+                               motion_code, params, tt, xx, vv, aa)  # fmt: skip
+
+
+@inline_kernel
+def inertia_slip_test(mode, t_piece, t_end, x1, v1, spring_a, x_b, yield_force, damping, stiffness, loss, speed_c,
+                      fluid_mass, slots):  # fmt: skip
+    """(chi at the piece start N, s R(s 0+) N s) of :func:`inertia_piece`: the piece slips to its end where < 0."""
     h = t_end - t_piece
     chi_a = damper_force(v1, yield_force, damping, loss, speed_c) if v1 != 0.0 else mode * yield_force
     # s R(s 0+) of inertia_residual, with chi(s 0+) = s F_y written out (no cubic solve at 1e-300)
     spring_slip = spring(x_b - x1 - 0.5 * h * (v1 + mode * 1e-300), yield_force, stiffness, slots)
-    q_end = mode * (fluid_mass * (mode * 1e-300 - v1) - 0.5 * h * (spring_a - chi_a + spring_slip - mode * yield_force))
+    return chi_a, mode * (fluid_mass * (mode * 1e-300 - v1) - 0.5 * h * (spring_a - chi_a + spring_slip - mode * yield_force))
+
+
+@kernel
+def inertia_slip_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, v_b, a_b,
+                       yield_force, damping, stiffness, mass, loss, speed_c, fluid_mass, parallel_on, slots):  # fmt: skip
+    """:func:`inertia_piece` where the piece slips to its end; ``stuck`` -1 (the rest dummies) where it does not."""
+    h = t_end - t_piece
+    chi_a, q_end = inertia_slip_test(mode, t_piece, t_end, x1, v1, spring_a, x_b, yield_force, damping, stiffness, loss,
+                                     speed_c, fluid_mass, slots)  # fmt: skip
     # from rest with the spring still above yield at the piece end, the fluid keeps slipping
     # (a rounding-level q_end >= 0 on a sliver of a step after an unlock is no stop)
     resting_push = v1 == 0.0 and mode * spring(x_b - x1, yield_force, stiffness, slots) > yield_force
@@ -455,7 +480,7 @@ def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x
                                                            yield_force, damping, stiffness, slots)  # fmt: skip
         if iterations < 0:
             v_end, iterations = solve_inertia_step(v1, spring_a, chi_a, x_b, x1, h, fluid_mass, yield_force, damping,
-                                                   stiffness, loss, speed_c, slots, motion_code, params, tt, xx, vv, aa)
+                                                   stiffness, loss, speed_c, slots)  # fmt: skip
             if mode * v_end < 0.0:
                 v_end = 0.0  # the residual's jump at v = 0: the root sits at the jump itself
             chi_b = damper_force(v_end, yield_force, damping, loss, speed_c)
@@ -466,6 +491,16 @@ def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x
         work = 0.5 * ((force_a + parallel_a) * v_a + (force_b + parallel_b) * v_b) * h
         dissipation = 0.5 * (chi_a * v1 + chi_b * v_end) * h
         return iterations, t_end, x1_b, v_end, mode, spring_b, force_b, parallel_b, x_b, v_b, a_b, work, dissipation, 0
+    return 0, t_piece, x1, v1, mode, spring_a, force_a, parallel_a, x_a, v_a, 0.0, 0.0, 0.0, -1
+
+
+@kernel
+def inertia_stick_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, yield_force,
+                        damping, stiffness, mass, loss, speed_c, fluid_mass, locate_events, parallel_on, slots,
+                        motion_code, params, tt, xx, vv, aa):  # fmt: skip
+    """:func:`inertia_piece` where the fluid sticks inside the piece: the stick located on the motion."""
+    chi_a, q_end = inertia_slip_test(mode, t_piece, t_end, x1, v1, spring_a, x_b, yield_force, damping, stiffness, loss,
+                                     speed_c, fluid_mass, slots)  # fmt: skip
     t_event = t_end
     if locate_events != 0:
         # s R at the piece start with end velocity s 0+; from rest it starts at 0- (the spring force

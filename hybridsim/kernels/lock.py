@@ -180,27 +180,29 @@ def flow_step_with_yield_loss(driving, stiffness_half_step, yield_force, damping
     v = (driving - yield_force * (1.0 + guess)) / k1
     if not (low < v < high):
         v = (driving - yield_force) / (k1 + damping)  # the Newtonian step beyond yield: below the root
-    loss_rate = -yield_force * hedstrom_loss / transition_speed
+    inverse_speed_c = 1.0 / transition_speed
+    loss_rate = -yield_force * hedstrom_loss * inverse_speed_c
     for it in range(MAX_BISECTIONS):
-        ratio = 1.0 + v / transition_speed
-        effective = yield_force * (1.0 - hedstrom_loss + hedstrom_loss / ratio)
-        effective_slope = loss_rate / (ratio * ratio)
+        inverse_ratio = 1.0 / (1.0 + v * inverse_speed_c)
+        effective = yield_force * (1.0 - hedstrom_loss + hedstrom_loss * inverse_ratio)
+        effective_slope = loss_rate * inverse_ratio * inverse_ratio
         magnitude = driving - k1 * v
         if magnitude <= effective:
             high = v  # w <= 1: past the root
             v_next = 0.5 * (low + high)
         else:
-            inverse_w2 = effective * effective / (magnitude * magnitude)
+            inverse_w = effective / magnitude
+            inverse_w2 = inverse_w * inverse_w
             residual = (damping + k1) * v - driving + effective * (1.5 - 0.5 * inverse_w2)
             if residual > 0.0:
                 high = v
             else:
                 low = v
-            slope = damping + k1 + 1.5 * effective_slope * (1.0 - inverse_w2) - k1 * inverse_w2 * effective / magnitude
+            slope = damping + k1 + 1.5 * effective_slope * (1.0 - inverse_w2) - k1 * inverse_w2 * inverse_w
             v_next = v - residual / slope if slope > 0.0 else 0.5 * (low + high)
-            # converged on the raw Newton step (tested before the bracket: at an exact zero of R the
-            # step is 0 and v sits on the bracket's end)
-            if abs(v_next - v) <= 4e-16 * v_next + 4e-16 * driving / slope:
+            # converged on the raw Newton step, |dv| <= 4e-16 (v + driving / slope) (tested before the
+            # bracket: at an exact zero of R the step is 0 and v sits on the bracket's end)
+            if slope > 0.0 and abs(residual) <= 4e-16 * (v_next * slope + driving):
                 magnitude = driving - k1 * v_next
                 return magnitude, v_next, magnitude / yield_force - 1.0, it + 1
             if not (low < v_next < high):
@@ -384,6 +386,8 @@ def inertia_slip_newton(direction, v1, spring_a, chi_a, x_end, x1, h, fluid_mass
     """
     field = yield_force > 0.0
     valve_ratio = yield_force / damping
+    gas_on = slots[layout.SPRING_GAS_FRACTION] > 0.0
+    corner = 0.5 * yield_force / stiffness  # of the bilinear spring (seed eq. 6), written out below
     low = 0.0
     high = 1e300  # no upper bound yet (finite: the width test below must not read inf <= inf)
     y = max(direction * chi_a / yield_force - 1.0, 1e-6) if field else max(direction * v1, 1e-9)
@@ -396,15 +400,20 @@ def inertia_slip_newton(direction, v1, spring_a, chi_a, x_end, x1, h, fluid_mass
         else:
             speed, speed_slope, valve, valve_slope = y, 1.0, damping * y, damping
         extension = x_end - x1 - 0.5 * h * (v1 + direction * speed)
-        spring_end = spring(extension, yield_force, stiffness, slots)
+        if gas_on:
+            spring_end = spring(extension, yield_force, stiffness, slots)
+            tangent = spring_tangent(extension, spring_end, yield_force, stiffness, slots)
+        elif abs(extension) <= corner:
+            spring_end, tangent = 2.0 * stiffness * extension, 2.0 * stiffness
+        else:
+            spring_end, tangent = stiffness * extension + math.copysign(0.5 * yield_force, extension), stiffness
         residual = (fluid_mass * (speed - direction * v1)
                     - 0.5 * h * (direction * (spring_a - chi_a + spring_end) - valve))  # fmt: skip
         if residual < 0.0:
             low = y
         else:
             high = y
-        slope = speed_slope * (fluid_mass + 0.25 * h * h * spring_tangent(extension, spring_end, yield_force,
-                                                                            stiffness, slots)) + 0.5 * h * valve_slope
+        slope = speed_slope * (fluid_mass + 0.25 * h * h * tangent) + 0.5 * h * valve_slope
         inverse_slope = 1.0 / slope
         step = residual * inverse_slope
         # rounding of the residual (~eps of its largest term) sets the floor of the step

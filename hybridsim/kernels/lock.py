@@ -31,9 +31,10 @@ The candidate physics enter this one loop through the hooks of
 piston forces add to the force and the work of every piece; the slow states
 (lagged yield force, fluid temperature) are stepped at step start; a gas-laden
 spring, a changing yield force or damping, or a fluid mass switch the flow step
-to the *general path* -- a bracketed solve in the force magnitude (or, with a
+to the *general path* -- a warm-started Newton in the force magnitude (or, with a
 fluid mass, in the fluid velocity, with stick and slip located inside the step),
-events on the extension, the motion evaluated directly -- while the stops, lock
+the valve's inverse in closed form, no nested solve, a bracketed solve the fallback --
+events on the extension, the sinusoid advanced by the seed's rotation -- while the stops, lock
 and unlock, flow reversal, event log and work stay the same code.  With every
 slot zero the loop is the seed model to the last bit.  Pre-yield flow replaces
 the rigid lock by a creeping one (:func:`creep_piece`) and runs either flow

@@ -31,9 +31,10 @@ The candidate physics enter this one loop through the hooks of
 piston forces add to the force and the work of every piece; the slow states
 (lagged yield force, fluid temperature) are stepped at step start; a gas-laden
 spring, a changing yield force or damping, or a fluid mass switch the flow step
-to the *general path* -- a bracketed solve in the force magnitude (or, with a
+to the *general path* -- a warm-started Newton in the force magnitude (or, with a
 fluid mass, in the fluid velocity, with stick and slip located inside the step),
-events on the extension, the motion evaluated directly -- while the stops, lock
+the valve's inverse in closed form, no nested solve, a bracketed solve the fallback --
+events on the extension, the sinusoid advanced by the seed's rotation -- while the stops, lock
 and unlock, flow reversal, event log and work stay the same code.  With every
 slot zero the loop is the seed model to the last bit.  Pre-yield flow replaces
 the rigid lock by a creeping one (:func:`creep_piece`) and runs either flow
@@ -54,7 +55,6 @@ from hybridsim.kernels.hooks import (
     discovered_on,
     discovered_step_end,
     hook_flags,
-    inertia_residual,
     parallel_force,
     preyield_creep_speed,
     slow_states_at_step_start,
@@ -62,13 +62,14 @@ from hybridsim.kernels.hooks import (
     spring_compliance,
     spring_extension,
     spring_of,
+    spring_tangent,
     temperature_after_step,
 )
 from hybridsim.kernels.jit import inline_kernel, kernel
 from hybridsim.kernels.layout import CHATTERING, EVENT_LOCATION_FAILED, LOCKED, NONFINITE, SOLVE_FAILED, SUCCESS
 from hybridsim.kernels.motion import MOTION_SINE, motion_state, sine_advance, sine_state
 from hybridsim.kernels.steps import log_event, next_step_end, record_sample, record_window, stop_cursor
-from hybridsim.kernels.valve import damper_force, damper_force_slope, damper_speed_newton
+from hybridsim.kernels.valve import damper_force, damper_speed_newton, damper_velocity_exact
 
 MAX_NEWTON = 60
 MAX_BISECTIONS = 200
@@ -103,32 +104,7 @@ def solve_flow_step(driving, stiffness_half_step, inverse_k1, beta, yield_force,
         speed = driving / (damping + k1)
         return driving - k1 * speed, speed, 0.0, 0
     if hedstrom_loss > 0.0:
-        # chi(v) + K1 v = driving, chi increasing: bracketed Newton in v
-        low = 0.0
-        high = driving / k1
-        # start from the force the predictor expects (G = F_y (1 + guess), v = (driving - G) / K1):
-        # a cold start in mid-bracket took ~10x the iterations, each a nested cubic solve
-        v = yield_force * (driving * inverse_yield - 1.0 - guess) * inverse_k1
-        if not (low < v < high):
-            v = high * 0.5
-        for it in range(MAX_BISECTIONS):
-            chi = damper_force(v, yield_force, damping, hedstrom_loss, transition_speed)
-            residual = chi + k1 * v - driving
-            if residual > 0.0:
-                high = v
-            else:
-                low = v
-            slope = damper_force_slope(v, yield_force, damping, hedstrom_loss, transition_speed) + k1
-            v_next = v - residual / slope
-            if not (low < v_next < high):
-                v_next = 0.5 * (low + high)
-            # converged when the step is below rounding of v or of the residual (~eps * driving / slope):
-            # asking for 4e-16 v alone left Newton dithering on rounding noise and bisecting to the end
-            if abs(v_next - v) <= 4e-16 * v_next + 4e-16 * driving / slope or high - low <= 4e-16 * high:
-                magnitude = damper_force(v_next, yield_force, damping, hedstrom_loss, transition_speed)
-                return magnitude, v_next, magnitude / yield_force - 1.0, it + 1
-            v = v_next
-        return 0.0, 0.0, 0.0, -1
+        return flow_step_with_yield_loss(driving, k1, yield_force, damping, hedstrom_loss, transition_speed, guess)
     # Ideal Bingham plastic.  With v = (driving - G) / K1 the cubic
     # G^3 - (c v + 1.5 F_y) G^2 + 0.5 F_y^3 = 0 becomes, in y = G / F_y - 1 and
     # e = driving / F_y - 1, beta = c / K1:
@@ -184,6 +160,62 @@ def solve_flow_step(driving, stiffness_half_step, inverse_k1, beta, yield_force,
 
 
 @kernel
+def flow_step_with_yield_loss(driving, stiffness_half_step, yield_force, damping, hedstrom_loss, transition_speed,
+                              guess):  # fmt: skip
+    """:func:`solve_flow_step` with the dynamic-Hedstrom yield loss: one Newton on the joint residual.
+
+    The end speed ``v`` and the pressure ratio ``w = G / F_e(v)`` (``F_e`` the effective
+    yield force) meet the trapezoidal step ``F_e w + K1 v = driving`` and the cubic
+    ``c v / F_e = w - 1.5 + 0.5 / w^2``.  The first gives ``w`` explicitly in ``v``; put into
+    the second (times ``F_e``), the step is one scalar residual with no nested cubic solve:
+    ``R(v) = (c + K1) v - driving + 1.5 F_e - 0.5 F_e^3 / G^2``, ``G = driving - K1 v``.
+    ``R(0) < 0`` (``driving > F_y``) and ``R > 0`` where ``G`` reaches ``F_e`` (``w = 1``); in
+    between ``R / F_e`` increases (``F_e`` falls with speed), so the root is unique.  Bracketed
+    Newton from the predictor's guess; the rounding floor of ``R`` is ``~eps driving``, as for
+    the residual ``chi(v) + K1 v - driving`` this replaces (same conditioning near yield).
+    Returns (G, v, G / F_y - 1, iterations), iterations -1 when it failed.
+    """
+    k1 = stiffness_half_step
+    low = 0.0
+    high = driving / k1
+    v = (driving - yield_force * (1.0 + guess)) / k1
+    if not (low < v < high):
+        v = (driving - yield_force) / (k1 + damping)  # the Newtonian step beyond yield: below the root
+    inverse_speed_c = 1.0 / transition_speed
+    loss_rate = -yield_force * hedstrom_loss * inverse_speed_c
+    for it in range(MAX_BISECTIONS):
+        inverse_ratio = 1.0 / (1.0 + v * inverse_speed_c)
+        effective = yield_force * (1.0 - hedstrom_loss + hedstrom_loss * inverse_ratio)
+        effective_slope = loss_rate * inverse_ratio * inverse_ratio
+        magnitude = driving - k1 * v
+        if magnitude <= effective:
+            high = v  # w <= 1: past the root
+            v_next = 0.5 * (low + high)
+        else:
+            inverse_w = effective / magnitude
+            inverse_w2 = inverse_w * inverse_w
+            residual = (damping + k1) * v - driving + effective * (1.5 - 0.5 * inverse_w2)
+            if residual > 0.0:
+                high = v
+            else:
+                low = v
+            slope = damping + k1 + 1.5 * effective_slope * (1.0 - inverse_w2) - k1 * inverse_w2 * inverse_w
+            v_next = v - residual / slope if slope > 0.0 else 0.5 * (low + high)
+            # converged on the raw Newton step, |dv| <= 4e-16 (v + driving / slope) (tested before the
+            # bracket: at an exact zero of R the step is 0 and v sits on the bracket's end)
+            if slope > 0.0 and abs(residual) <= 4e-16 * (v_next * slope + driving):
+                magnitude = driving - k1 * v_next
+                return magnitude, v_next, magnitude / yield_force - 1.0, it + 1
+            if not (low < v_next < high):
+                v_next = 0.5 * (low + high)
+        if high - low <= 4e-16 * high:
+            magnitude = driving - k1 * v_next
+            return magnitude, v_next, magnitude / yield_force - 1.0, it + 1
+        v = v_next
+    return 0.0, 0.0, 0.0, -1
+
+
+@kernel
 def flow_velocity_for_force(magnitude, yield_force, damping, hedstrom_loss, transition_speed):
     """Speed ``v >= 0`` with ``chi(v) = magnitude`` (where the algebraic state restarts: start, field switches)."""
     if magnitude <= yield_force:
@@ -203,16 +235,21 @@ def flow_speed_of(creep, magnitude, yield_force, damping, hedstrom_loss, transit
 
 
 @kernel
-def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffness, loss, speed_c, slots,
-                       motion_code, params, tt, xx, vv, aa):  # fmt: skip
+def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffness, loss, speed_c, guess, slots):
     """Force magnitude ``G`` and end speed of a trapezoidal flow step with a general spring (the spring hook).
 
     The extension ``d(G)`` is explicit, so ``x1`` and the end speed ``u(G)`` follow from
     the trapezoidal rule; the residual ``chi(u(G)) - G`` decreases in ``G`` on the bracket
     ``[F_y, G_hi]`` with ``u(G_hi) <= 0``.  Returns (G, u, iterations), or (nan, nan, -1)
     when the step has no flowing solution (``u(F_y) <= 0``: flow reversal inside the
-    step), or iterations -2 when the solve failed.
+    step), or iterations -2 when the solve failed.  ``guess`` (N): a force near the root (the
+    step start's), from which :func:`flow_force_newton` starts; the bracketed solve is the fallback.
     """
+    if loss <= 0.0:
+        g, u, iterations = flow_force_newton(direction * (2.0 * (x_end - x1) / h - v1), h, yield_force, damping,
+                                             stiffness, guess, slots)  # fmt: skip
+        if iterations != -2:
+            return g, u, iterations
     u_low = roots.flow_speed(yield_force, direction, x_end, x1, v1, h, yield_force, stiffness, slots)
     if u_low <= 0.0:
         return math.nan, math.nan, -1
@@ -225,8 +262,10 @@ def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffn
         high = yield_force + 2.0 * (high - yield_force)
     f_high = -(high - yield_force)  # chi(u <= 0) treated as F_y: residual <= F_y - high < 0
     args = roots.pack(direction, x_end, x1, v1, h, yield_force, damping, stiffness, loss, speed_c)
-    g, iterations = roots.illinois(roots.ROOT_FLOW_FORCE, yield_force, high, f_low, f_high, args, motion_code, params,
-                                   tt, xx, vv, aa, slots, 2e-15, 0.0, MAX_ITER, 60, roots.ANSWER_LAST)
+    # the flow-force residual never reads the motion: slots stands in for its arrays, so the step
+    # loop's call passes one array, not seven
+    g, iterations = roots.illinois(roots.ROOT_FLOW_FORCE, yield_force, high, f_low, f_high, args, 0, slots,
+                                   slots, slots, slots, slots, slots, 2e-15, 0.0, MAX_ITER, 60, roots.ANSWER_LAST)
     if iterations < 0:
         return math.nan, math.nan, -2
     u = roots.flow_speed(g, direction, x_end, x1, v1, h, yield_force, stiffness, slots)
@@ -234,41 +273,167 @@ def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffn
 
 
 @kernel
+def flow_force_newton(reach, h, yield_force, damping, stiffness, guess, slots):
+    """Force magnitude ``G`` (N) of a general flow step by Newton with the valve's inverse in closed form.
+
+    The step's end speed from the spring, ``reach - 2 d(G) / h`` (``reach = s (2 (x_end - x1)
+    / h - v1)``, m/s), meets the ideal valve's Buckingham-Reiner speed: in ``y = G / F_y - 1``,
+    ``(F_y / c) y^2 (y + 1.5) / (1 + y)^2`` (without field, ``y = G`` and ``G / c``).  The
+    difference decreases in ``y``: one simple root, no nested solve (neither the cubic nor, on
+    the bilinear spring, ``d = (G - F_y / 2) / k``, any spring inverse).  Newton from ``guess``
+    (the step start's force), kept inside the bracket it learns (``y = 0`` is below the root).
+    Returns (G, the end speed m/s, iterations) as :func:`solve_flow_general` does; iterations
+    -2 when it did not converge in 40 (the caller then takes the bracketed solve).
+    """
+    gas_on = slots[layout.SPRING_GAS_FRACTION] > 0.0
+    field = yield_force > 0.0
+    if not (field or gas_on):
+        speed = reach / (1.0 + 2.0 * damping / (stiffness * h))  # linear in G: exact
+        return (damping * speed, speed, 1) if reach > 0.0 else (math.nan, math.nan, -1)
+    scale = yield_force if field else 1.0  # G = offset + scale y
+    offset = yield_force if field else 0.0
+    valve_ratio = yield_force / damping if field else 1.0 / damping
+    spring_rate = 2.0 * scale / h
+    linear_rate = spring_rate / stiffness  # d(spring speed)/dy on the bilinear spring beyond yield
+    # at y = 0 the valve's speed is 0: the step flows where the spring's is positive there
+    if (reach - 2.0 * spring_extension(offset, yield_force, stiffness, slots) / h if gas_on
+            else reach - 0.5 * linear_rate) <= 0.0:
+        return math.nan, math.nan, -1
+    low = 0.0
+    high = 1e300  # no upper bound yet (finite: the width test below must not read inf <= inf)
+    y = (guess - offset) / scale
+    if not (y > 0.0):
+        y = 1e-3 if field else 0.5 * damping * reach
+    for it in range(40):
+        force = offset + scale * y
+        if gas_on:
+            spring_speed = reach - 2.0 * spring_extension(force, yield_force, stiffness, slots) / h
+            spring_slope = spring_rate * spring_compliance(force, yield_force, stiffness, slots)
+        else:
+            spring_speed = reach - linear_rate * (y + 0.5)
+            spring_slope = linear_rate
+        if field:
+            inverse_w = 1.0 / (1.0 + y)
+            valve_speed = valve_ratio * y * y * (y + 1.5) * inverse_w * inverse_w
+            valve_slope = valve_ratio * y * (y * y + 3.0 * y + 3.0) * inverse_w * inverse_w * inverse_w
+        else:
+            valve_speed = valve_ratio * y
+            valve_slope = valve_ratio
+        residual = spring_speed - valve_speed
+        if residual > 0.0:
+            low = y
+        else:
+            high = y
+        slope = spring_slope + valve_slope  # -dR/dy > 0
+        step = residual / slope
+        # Newton's error after a step this small is ~ step^2 / y: below rounding
+        if abs(step) <= 1e-15 * (y + offset / scale) + 4e-16 * abs(reach) / slope or high - low <= 4e-16 * (y + 1.0):
+            # the spring's speed at the root, from this evaluation (exact on the bilinear spring)
+            return offset + scale * (y + step), max(spring_speed - spring_slope * step, 0.0), it + 1
+        y_next = y + step
+        if not (low < y_next < high):
+            y_next = 0.5 * (low + high)
+        y = y_next
+    return math.nan, math.nan, -2
+
+
+@kernel
 def solve_inertia_step(v1, force_a, chi_a, x_end, x1, h, fluid_mass, yield_force, damping, stiffness, loss, speed_c,
-                       slots, motion_code, params, tt, xx, vv, aa):  # fmt: skip
+                       slots):  # fmt: skip
     """End velocity of a slipping trapezoidal step with fluid inertia, and the iterations.
 
     The residual increases with the velocity; the bracket grows from ``v1`` until it
     holds the root.  The residual jumps at ``v = 0`` (chi changes sign), so an
     absolute floor of STOPPED_SPEED lets the bracket close there; a bracket that
     does not close in 400 evaluations ends at its midpoint (then a non-finite state
-    is caught by the caller).
+    is caught by the caller).  The residual never reads the motion: ``slots`` stands in for its arrays.
     """
     args = roots.pack(v1, force_a, chi_a, x_end, x1, h, fluid_mass, yield_force, damping, stiffness, loss, speed_c)
     kind = roots.ROOT_INERTIA_VELOCITY
     scale = abs(v1) + 0.5 * h * (abs(force_a) + abs(chi_a) + yield_force) / fluid_mass + 1e-9
     low = v1 - scale
     high = v1 + scale
-    f_low = roots.residual(kind, low, args, motion_code, params, tt, xx, vv, aa, slots)
+    f_low = roots.residual(kind, low, args, 0, slots, slots, slots, slots, slots, slots)
     for _ in range(60):
         if f_low < 0.0:
             break
         low -= 2.0 * scale
         scale *= 2.0
-        f_low = roots.residual(kind, low, args, motion_code, params, tt, xx, vv, aa, slots)
-    f_high = roots.residual(kind, high, args, motion_code, params, tt, xx, vv, aa, slots)
+        f_low = roots.residual(kind, low, args, 0, slots, slots, slots, slots, slots, slots)
+    f_high = roots.residual(kind, high, args, 0, slots, slots, slots, slots, slots, slots)
     for _ in range(60):
         if f_high > 0.0:
             break
         high += 2.0 * scale
         scale *= 2.0
-        f_high = roots.residual(kind, high, args, motion_code, params, tt, xx, vv, aa, slots)
-    v, iterations = roots.illinois(kind, low, high, f_low, f_high, args, motion_code, params, tt, xx, vv, aa, slots,
+        f_high = roots.residual(kind, high, args, 0, slots, slots, slots, slots, slots, slots)
+    v, iterations = roots.illinois(kind, low, high, f_low, f_high, args, 0, slots, slots, slots, slots, slots, slots,
                                    4e-16, STOPPED_SPEED, 2 * MAX_ITER, 60, roots.ANSWER_LAST)
     return v, iterations if iterations >= 0 else 2 * MAX_ITER
 
 
 @kernel
+def inertia_slip_newton(direction, v1, spring_a, chi_a, x_end, x1, h, fluid_mass, yield_force, damping, stiffness,
+                        slots):  # fmt: skip
+    """End velocity and valve force of a step slipping in ``direction``, ideal valve: Newton, no nested solve.
+
+    In ``y = G / F_y - 1`` (``G`` the valve force's magnitude at the step end) the speed is
+    Buckingham-Reiner's ``u = F_y y^2 (y + 1.5) / (c (1 + y)^2)`` (without field ``y = u``,
+    ``G = c u``), so ``s R`` of :func:`inertia_residual` is explicit in ``y`` and increases
+    (slope ``u' (m_f + h^2 kappa' / 4) + h G' / 2 > 0``); ``s R(0) < 0`` where the step slips
+    (the caller's test).  Newton from the step start's valve force ``chi_a``, inside the
+    bracket it learns.  Returns (v m/s, chi(v) N, iterations); iterations -1 when it did not
+    converge in 40 (the caller then takes the bracketed solve).
+    """
+    field = yield_force > 0.0
+    valve_ratio = yield_force / damping
+    gas_on = slots[layout.SPRING_GAS_FRACTION] > 0.0
+    corner = 0.5 * yield_force / stiffness  # of the bilinear spring (seed eq. 6), written out below
+    low = 0.0
+    high = 1e300  # no upper bound yet (finite: the width test below must not read inf <= inf)
+    y = max(direction * chi_a / yield_force - 1.0, 1e-6) if field else max(direction * v1, 1e-9)
+    for it in range(40):
+        if field:
+            inverse_w = 1.0 / (1.0 + y)
+            speed = valve_ratio * y * y * (y + 1.5) * inverse_w * inverse_w
+            speed_slope = valve_ratio * y * (y * y + 3.0 * y + 3.0) * inverse_w * inverse_w * inverse_w
+            valve, valve_slope = yield_force * (1.0 + y), yield_force
+        else:
+            speed, speed_slope, valve, valve_slope = y, 1.0, damping * y, damping
+        extension = x_end - x1 - 0.5 * h * (v1 + direction * speed)
+        if gas_on:
+            spring_end = spring(extension, yield_force, stiffness, slots)
+            tangent = spring_tangent(extension, spring_end, yield_force, stiffness, slots)
+        elif abs(extension) <= corner:
+            spring_end, tangent = 2.0 * stiffness * extension, 2.0 * stiffness
+        else:
+            spring_end, tangent = stiffness * extension + math.copysign(0.5 * yield_force, extension), stiffness
+        residual = (fluid_mass * (speed - direction * v1)
+                    - 0.5 * h * (direction * (spring_a - chi_a + spring_end) - valve))  # fmt: skip
+        if residual < 0.0:
+            low = y
+        else:
+            high = y
+        slope = speed_slope * (fluid_mass + 0.25 * h * h * tangent) + 0.5 * h * valve_slope
+        inverse_slope = 1.0 / slope
+        step = residual * inverse_slope
+        # rounding of the residual (~eps of its largest term) sets the floor of the step
+        floor = 4e-16 * (fluid_mass * (speed + abs(v1)) + h * (abs(spring_a) + abs(chi_a) + abs(spring_end))) * inverse_slope
+        if abs(step) <= 4e-16 * y + floor or high - low <= 4e-16 * high:
+            if high - low > 4e-16 * high:
+                y -= step
+            if field:
+                return direction * valve_ratio * y * y * (y + 1.5) / ((1.0 + y) * (1.0 + y)), \
+                    direction * yield_force * (1.0 + y), it + 1  # fmt: skip
+            return direction * y, direction * damping * y, it + 1
+        y_next = y - step
+        if not (low < y_next < high):
+            y_next = 0.5 * (low + high)
+        y = y_next
+    return math.nan, math.nan, -1
+
+
+@inline_kernel
 def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, v_b, a_b,
                   yield_force, damping, stiffness, mass, loss, speed_c, fluid_mass, locate_events, parallel_on,
                   slots, motion_code, params, tt, xx, vv, aa):  # fmt: skip
@@ -277,7 +442,10 @@ def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x
     The trapezoidal residual R(v) increases with v, so the piece can end still
     slipping in direction s exactly when s R(s 0+) < 0; where that quantity crosses
     zero inside the piece the fluid sticks (a simple root, unlike the fluid velocity
-    itself, which touches zero tangentially as it follows chi^-1).
+    itself, which touches zero tangentially as it follows chi^-1).  The slip, every
+    step's case, is :func:`inertia_slip_piece`, which takes no motion arrays (passing
+    them cost every step more than its solve); only a stick, located on the motion,
+    calls :func:`inertia_stick_piece` with them.
 
     Returns
     -------
@@ -285,26 +453,64 @@ def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x
     work increment, dissipation increment, stuck) -- iterations < 0 when the solve failed;
     ``stuck`` 1 when the piece ended at a stick (an event, logged by the caller).
     """
+    piece = inertia_slip_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, v_b, a_b,
+                               yield_force, damping, stiffness, mass, loss, speed_c, fluid_mass, parallel_on, slots)
+    if piece[13] >= 0:
+        return piece
+    return inertia_stick_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, yield_force,
+                               damping, stiffness, mass, loss, speed_c, fluid_mass, locate_events, parallel_on, slots,
+                               motion_code, params, tt, xx, vv, aa)  # fmt: skip
+
+
+@inline_kernel
+def inertia_slip_test(mode, t_piece, t_end, x1, v1, spring_a, x_b, yield_force, damping, stiffness, loss, speed_c,
+                      fluid_mass, slots):  # fmt: skip
+    """(chi at the piece start N, s R(s 0+) N s) of :func:`inertia_piece`: the piece slips to its end where < 0."""
     h = t_end - t_piece
     chi_a = damper_force(v1, yield_force, damping, loss, speed_c) if v1 != 0.0 else mode * yield_force
-    q_end = mode * inertia_residual(mode * 1e-300, v1, spring_a, chi_a, x_b, x1, h, fluid_mass, yield_force, damping,
-                                    stiffness, loss, speed_c, slots)
+    # s R(s 0+) of inertia_residual, with chi(s 0+) = s F_y written out (no cubic solve at 1e-300)
+    spring_slip = spring(x_b - x1 - 0.5 * h * (v1 + mode * 1e-300), yield_force, stiffness, slots)
+    return chi_a, mode * (fluid_mass * (mode * 1e-300 - v1) - 0.5 * h * (spring_a - chi_a + spring_slip - mode * yield_force))
+
+
+@kernel
+def inertia_slip_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, v_b, a_b,
+                       yield_force, damping, stiffness, mass, loss, speed_c, fluid_mass, parallel_on, slots):  # fmt: skip
+    """:func:`inertia_piece` where the piece slips to its end; ``stuck`` -1 (the rest dummies) where it does not."""
+    h = t_end - t_piece
+    chi_a, q_end = inertia_slip_test(mode, t_piece, t_end, x1, v1, spring_a, x_b, yield_force, damping, stiffness, loss,
+                                     speed_c, fluid_mass, slots)  # fmt: skip
     # from rest with the spring still above yield at the piece end, the fluid keeps slipping
     # (a rounding-level q_end >= 0 on a sliver of a step after an unlock is no stop)
     resting_push = v1 == 0.0 and mode * spring(x_b - x1, yield_force, stiffness, slots) > yield_force
     if q_end < 0.0 or resting_push:
-        v_end, iterations = solve_inertia_step(v1, spring_a, chi_a, x_b, x1, h, fluid_mass, yield_force, damping,
-                                               stiffness, loss, speed_c, slots, motion_code, params, tt, xx, vv, aa)
-        if mode * v_end < 0.0:
-            v_end = 0.0  # the residual's jump at v = 0: the root sits at the jump itself
+        iterations = -1
+        if q_end < 0.0 and loss <= 0.0:
+            v_end, chi_b, iterations = inertia_slip_newton(mode, v1, spring_a, chi_a, x_b, x1, h, fluid_mass,
+                                                           yield_force, damping, stiffness, slots)  # fmt: skip
+        if iterations < 0:
+            v_end, iterations = solve_inertia_step(v1, spring_a, chi_a, x_b, x1, h, fluid_mass, yield_force, damping,
+                                                   stiffness, loss, speed_c, slots)  # fmt: skip
+            if mode * v_end < 0.0:
+                v_end = 0.0  # the residual's jump at v = 0: the root sits at the jump itself
+            chi_b = damper_force(v_end, yield_force, damping, loss, speed_c)
         x1_b = x1 + 0.5 * h * (v1 + v_end)
         spring_b = spring(x_b - x1_b, yield_force, stiffness, slots)
         force_b = spring_b + mass * a_b
         parallel_b = parallel_force(x_b, v_b, slots) if parallel_on else 0.0
-        chi_b = damper_force(v_end, yield_force, damping, loss, speed_c)
         work = 0.5 * ((force_a + parallel_a) * v_a + (force_b + parallel_b) * v_b) * h
         dissipation = 0.5 * (chi_a * v1 + chi_b * v_end) * h
         return iterations, t_end, x1_b, v_end, mode, spring_b, force_b, parallel_b, x_b, v_b, a_b, work, dissipation, 0
+    return 0, t_piece, x1, v1, mode, spring_a, force_a, parallel_a, x_a, v_a, 0.0, 0.0, 0.0, -1
+
+
+@kernel
+def inertia_stick_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, yield_force,
+                        damping, stiffness, mass, loss, speed_c, fluid_mass, locate_events, parallel_on, slots,
+                        motion_code, params, tt, xx, vv, aa):  # fmt: skip
+    """:func:`inertia_piece` where the fluid sticks inside the piece: the stick located on the motion."""
+    chi_a, q_end = inertia_slip_test(mode, t_piece, t_end, x1, v1, spring_a, x_b, yield_force, damping, stiffness, loss,
+                                     speed_c, fluid_mass, slots)  # fmt: skip
     t_event = t_end
     if locate_events != 0:
         # s R at the piece start with end velocity s 0+; from rest it starts at 0- (the spring force
@@ -429,6 +635,37 @@ def state_at_field_switch(mode, v1, spring_now, yield_command, damping, hedstrom
         return mode, mode * flow_speed_of(creep, mode * spring_now, yield_command, damping, hedstrom_loss,
                                           transition_speed, slots), True  # fmt: skip
     return LOCKED, 0.0, False
+
+
+@inline_kernel
+def general_step_start(h, lag_decay, yield_force, yield_command, damping_reference, theta, mode, x_a, a_a, x1, v1,
+                       force_a, stiffness, mass, hedstrom_loss, transition_speed, slow_on, gas_on, inertia, creep,
+                       slots):  # fmt: skip
+    """(F_y, c, spring force, piston force, v1) at a general step's start, after the slow states' step.
+
+    ``lag_decay``: the lag's ``exp(-h / tau)`` where the caller knows it (a full step's), else negative.
+
+    The slow states are stepped outside the flow solve: the lag exactly (exponential over the
+    step), the temperature explicitly from the last step's heat; both time constants are
+    >> dt (ms to minutes against dt <= 1e-4 s), so holding them over one step is an
+    O(dt / tau) error per step, the order the event times already have.  The algebraic
+    velocity follows the new F_y and c (a stale one is an O(dt) error per step, a jump as the
+    lag goes to zero) -- in closed form for the ideal valve, no bracketed solve.  With a gas
+    spring alone nothing moved, so the spring force is the piston force's (no nested solve).
+    """
+    yield_force, damping = slow_states_at_step_start(h, lag_decay, yield_force, yield_command, damping_reference, theta,
+                                                     slots)  # fmt: skip
+    if gas_on and not slow_on:
+        return yield_force, damping, force_a - mass * a_a, force_a, v1
+    spring_a = spring_of(gas_on, x_a - x1, yield_force, stiffness, slots)
+    if slow_on and mode != LOCKED and not inertia:
+        magnitude = mode * spring_a
+        if hedstrom_loss <= 0.0:
+            speed = damper_velocity_exact(magnitude, yield_force, damping) if magnitude > yield_force else 0.0
+            v1 = mode * (speed + preyield_creep_speed(yield_force, damping, slots) if creep else speed)
+        else:
+            v1 = mode * flow_speed_of(creep, magnitude, yield_force, damping, hedstrom_loss, transition_speed, slots)
+    return yield_force, damping, spring_a, spring_a + mass * a_a, v1
 
 
 @inline_kernel
@@ -570,7 +807,7 @@ def _step_loop(
     y_1 = 0.0
     y_2 = 0.0
     y_3 = 0.0
-    rotate = motion_code == MOTION_SINE and not general
+    rotate = motion_code == MOTION_SINE
     cos_step = math.cos(params[1] * dt) if rotate else 1.0
     sin_step = math.sin(params[1] * dt) if rotate else 0.0
     sin_phase = math.sin(params[1] * t + params[2]) if rotate else 0.0
@@ -582,6 +819,7 @@ def _step_loop(
     t_reversal, sample_t, control_lagged, sample_force, force_rate, extra_a = discovered_start(
         discovered, t, x, v, mode, fy_command, slots)
     k1_full = 0.5 * k * dt
+    lag_decay = math.exp(-dt / slots[layout.SLOW_FIELD_LAG]) if slow_on else 1.0  # a full step's (0 without a lag)
     inverse_k1_full = 1.0 / k1_full
     beta_full = damping * inverse_k1_full
     inverse_fy = 1.0 / fy if fy > 0.0 else 0.0
@@ -638,13 +876,9 @@ def _step_loop(
         else:
             x_b, v_b, a_b = motion_state(t_end, motion_code, params, tt, xx, vv, aa)
         if general:
-            # ---- slow states at step start; the force follows the (new) yield force and damping
-            fy, c = slow_states_at_step_start(t_end - t, fy, fy_command, damping, theta, slots)
-            spring_a = spring_of(gas_on, x_a - x1, fy, k, slots)
-            force_a = spring_a + mass * a_a
-            if slow_on and mode != LOCKED and not inertia:
-                # a stale algebraic velocity is an O(dt) error per step (a jump as the lag goes to zero)
-                v1 = mode * flow_speed_of(creep, mode * spring_a, fy, c, hedstrom_loss, transition_speed, slots)
+            fy, c, spring_a, force_a, v1 = general_step_start(
+                t_end - t, lag_decay if full_step else -1.0, fy, fy_command, damping, theta, mode, x_a, a_a, x1, v1,
+                force_a, k, mass, hedstrom_loss, transition_speed, slow_on, gas_on, inertia, creep, slots)  # fmt: skip
         dissipation_before = dissipation
         v_step = v_a
 
@@ -732,7 +966,7 @@ def _step_loop(
                     # with pre-yield flow the Bingham part u = v1 - s v_y: x1 also moves s v_y h
                     magnitude, speed, iterations = solve_flow_general(
                         mode, x_b, x1 + mode * creep_speed * h, v1 - mode * creep_speed, h, fy, c, k, hedstrom_loss,
-                        transition_speed, slots, motion_code, params, tt, xx, vv, aa)  # fmt: skip
+                        transition_speed, mode * spring_a, slots)  # fmt: skip
                     if iterations == -2:
                         return SOLVE_FAILED, n_events, n_steps, t_piece
                     flowing = iterations > 0

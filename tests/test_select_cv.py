@@ -160,3 +160,77 @@ def test_a_set_of_one_recording_is_cross_validated_without_a_crash(tmp_path):
     assert unit.model_N.shape == unit.measured_N.shape and np.all(np.isfinite(unit.model_N))
     assert unit.effect_share == {"seal_friction": 0.0} and unit.blind_to("seal_friction")
     assert not cv.units["forecast"][name].blind_to("seal_friction")
+
+
+def test_the_early_stop_bound_on_linear_models():
+    # a linear model: the Gauss-Newton prediction is the fit's exact least cost, so the rule's verdict is checkable
+    # (an optimism of 3: the still-to-fall cost taken as three times the prediction)
+    from types import SimpleNamespace
+
+    from hybridsim.diagnosis.select import EarlyStop, linear_least_cost
+
+    rng = np.random.default_rng(11)
+    residual = rng.standard_normal(400)
+    residual /= np.linalg.norm(residual)  # cost 1, the current model's
+    current = SimpleNamespace(ssr=1.0, n_varying=2)  # the candidate adds one parameter: a decisive fit needs cost < 0.864
+    free = (np.full(3, -1e3), np.full(3, 1e3))
+
+    # orthonormal directions beside the residual's own
+    beside = np.linalg.qr(np.column_stack([residual, rng.standard_normal((400, 3))]))[0][:, 1:]
+
+    def jacobian(explained):
+        # three columns whose least-squares fit removes exactly ``explained`` of the residual's energy
+        column = -math.sqrt(explained) * residual + math.sqrt(1.0 - explained) * beside[:, 0]
+        return np.column_stack([column / math.sqrt(explained), beside[:, 1], beside[:, 2]])
+
+    small = jacobian(0.01)
+    assert linear_least_cost(residual, small, free) == pytest.approx(0.99, rel=1e-9)
+    rule = EarlyStop(current, 100.0, safety=3.0)
+    assert rule(residual, small, free) and rule.reason == "cannot pass"  # 1 - 3 x 0.01 > 0.864
+    large = jacobian(0.1)
+    rule = EarlyStop(current, 100.0, safety=3.0)
+    assert not rule(residual, large, free) and rule.reason is None  # 1 - 3 x 0.1 < 0.864: it may pass
+    # the bounds count: the same column, its parameter at the bound the step would cross, explains nothing
+    blocked = (np.array([-1e3, -1e3, -1e3]), np.array([0.0, 1e3, 1e3]))
+    step = np.linalg.lstsq(large, -residual, rcond=None)[0]
+    assert step[0] > 0
+    assert linear_least_cost(residual, large, blocked) > 0.99
+    assert EarlyStop(current, 100.0, safety=3.0)(residual, large, blocked)
+    # a decisive fit with almost nothing left to gain has settled: the CV can be judged there
+    rule = EarlyStop(current, 100.0, safety=3.0)
+    assert rule(0.7 * residual, jacobian(0.001), free) and rule.reason == "settled"
+    assert not EarlyStop(current, 100.0, safety=3.0, settle=False)(0.7 * residual, jacobian(0.001), free)
+
+
+def test_a_candidate_that_cannot_pass_is_stopped_early_and_one_that_passes_is_fitted_fully():
+    # four short 1 kHz tests, a 100 N seal friction concealed: seal friction passes, the others cannot
+    from hybridsim.diagnosis.select import DECISIVE_DELTA_BIC, Refit, Selection, effective_bic
+    from hybridsim.fitting.calibration import fit_recordings
+    from hybridsim.model.config import nominal_config
+    from hybridsim.synthetic.generator import synthetic_recording
+
+    config = nominal_config()
+    damper = config.damper()
+    truth = damper.replace(damping_N_s_m=0.5 * damper.damping_N_s_m, stiffness_N_m=0.3 * damper.stiffness_N_m)
+    rng = np.random.default_rng(5)
+    prepared = prepare_all([synthetic_recording(truth, frequency_Hz=f, amplitude_m=8e-3, field=field, duration_s=2.0 / f,
+                                                rng=rng, name=f"{f:g}Hz_{field:g}.csv",
+                                                effects={"seal_friction": {"friction_force_N": 100.0}})
+                            for f in (2.0, 3.0) for field in (0.0, 2.0)])
+    baseline = fit_recordings(prepared, config, holdout=[])
+    baseline_bic, baseline_n_eff, _ = effective_bic(baseline, prepared)
+    selection = Selection(Refit(prepared, config, []), baseline)
+    assert selection.forward([("seal_friction", 1.0), ("gas_spring", 0.0), ("field_viscosity", 0.0)], 1)
+    entries = {c["name"]: c for c in selection.candidates}
+    passed = entries["seal_friction"]
+    assert passed["accepted"] and not passed["stopped_early"] and passed["cv_passed"]
+    # fitted fully: exactly the fit without any stop rule
+    full = fit_recordings(prepared, config, start=baseline.damper, effects={"seal_friction": {}}, holdout=[])
+    assert passed["nrmse_fit"] == full.nrmse_fit and selection.current.ssr == full.ssr
+    for name in ("gas_spring", "field_viscosity"):
+        stopped = entries[name]
+        assert stopped["stopped_early"] and not stopped["passed"] and not stopped["accepted"]
+        assert stopped["stop_reason"] == "its BIC gain cannot become decisive" and "cv_gain" not in stopped
+        # the bound was honest: fitted to the end, the candidate fails the BIC rule
+        unstopped = fit_recordings(prepared, config, start=baseline.damper, effects={name: {}}, holdout=[])
+        assert effective_bic(unstopped, prepared, n_eff=baseline_n_eff)[0] - baseline_bic > -DECISIVE_DELTA_BIC

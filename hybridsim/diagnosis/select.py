@@ -9,6 +9,10 @@ forecast in time).  Greedy forward rounds, each candidate judged with the
 effects already accepted in the model, then a backward step (docs/design.md,
 diagnosis, step 4).  The hold-out error is still computed and reported; it no
 longer decides.
+
+**Early stop.**  A candidate's fit is ended as soon as even an optimistic bound of
+its final cost says the BIC gain cannot be decisive (:func:`cannot_pass`); it is
+rejected without its cross-validation and reported with ``"stopped_early": true``.
 """
 
 from __future__ import annotations
@@ -27,6 +31,13 @@ from hybridsim.fitting.calibration import fit_recordings
 DECISIVE_DELTA_BIC = 10.0
 #: Candidates refitted per round.
 SHORTLIST = 3
+#: The early stop's optimism: the fall of the cost still to come is taken as this many times the fall the
+#: iterate's Gauss-Newton model predicts (over all free columns, bounds ignored), see :func:`cannot_pass`.
+STOP_SAFETY = 10.0
+#: A candidate's fit has settled when even that optimistic fall would lower its BIC by less than this.
+SETTLED_DELTA_BIC = 1.0
+#: A settled fit whose CV gain is below this (worse on unseen data than the current model) is rejected there.
+SETTLED_CV_GAIN = 0.0
 
 
 def effective_bic(fit, prepared, *, n_eff=None):
@@ -68,6 +79,67 @@ def decisive(delta_bic, cv_test):
     return bool(delta_bic < -DECISIVE_DELTA_BIC and cv_test["cv_passed"])
 
 
+def linear_least_cost(residual, jacobian, step_bounds):
+    """The least cost ``|r + J s|^2`` of the Gauss-Newton model over steps ``s`` the bounds allow.
+
+    ``step_bounds = (lowest, highest)``, each shape (n_varying,).  Solved on the QR-reduced
+    ``p x p`` problem: the part of ``r`` outside the columns of ``J`` is a floor no step reaches.
+    """
+    from scipy.optimize import lsq_linear
+
+    q, r_factor = np.linalg.qr(jacobian)
+    projected = q.T @ residual
+    floor = max(float(residual @ residual - projected @ projected), 0.0)
+    lowest, highest = step_bounds
+    # the optimiser keeps its iterates strictly inside the bounds; a zero-width side is widened a hair
+    lowest, highest = np.minimum(lowest, -1e-300), np.maximum(highest, 1e-300)
+    step = lsq_linear(r_factor, -projected, bounds=(lowest, highest), method="bvls").x
+    reduced = projected + r_factor @ step
+    return floor + float(reduced @ reduced)
+
+
+class EarlyStop:
+    """The early stop of a candidate's fit that extends ``current``: ``stop(residual, jacobian, step_bounds)``.
+
+    At an iterate of cost ``S`` (sum of squared weighted residuals) the Gauss-Newton model over all
+    free columns predicts the least cost ``S_lin`` within the bounds (:func:`linear_least_cost`).  The
+    bound taken is more optimistic, ``S_opt = S - safety (S - S_lin)``: the cost still to fall is taken
+    as ``safety`` times what the local model predicts.  BIC gains are on the current model's ``n_eff``
+    (as :func:`effective_bic`).  The fit stops, and :attr:`reason` says why, when
+
+    * ``"cannot pass"``: the BIC gain at ``S_opt`` would not be decisive.  The full fit's cost only
+      falls from ``S``, and by less than ``S - S_opt`` unless the fit beats its own Gauss-Newton
+      prediction ``safety``-fold, so it would fail the BIC part of :func:`decisive`: rejected without
+      the cross-validation.
+    * ``"settled"`` (with ``settle``): the BIC gain is decisive already, and going on to ``S_opt``
+      would lower the BIC by less than :data:`SETTLED_DELTA_BIC` -- the fit is all but converged, and
+      the CV (whose fold fits are themselves Gauss-Newton steps from the fit) can be judged here.
+
+    Never stops when ``S_opt <= 0``.
+    """
+
+    def __init__(self, current, n_eff, *, safety=STOP_SAFETY, settle=True):
+        self.current, self.n_eff, self.safety, self.settle = current, n_eff, safety, settle
+        self.reason = None
+
+    def delta_bic(self, cost, n_varying):
+        """The effective-sample BIC change from the current model to a fit of ``cost`` and ``n_varying`` parameters."""
+        return (self.n_eff * math.log(cost / self.current.ssr)
+                + (n_varying - self.current.n_varying) * math.log(self.n_eff))
+
+    def __call__(self, residual, jacobian, step_bounds):
+        cost = float(residual @ residual)
+        optimistic = cost - self.safety * (cost - linear_least_cost(residual, jacobian, step_bounds))
+        if optimistic <= 0.0:
+            return False
+        best = self.delta_bic(optimistic, jacobian.shape[1])
+        if best >= -DECISIVE_DELTA_BIC:
+            self.reason = "cannot pass"
+        elif self.settle and self.delta_bic(cost, jacobian.shape[1]) - best < SETTLED_DELTA_BIC:
+            self.reason = "settled"
+        return self.reason is not None
+
+
 def _cv_text(test):
     """One progress line's CV part."""
     return (f"CV NRMSE {test['nrmse_cv']:.4f} (K-fold {test['nrmse_cv_kfold']:.4f}, forecast "
@@ -83,8 +155,9 @@ class Refit:
     config: object
     holdout: list
 
-    def __call__(self, effects, start):
-        return fit_recordings(self.prepared, self.config, start=start, effects=effects, holdout=self.holdout)
+    def __call__(self, effects, start, *, stop=None):
+        return fit_recordings(self.prepared, self.config, start=start, effects=effects, holdout=self.holdout,
+                              stop=stop)
 
 
 class Selection:
@@ -129,23 +202,10 @@ class Selection:
         for name, score in ranking[:shortlist]:
             self.tried.add(name)
             say(self.progress, f"round {round_number}: refitting with {name} (all parameters free)")
-            fit = self.refit({**self.accepted, name: {}}, self.current.damper)
+            fit, cv, test, entry = self._try(name, score, round_number)
             advance(self.progress)
-            bic, n_eff, rho = effective_bic(fit, self.prepared, n_eff=self.n_eff)
-            delta = bic - self.current_bic
-            gain = holdout_gain(fit, self.current)
-            cv = self.cross_validate(fit)
-            test = compare(self.current_cv, cv, name)
-            passed = decisive(delta, test)
-            self.candidates.append({"name": name, "round": round_number, "score": score, "params": dict(fit.effects[name]),
-                                    "stderr": dict(fit.effect_stderr.get(name, {})), "nrmse_fit": fit.nrmse_fit,
-                                    "nrmse_holdout": fit.nrmse_holdout, "delta_bic": delta, "effective_samples": n_eff,
-                                    "residual_correlation": rho, "holdout_gain": gain, **test, "accepted": False,
-                                    "passed": passed})
-            say(self.progress, f"  {name}: NRMSE fit {fit.nrmse_fit:.4f}, hold-out {fit.nrmse_holdout:.4f} "
-                               f"({gain:+.1%}), effective-sample dBIC {delta:.1f}, {_cv_text(test)} "
-                               f"-> {'passes' if passed else 'rejected'}")
-            if passed and (best is None or test["cv_gain"] > best[1]):
+            self.candidates.append(entry)
+            if entry["passed"] and (best is None or test["cv_gain"] > best[1]):
                 best = (name, test["cv_gain"], fit, len(self.candidates) - 1, cv)
         if best is None:
             return False
@@ -155,6 +215,48 @@ class Selection:
         self.accepted[name] = dict(self.current.effects[name])
         say(self.progress, f"accepted {name}")
         return True
+
+    def _try(self, name, score, round_number):
+        """Fit and judge one candidate, stopping early where :class:`EarlyStop` allows.
+
+        A fit stopped because it cannot pass is rejected without its CV; a settled fit whose CV gain
+        is below :data:`SETTLED_CV_GAIN` is rejected there; any other settled fit is fitted again in
+        full (its result is then exactly the unstopped fit's) and judged on that.
+
+        Returns
+        -------
+        fit, cross_validation, test, entry
+            ``cross_validation`` and ``test`` are None for a candidate rejected without its CV.
+        """
+        effects = {**self.accepted, name: {}}
+        rule = EarlyStop(self.current, self.n_eff)
+        fit = self.refit(effects, self.current.damper, stop=rule)
+        cv = test = None
+        if rule.reason != "cannot pass":
+            cv = self.cross_validate(fit)
+            test = compare(self.current_cv, cv, name)
+            if rule.reason == "settled" and test["cv_gain"] >= SETTLED_CV_GAIN:
+                fit = self.refit(effects, self.current.damper)
+                cv = self.cross_validate(fit)
+                test = compare(self.current_cv, cv, name)
+        stopped = fit.stopped_early
+        bic, n_eff, rho = effective_bic(fit, self.prepared, n_eff=self.n_eff)
+        delta = bic - self.current_bic
+        gain = holdout_gain(fit, self.current)
+        passed = not stopped and decisive(delta, test)
+        entry = {"name": name, "round": round_number, "score": score, "params": dict(fit.effects[name]),
+                 "stderr": dict(fit.effect_stderr.get(name, {})), "nrmse_fit": fit.nrmse_fit,
+                 "nrmse_holdout": fit.nrmse_holdout, "delta_bic": delta, "effective_samples": n_eff,
+                 "residual_correlation": rho, "holdout_gain": gain, **(test or {}), "accepted": False,
+                 "passed": passed, "stopped_early": stopped}
+        if stopped:
+            entry["stop_reason"] = ("its BIC gain cannot become decisive" if rule.reason == "cannot pass" else
+                                    "settled with a CV gain below zero")
+        verdict = (f"stopped early after {fit.nfev} evaluations ({entry['stop_reason']}) -> rejected" if stopped else
+                   f"-> {'passes' if passed else 'rejected'}")
+        say(self.progress, f"  {name}: NRMSE fit {fit.nrmse_fit:.4f}, hold-out {fit.nrmse_holdout:.4f} ({gain:+.1%}), "
+                           f"effective-sample dBIC {delta:.1f}, " + (_cv_text(test) + " " if test else "") + verdict)
+        return fit, cv, test, entry
 
     def backward(self):
         """Drop an accepted effect the others make redundant.

@@ -59,7 +59,7 @@ def _reporter(progress):
 
 
 def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, updating=True, threads=None,
-                   progress=False, quiet=False, max_nfev=60, effects=None, force_offsets=True):
+                   progress=False, quiet=False, max_nfev=60, effects=None, force_offsets=True, stop=None):
     """Calibrate the seed model to a recording set.
 
     Parameters
@@ -97,22 +97,27 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
         mean residual of its recording, eliminated from the least-squares
         problem by projection (variable projection), so it costs no iterations;
         it counts as a parameter in AIC/BIC and is added to ``forces``.
+    stop : callable, optional
+        ``stop(residual, jacobian) -> bool``, asked after each least-squares iteration
+        (:func:`hybridsim.fitting.least_squares.solve`); true ends the fit there, and the
+        result says so (``stopped_early``).  A diagnosis stops a candidate that cannot pass.
 
     Returns
     -------
     FitResult
     """
     if not progress:
-        return _fit(recordings, config, free, holdout, start, updating, threads, False, max_nfev, effects, force_offsets)
+        return _fit(recordings, config, free, holdout, start, updating, threads, False, max_nfev, effects, force_offsets,
+                    stop)
     with Progress(max_nfev, description="fit", unit="evaluations", quiet=quiet, count_lines=False) as bar:
         result = _fit(recordings, config, free, holdout, start, updating, threads, bar if bar.shows_bar else True,
-                      max_nfev, effects, force_offsets)
+                      max_nfev, effects, force_offsets, stop)
     if not bar.shows_bar:
         print(file=sys.stderr)  # ends the evaluation line rewritten in place
     return result
 
 
-def _fit(recordings, config, free, holdout, start, updating, threads, progress, max_nfev, effects, force_offsets):
+def _fit(recordings, config, free, holdout, start, updating, threads, progress, max_nfev, effects, force_offsets, stop):
     """:func:`fit_recordings`' work; ``progress`` is false, true (the lines) or a bar."""
     started = time.perf_counter()
     say = progress.note if hasattr(progress, "note") else _reporter(progress)
@@ -133,7 +138,7 @@ def _fit(recordings, config, free, holdout, start, updating, threads, progress, 
                           control_peak=max(p.schedule.max_abs_value for p in prepared),
                           force_offsets=force_offsets, threads=threads, progress=progress)
     vector = scan_start(objective, vector, (lower, upper), say=say)
-    solution = solve(objective, vector, (lower, upper), max_nfev=max_nfev)
+    solution = solve(objective, vector, (lower, upper), max_nfev=max_nfev, stop=stop)
     result = FitResult.from_solution(solution, parameters, damper, config=config, prepared=prepared, holdout=holdout,
                                      force_offsets=force_offsets, free=free, steps=steps, threads=threads,
                                      context=context)

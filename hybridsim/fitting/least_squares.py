@@ -22,12 +22,15 @@ class Solution:
     jacobian : ndarray, shape (n_used_samples, n_varying)
     nfev : int
         Residual evaluations the optimiser asked for.
+    stopped_early : bool
+        The ``stop`` rule of :func:`solve` ended the fit before the optimiser converged.
     """
 
     vector: np.ndarray
     residual: np.ndarray
     jacobian: np.ndarray
     nfev: int
+    stopped_early: bool = False
 
     @property
     def ssr(self):
@@ -48,7 +51,7 @@ class Solution:
             return np.full(self.vector.size, np.nan)
 
 
-def solve(objective, start, bounds, *, max_nfev):
+def solve(objective, start, bounds, *, max_nfev, stop=None):
     """Minimise ``|objective.residual|^2`` from ``start`` within ``bounds`` (trf, Jacobian scaling).
 
     Parameters
@@ -58,6 +61,14 @@ def solve(objective, start, bounds, *, max_nfev):
     bounds : tuple of ndarray
         ``(lower, upper)``, optimiser units.
     max_nfev : int
+    stop : callable, optional
+        ``stop(residual, jacobian, step_bounds) -> bool``, asked at the start and after every
+        iteration of the optimiser with the iterate's residual, shape (n_used_samples,), Jacobian,
+        shape (n_used_samples, n_varying), and the steps the bounds allow from it, ``(lowest,
+        highest)`` (each shape (n_varying,)); true ends the fit there.  It costs no evaluation (the
+        optimiser needs the start's Jacobian first, and computes one at every accepted iterate; an
+        iterate without one, after a rejected last step, is not asked about).  Without it the fit is
+        unchanged.
 
     Returns
     -------
@@ -66,7 +77,25 @@ def solve(objective, start, bounds, *, max_nfev):
     """
     from scipy.optimize import least_squares
 
+    lower, upper = bounds
+    stopped = []
+
+    def stopping(vector):
+        evaluated = objective.last_evaluation(vector)
+        if evaluated is not None and stop(*evaluated, (lower - vector, upper - vector)):
+            stopped.append(True)
+            return True
+        return False
+
+    if stop is not None:
+        objective.evaluate(start, with_jacobian=True)  # the optimiser's first two calls, remembered for it
+        if stopping(start):
+            residual, jacobian = objective.last_evaluation(start)
+            return Solution(vector=start.copy(), residual=residual, jacobian=jacobian, nfev=1, stopped_early=True)
+    # trf asks for the Jacobian at every accepted iterate, so the objective still holds it when called back
     found = least_squares(objective.residual, start, jac=objective.jacobian, bounds=bounds, method="trf",
-                          x_scale="jac", max_nfev=max_nfev, xtol=TOLERANCE, ftol=TOLERANCE, gtol=TOLERANCE)
+                          x_scale="jac", max_nfev=max_nfev, xtol=TOLERANCE, ftol=TOLERANCE, gtol=TOLERANCE,
+                          **({} if stop is None else {"callback": stopping}))
     residual, jacobian = objective.evaluate(found.x, with_jacobian=True)
-    return Solution(vector=found.x, residual=residual, jacobian=jacobian, nfev=int(found.nfev))
+    return Solution(vector=found.x, residual=residual, jacobian=jacobian, nfev=int(found.nfev),
+                    stopped_early=bool(stopped))

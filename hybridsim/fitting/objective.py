@@ -107,6 +107,11 @@ class Objective:
         """Its Jacobian, shape (n_used_samples, n_varying) (None at a point beyond the wall)."""
         return self.evaluate(vector, with_jacobian=True)[1]
 
+    def last_evaluation(self, vector):
+        """``(residual, jacobian)`` if the last point simulated is ``vector`` with its Jacobian, else None."""
+        key, residual, jacobian = self._last
+        return (residual, jacobian) if key == vector.tobytes() and jacobian is not None else None
+
     def evaluate(self, vector, *, with_jacobian):
         """``(residual, jacobian or None)`` at ``vector``; the last point simulated is remembered."""
         key = vector.tobytes()

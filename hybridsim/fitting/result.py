@@ -170,6 +170,8 @@ class FitResult:
         Standard errors of the fitted effect parameters ``{name: {parameter: error}}``.
     n_varying : int
         Model parameters the fit varied (base and effect; the load-cell offsets not counted).
+    stopped_early : bool
+        A ``stop`` rule ended the least-squares fit before it converged (the values are where it stopped).
     """
 
     params: dict
@@ -194,6 +196,7 @@ class FitResult:
     force_offsets_N: dict = field(default_factory=dict)
     effect_stderr: dict = field(default_factory=dict)
     n_varying: int = 0
+    stopped_early: bool = False
 
     @classmethod
     def from_solution(cls, solution, parameters, damper, *, config, prepared, holdout, force_offsets, free, steps,
@@ -239,6 +242,7 @@ class FitResult:
             nfev=solution.nfev, free=list(free), steps=steps, startup_s={p.name: p.startup_s for p in prepared},
             forces=prediction.forces, effects=fitted_effects, n_samples=n, ssr=ssr,
             force_offsets_N=prediction.offsets, effect_stderr=effect_stderr, n_varying=len(fitted.varying),
+            stopped_early=solution.stopped_early,
         )
 
     @property

@@ -213,8 +213,8 @@ def test_a_candidate_that_cannot_pass_is_stopped_early_and_one_that_passes_is_fi
     damper = config.damper()
     truth = damper.replace(damping_N_s_m=0.5 * damper.damping_N_s_m, stiffness_N_m=0.3 * damper.stiffness_N_m)
     rng = np.random.default_rng(5)
-    prepared = prepare_all([synthetic_recording(truth, frequency_Hz=f, amplitude_m=8e-3, field=field, duration_s=2.0 / f,
-                                                rng=rng, name=f"{f:g}Hz_{field:g}.csv",
+    prepared = prepare_all([synthetic_recording(truth, frequency_Hz=f, amplitude_m=8e-3, field=field,
+                                                duration_s=2.0 / f, rng=rng, name=f"{f:g}Hz_{field:g}.csv",
                                                 effects={"seal_friction": {"friction_force_N": 100.0}})
                             for f in (2.0, 3.0) for field in (0.0, 2.0)])
     baseline = fit_recordings(prepared, config, holdout=[])

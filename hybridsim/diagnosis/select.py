@@ -155,9 +155,9 @@ class Refit:
     config: object
     holdout: list
 
-    def __call__(self, effects, start, *, stop=None):
+    def __call__(self, effects, start, *, stop=None, memo=None):
         return fit_recordings(self.prepared, self.config, start=start, effects=effects, holdout=self.holdout,
-                              stop=stop)
+                              stop=stop, memo=memo)
 
 
 class Selection:
@@ -221,7 +221,8 @@ class Selection:
 
         A fit stopped because it cannot pass is rejected without its CV; a settled fit whose CV gain
         is below :data:`SETTLED_CV_GAIN` is rejected there; any other settled fit is fitted again in
-        full (its result is then exactly the unstopped fit's) and judged on that.
+        full (its result is then exactly the unstopped fit's, its first iterations replayed from the
+        stopped fit's evaluations) and judged on that.
 
         Returns
         -------
@@ -230,13 +231,14 @@ class Selection:
         """
         effects = {**self.accepted, name: {}}
         rule = EarlyStop(self.current, self.n_eff)
-        fit = self.refit(effects, self.current.damper, stop=rule)
+        memo = {}  # the full fit's first iterations are the stopped fit's: replayed, not simulated again
+        fit = self.refit(effects, self.current.damper, stop=rule, memo=memo)
         cv = test = None
         if rule.reason != "cannot pass":
             cv = self.cross_validate(fit)
             test = compare(self.current_cv, cv, name)
             if rule.reason == "settled" and test["cv_gain"] >= SETTLED_CV_GAIN:
-                fit = self.refit(effects, self.current.damper)
+                fit = self.refit(effects, self.current.damper, memo=memo)
                 cv = self.cross_validate(fit)
                 test = compare(self.current_cv, cv, name)
         stopped = fit.stopped_early

@@ -59,7 +59,8 @@ def _reporter(progress):
 
 
 def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, updating=True, threads=None,
-                   progress=False, quiet=False, max_nfev=60, effects=None, force_offsets=True, stop=None):
+                   progress=False, quiet=False, max_nfev=60, effects=None, force_offsets=True, stop=None,
+                   memo=None):
     """Calibrate the seed model to a recording set.
 
     Parameters
@@ -101,23 +102,27 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
         ``stop(residual, jacobian) -> bool``, asked after each least-squares iteration
         (:func:`hybridsim.fitting.least_squares.solve`); true ends the fit there, and the
         result says so (``stopped_early``).  A diagnosis stops a candidate that cannot pass.
+    memo : dict, optional
+        The objective's evaluations (:class:`hybridsim.fitting.objective.Objective`), shared by
+        fits of the same problem: a stopped fit run again in full replays its points for free.
 
     Returns
     -------
     FitResult
     """
     if not progress:
-        return _fit(recordings, config, free, holdout, start, updating, threads, False, max_nfev, effects, force_offsets,
-                    stop)
+        return _fit(recordings, config, free, holdout, start, updating, threads, False, max_nfev, effects,
+                    force_offsets, stop, memo)
     with Progress(max_nfev, description="fit", unit="evaluations", quiet=quiet, count_lines=False) as bar:
         result = _fit(recordings, config, free, holdout, start, updating, threads, bar if bar.shows_bar else True,
-                      max_nfev, effects, force_offsets, stop)
+                      max_nfev, effects, force_offsets, stop, memo)
     if not bar.shows_bar:
         print(file=sys.stderr)  # ends the evaluation line rewritten in place
     return result
 
 
-def _fit(recordings, config, free, holdout, start, updating, threads, progress, max_nfev, effects, force_offsets, stop):
+def _fit(recordings, config, free, holdout, start, updating, threads, progress, max_nfev, effects, force_offsets, stop,
+         memo):
     """:func:`fit_recordings`' work; ``progress`` is false, true (the lines) or a bar."""
     started = time.perf_counter()
     say = progress.note if hasattr(progress, "note") else _reporter(progress)
@@ -136,7 +141,7 @@ def _fit(recordings, config, free, holdout, start, updating, threads, progress, 
     vector = np.clip(parameters.vector(), lower + margin, upper - margin)
     objective = Objective(fit_set, parameters, damper, vector, context=context,
                           control_peak=max(p.schedule.max_abs_value for p in prepared),
-                          force_offsets=force_offsets, threads=threads, progress=progress)
+                          force_offsets=force_offsets, threads=threads, progress=progress, memo=memo)
     vector = scan_start(objective, vector, (lower, upper), say=say)
     solution = solve(objective, vector, (lower, upper), max_nfev=max_nfev, stop=stop)
     result = FitResult.from_solution(solution, parameters, damper, config=config, prepared=prepared, holdout=holdout,

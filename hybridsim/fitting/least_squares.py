@@ -84,18 +84,21 @@ def solve(objective, start, bounds, *, max_nfev, stop=None):
         evaluated = objective.last_evaluation(vector)
         if evaluated is not None and stop(*evaluated, (lower - vector, upper - vector)):
             stopped.append(True)
-            return True
-        return False
+        return bool(stopped)
+
+    def callback(vector):
+        # trf asks for the Jacobian at every accepted iterate, so the objective still holds it here
+        if stopping(vector):
+            raise StopIteration  # scipy's way to end the fit from a callback (its return value is ignored)
 
     if stop is not None:
         objective.evaluate(start, with_jacobian=True)  # the optimiser's first two calls, remembered for it
         if stopping(start):
             residual, jacobian = objective.last_evaluation(start)
             return Solution(vector=start.copy(), residual=residual, jacobian=jacobian, nfev=1, stopped_early=True)
-    # trf asks for the Jacobian at every accepted iterate, so the objective still holds it when called back
     found = least_squares(objective.residual, start, jac=objective.jacobian, bounds=bounds, method="trf",
                           x_scale="jac", max_nfev=max_nfev, xtol=TOLERANCE, ftol=TOLERANCE, gtol=TOLERANCE,
-                          **({} if stop is None else {"callback": stopping}))
+                          **({} if stop is None else {"callback": callback}))
     residual, jacobian = objective.evaluate(found.x, with_jacobian=True)
     return Solution(vector=found.x, residual=residual, jacobian=jacobian, nfev=int(found.nfev),
                     stopped_early=bool(stopped))

@@ -55,6 +55,10 @@ class Objective:
     progress : bool or Progress
         Report each evaluation on stderr: a line rewritten in place, or a step of a
         :class:`hybridsim.progress.Progress` bar.
+    memo : dict, optional
+        Every point simulated, ``{point bytes: (residual, jacobian or None)}``, shared with an
+        earlier objective of the same problem (same recordings, parameter set, damper and start):
+        a fit run again asks for the same points, and gets them without simulating.
 
     Attributes
     ----------
@@ -71,7 +75,7 @@ class Objective:
     """
 
     def __init__(self, fit_set, parameters, damper, start, *, context, control_peak, force_offsets=True, threads=None,
-                 progress=False):
+                 progress=False, memo=None):
         self.fit_set = list(fit_set)
         self.parameters = parameters
         self.damper = damper
@@ -84,6 +88,7 @@ class Objective:
         self.steps = parameters.steps(start)
         self.nfev = 0
         self._last = (None, None, None)
+        self.memo = memo
         if not self.inside(start):
             raise InputError("the start makes the damper force fall with velocity (dynamic-Hedstrom loss too large): "
                              "the inverse damper function is not unique", key="start")
@@ -117,6 +122,10 @@ class Objective:
         key = vector.tobytes()
         if key == self._last[0] and (not with_jacobian or self._last[2] is not None):
             return self._last[1], self._last[2]
+        remembered = self.memo.get(key) if self.memo is not None else None
+        if remembered is not None and (not with_jacobian or remembered[1] is not None):
+            self._last = (key, *remembered)
+            return remembered
         if not self.inside(vector):
             return WALL_FACTOR * self.start_residual, None
         models = [self.model(vector)]
@@ -139,6 +148,8 @@ class Objective:
         residual = np.concatenate(residual_parts)
         jacobian = np.vstack(jacobian_parts) if with_jacobian else None
         self._last = (key, residual, jacobian)
+        if self.memo is not None:
+            self.memo[key] = (residual, jacobian)
         if hasattr(self.progress, "update"):  # a bar (hybridsim.progress.Progress) of max_nfev residuals
             # the optimiser's max_nfev counts residual evaluations; a Jacobian only moves the note
             self.progress.update(0 if with_jacobian else 1, status=f"cost {0.5 * residual @ residual:.6g}")

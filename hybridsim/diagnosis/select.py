@@ -10,9 +10,12 @@ effects already accepted in the model, then a backward step (docs/design.md,
 diagnosis, step 4).  The hold-out error is still computed and reported; it no
 longer decides.
 
-**Early stop.**  A candidate's fit is ended as soon as even an optimistic bound of
-its final cost says the BIC gain cannot be decisive (:func:`cannot_pass`); it is
-rejected without its cross-validation and reported with ``"stopped_early": true``.
+**Early stop** (:class:`EarlyStop`).  A candidate's fit is ended as soon as even an
+optimistic bound of its final cost says the BIC gain cannot be decisive (rejected
+without its cross-validation), or once it has settled with a decisive BIC gain (its
+CV judged there: a CV gain below zero rejects it, anything else refits it in full).
+A candidate rejected early is reported with ``"stopped_early": true`` and its
+``"stop_reason"``.
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ DECISIVE_DELTA_BIC = 10.0
 #: Candidates refitted per round.
 SHORTLIST = 3
 #: The early stop's optimism: the fall of the cost still to come is taken as this many times the fall the
-#: iterate's Gauss-Newton model predicts (over all free columns, bounds ignored), see :func:`cannot_pass`.
+#: iterate's Gauss-Newton model predicts (over all free columns, within the bounds), see :class:`EarlyStop`.
 STOP_SAFETY = 10.0
 #: A candidate's fit has settled when even that optimistic fall would lower its BIC by less than this.
 SETTLED_DELTA_BIC = 1.0

@@ -119,6 +119,15 @@ def _location_lines(location):
     return lines
 
 
+def _rejection(candidate):
+    """The accepted column of a candidate not accepted: dropped (why), stopped early (why), or no."""
+    if "dropped" in candidate:
+        return "no: " + candidate["dropped"]
+    if candidate.get("stopped_early"):
+        return f"no (stopped early: {candidate['stop_reason']})"
+    return "no"
+
+
 def _candidate_lines(candidates):
     lines = ["## Candidates tested", "", RULE, "",
              "| effect | round | score | NRMSE fit | NRMSE hold-out | effective-sample dBIC | NRMSE CV (K-fold, forecast) "
@@ -129,7 +138,7 @@ def _candidate_lines(candidates):
               if "nrmse_cv" in c else " | ")
         lines.append(f"| {c['name']} | {c['round']} | {c['score']:.3f} | {c['nrmse_fit']:.4f} | {c['nrmse_holdout']:.4f} | "
                      f"{c['delta_bic']:.1f} | {cv} | "
-                     f"{'yes' if c['accepted'] else ('no: ' + c['dropped'] if 'dropped' in c else 'no')} |")
+                     f"{'yes' if c['accepted'] else _rejection(c)} |")
     return lines
 
 

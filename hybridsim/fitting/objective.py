@@ -88,6 +88,7 @@ class Objective:
         self.steps = parameters.steps(start)
         self.nfev = 0
         self._last = (None, None, None)
+        self._point_forces = None  # per recording, the model force at the last point simulated
         self.memo = memo
         if not self.inside(start):
             raise InputError("the start makes the damper force fall with velocity (dynamic-Hedstrom loss too large): "
@@ -125,19 +126,26 @@ class Objective:
         remembered = self.memo.get(key) if self.memo is not None else None
         if remembered is not None and (not with_jacobian or remembered[1] is not None):
             self._last = (key, *remembered)
+            self._point_forces = None  # not kept in the memo: a Jacobian asked for next simulates the point again
             return remembered
         if not self.inside(vector):
             return WALL_FACTOR * self.start_residual, None
-        models = [self.model(vector)]
+        # a Jacobian asked for at the point just simulated for its residual (the optimiser's way after an
+        # accepted step) simulates only the shifted points
+        known = self._point_forces if key == self._last[0] else None
+        models = [] if known is not None else [self.model(vector)]
         signs = []
         if with_jacobian:
             for j in range(vector.size):
                 sign, shifted = self._difference_point(vector, j)
                 signs.append(sign)
                 models.append(self.model(shifted))
-        residual_parts, jacobian_parts = [], []
-        for p, weight in zip(self.fit_set, self.weights):
-            forces = p.simulate_forces(models, threads=self.threads, context=self.context)
+        residual_parts, jacobian_parts, point_forces = [], [], []
+        for index, (p, weight) in enumerate(zip(self.fit_set, self.weights)):
+            forces = list(p.simulate_forces(models, threads=self.threads, context=self.context))
+            if known is not None:
+                forces.insert(0, known[index])
+            point_forces.append(forces[0])
             part = (forces[0][p.mask] - p.measured_N) * weight
             residual_parts.append(centred(part, self.force_offsets))
             if with_jacobian:
@@ -148,6 +156,7 @@ class Objective:
         residual = np.concatenate(residual_parts)
         jacobian = np.vstack(jacobian_parts) if with_jacobian else None
         self._last = (key, residual, jacobian)
+        self._point_forces = point_forces
         if self.memo is not None:
             self.memo[key] = (residual, jacobian)
         if hasattr(self.progress, "update"):  # a bar (hybridsim.progress.Progress) of max_nfev residuals

@@ -55,6 +55,10 @@ class Objective:
     progress : bool or Progress
         Report each evaluation on stderr: a line rewritten in place, or a step of a
         :class:`hybridsim.progress.Progress` bar.
+    memo : dict, optional
+        Every point simulated, ``{point bytes: (residual, jacobian or None)}``, shared with an
+        earlier objective of the same problem (same recordings, parameter set, damper and start):
+        a fit run again asks for the same points, and gets them without simulating.
 
     Attributes
     ----------
@@ -71,7 +75,7 @@ class Objective:
     """
 
     def __init__(self, fit_set, parameters, damper, start, *, context, control_peak, force_offsets=True, threads=None,
-                 progress=False):
+                 progress=False, memo=None):
         self.fit_set = list(fit_set)
         self.parameters = parameters
         self.damper = damper
@@ -84,6 +88,8 @@ class Objective:
         self.steps = parameters.steps(start)
         self.nfev = 0
         self._last = (None, None, None)
+        self._point_forces = None  # per recording, the model force at the last point simulated
+        self.memo = memo
         if not self.inside(start):
             raise InputError("the start makes the damper force fall with velocity (dynamic-Hedstrom loss too large): "
                              "the inverse damper function is not unique", key="start")
@@ -107,23 +113,39 @@ class Objective:
         """Its Jacobian, shape (n_used_samples, n_varying) (None at a point beyond the wall)."""
         return self.evaluate(vector, with_jacobian=True)[1]
 
+    def last_evaluation(self, vector):
+        """``(residual, jacobian)`` if the last point simulated is ``vector`` with its Jacobian, else None."""
+        key, residual, jacobian = self._last
+        return (residual, jacobian) if key == vector.tobytes() and jacobian is not None else None
+
     def evaluate(self, vector, *, with_jacobian):
         """``(residual, jacobian or None)`` at ``vector``; the last point simulated is remembered."""
         key = vector.tobytes()
         if key == self._last[0] and (not with_jacobian or self._last[2] is not None):
             return self._last[1], self._last[2]
+        remembered = self.memo.get(key) if self.memo is not None else None
+        if remembered is not None and (not with_jacobian or remembered[1] is not None):
+            self._last = (key, *remembered)
+            self._point_forces = None  # not kept in the memo: a Jacobian asked for next simulates the point again
+            return remembered
         if not self.inside(vector):
             return WALL_FACTOR * self.start_residual, None
-        models = [self.model(vector)]
+        # a Jacobian asked for at the point just simulated for its residual (the optimiser's way after an
+        # accepted step) simulates only the shifted points
+        known = self._point_forces if key == self._last[0] else None
+        models = [] if known is not None else [self.model(vector)]
         signs = []
         if with_jacobian:
             for j in range(vector.size):
                 sign, shifted = self._difference_point(vector, j)
                 signs.append(sign)
                 models.append(self.model(shifted))
-        residual_parts, jacobian_parts = [], []
-        for p, weight in zip(self.fit_set, self.weights):
-            forces = p.simulate_forces(models, threads=self.threads, context=self.context)
+        residual_parts, jacobian_parts, point_forces = [], [], []
+        for index, (p, weight) in enumerate(zip(self.fit_set, self.weights)):
+            forces = list(p.simulate_forces(models, threads=self.threads, context=self.context))
+            if known is not None:
+                forces.insert(0, known[index])
+            point_forces.append(forces[0])
             part = (forces[0][p.mask] - p.measured_N) * weight
             residual_parts.append(centred(part, self.force_offsets))
             if with_jacobian:
@@ -134,6 +156,9 @@ class Objective:
         residual = np.concatenate(residual_parts)
         jacobian = np.vstack(jacobian_parts) if with_jacobian else None
         self._last = (key, residual, jacobian)
+        self._point_forces = point_forces
+        if self.memo is not None:
+            self.memo[key] = (residual, jacobian)
         if hasattr(self.progress, "update"):  # a bar (hybridsim.progress.Progress) of max_nfev residuals
             # the optimiser's max_nfev counts residual evaluations; a Jacobian only moves the note
             self.progress.update(0 if with_jacobian else 1, status=f"cost {0.5 * residual @ residual:.6g}")

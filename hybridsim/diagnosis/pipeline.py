@@ -147,7 +147,7 @@ def _diagnose(recordings, config, progress, shortlist, rounds, peers, discovery)
     rankings = []
     for round_number in range(1, rounds + 1):
         ranking = rank(selection.current, prepared, context=context, active=selection.accepted,
-                       exclude=selection.tried, progress=progress)
+                       exclude=selection.settled, progress=progress)
         rankings.append(ranking)
         advance(progress)
         if not selection.forward(ranking, round_number, shortlist=shortlist):

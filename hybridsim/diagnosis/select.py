@@ -117,6 +117,35 @@ class Selection:
         """The fit's :class:`hybridsim.diagnosis.crossval.CrossValidation` on this selection's folds."""
         return cross_validate(fit, self.prepared, context=self.context, folds=self.folds)
 
+    @property
+    def pending(self):
+        """Effects that passed the rule in an earlier round but lost it to another, best CV gain first.
+
+        The round's winner may be a proxy for them or they for it: each is tested again with the
+        winner in the model, and a true second effect is not left out because it was ranked beside
+        the first (its place would otherwise go to whatever mops up its residual).
+        """
+        passed = {}
+        for candidate in self.candidates:  # in the order tried: a later, failed retest settles an effect
+            name = candidate["name"]
+            if candidate.get("passed") and name not in self.accepted:
+                passed[name] = candidate["cv_gain"]
+            else:
+                passed.pop(name, None)
+        return sorted(passed, key=lambda name: -passed[name])
+
+    @property
+    def settled(self):
+        """Effects tried and not :attr:`pending`: the ranking of a later round leaves them out."""
+        return self.tried - set(self.pending)
+
+    def shortlist_of(self, ranking, shortlist=SHORTLIST):
+        """The round's refits: the :attr:`pending` effects first, then the best-ranked others, ``shortlist`` in all."""
+        scores = dict(ranking)
+        names = [name for name in self.pending if name in scores]
+        names += [name for name, _ in ranking if name not in names]
+        return [(name, scores[name]) for name in names[:shortlist]]
+
     def forward(self, ranking, round_number, *, shortlist=SHORTLIST):
         """Refit the shortlist with all parameters free; accept the passing one of largest CV gain.
 
@@ -126,7 +155,7 @@ class Selection:
             Whether an effect was accepted (the next round compares against it).
         """
         best = None
-        for name, score in ranking[:shortlist]:
+        for name, score in self.shortlist_of(ranking, shortlist):
             self.tried.add(name)
             say(self.progress, f"round {round_number}: refitting with {name} (all parameters free)")
             fit = self.refit({**self.accepted, name: {}}, self.current.damper)

@@ -193,7 +193,8 @@ def _score(case, result, truth):
         "fit_after_to_floor": result.final.nrmse_fit / floor_fit if floor_fit else None,
         "holdout": held, "cross_validation": _cross_validation_figures(data), "elapsed_s": result.elapsed_s,
         # what the diagnosis tried and why it kept or dropped each (so a wrong answer can be read from prove.json)
-        "candidates": [{key: c[key] for key in ("name", "round", "accepted", "nrmse_holdout", "delta_bic", "dropped") if key in c}
+        "candidates": [{key: c[key] for key in ("name", "round", "accepted", "passed", "nrmse_holdout", "delta_bic", "nrmse_cv",
+                                                         "cv_gain", "cv_sigma", "cv_relative_gain", "dropped") if key in c}
                        for c in data.get("candidates", [])],
     }
     floor_all = _pooled_floor(energies, list(energies))

@@ -36,9 +36,10 @@ def plan():
     return tuple(tests)
 
 
-def write_lag_set(folder, *, lag_s=5e-3, noise_fraction=0.01, correlation=0.95, seed=1):
-    """Write the set (and the nominal ``config.toml``) into ``folder``; ``lag_s = None`` conceals nothing.
+def write_lag_set(folder, *, lag_s=5e-3, noise_fraction=0.01, correlation=0.95, seed=1, others=()):
+    """Write the set (and the nominal ``config.toml``) into ``folder``; ``lag_s = None`` conceals no lag.
 
+    ``others``: further truth effects concealed beside the lag (``hybridsim.synthetic.truth`` instances).
     Returns the nominal config.  The true base is the nominal one with the seed's kind of errors
     (viscosity 0.5x, stiffness 0.3x, yield 1.2x).
     """
@@ -50,7 +51,7 @@ def write_lag_set(folder, *, lag_s=5e-3, noise_fraction=0.01, correlation=0.95, 
                     mass_kg=damper.mass_kg)
     # a slew limit far above what a 5 ms lag asks for: the lag alone is concealed
     effects = () if lag_s is None else (SlewLimitedFieldLag(time_constant_s=lag_s, slew_rate_N_per_s=1e9),)
-    model = TruthModel(base, effects)
+    model = TruthModel(base, effects + tuple(others))
     folder.mkdir(parents=True, exist_ok=True)
     for test in plan():
         times = np.arange(int(math.floor(test.duration_s * SAMPLE_HZ + 1e-9)) + 1) / SAMPLE_HZ

@@ -160,3 +160,46 @@ def test_a_set_of_one_recording_is_cross_validated_without_a_crash(tmp_path):
     assert unit.model_N.shape == unit.measured_N.shape and np.all(np.isfinite(unit.model_N))
     assert unit.effect_share == {"seal_friction": 0.0} and unit.blind_to("seal_friction")
     assert not cv.units["forecast"][name].blind_to("seal_friction")
+
+
+def test_an_effect_that_passed_but_lost_its_round_is_tested_again_with_the_winner_in():
+    # the bookkeeping alone, on a hand-written candidate log (no fits): round 1's passing loser is re-tested
+    # first in round 2; a rejected one stays out; a failed re-test settles it
+    from hybridsim.diagnosis.select import Selection
+
+    selection = Selection.__new__(Selection)
+    selection.accepted = {"field_lag": {}}
+    selection.tried = {"field_lag", "seal_friction", "recorder_filter", "preyield_flow"}
+    selection.candidates = [
+        {"name": "field_lag", "passed": True, "cv_gain": 3.0},
+        {"name": "seal_friction", "passed": True, "cv_gain": 2.0},
+        {"name": "recorder_filter", "passed": True, "cv_gain": 1.0},
+        {"name": "preyield_flow", "passed": False, "cv_gain": 0.5},
+    ]
+    assert selection.pending == ["seal_friction", "recorder_filter"]
+    assert selection.settled == {"field_lag", "preyield_flow"}
+    ranking = [("entrained_air", 0.5), ("recorder_filter", 0.2), ("seal_friction", 0.1), ("gas_spring", 0.05)]
+    assert selection.shortlist_of(ranking, 3) == [("seal_friction", 0.1), ("recorder_filter", 0.2), ("entrained_air", 0.5)]
+    selection.candidates.append({"name": "recorder_filter", "passed": False, "cv_gain": -1.0})
+    assert selection.pending == ["seal_friction"]
+    assert "recorder_filter" in selection.settled
+
+
+def test_a_lag_and_a_friction_that_both_pass_round_one_are_both_named(tmp_path):
+    """The 5 ms lag of the one switching test and a Stribeck seal friction: both pass round 1, the lag wins it.
+    The friction must be tried again beside the lag (it used to be left out of round 2's ranking, and the
+    diagnosis then named the lag alone, or the lag and a discovered sign(v) term as the friction's proxy)."""
+    from hybridsim.synthetic.truth import StribeckFriction
+
+    folder = tmp_path / "lag_friction"
+    friction = StribeckFriction(coulomb_force_N=40.0, static_force_N=60.0, stribeck_speed_m_s=0.01,
+                                regularising_speed_m_s=1e-3)
+    config = write_lag_set(folder, lag_s=5e-3, correlation=0.95, others=(friction,))
+    result = diagnose(read_recording_set(folder, config=config), config, shortlist=2, rounds=2, discovery=False)
+    first = [c for c in result.candidates if c["round"] == 1]
+    assert {c["name"] for c in first if c["passed"]} == {"field_lag", "seal_friction"}
+    assert sorted(result.missing_physics) == ["field_lag", "seal_friction"]
+    again = next(c for c in result.candidates if c["round"] == 2 and c["name"] == "seal_friction")
+    assert again["accepted"] and again["cv_gain"] > 3.0 * again["cv_sigma"]
+    # the Coulomb level comes back near the truth's (the catalogue form has no Stribeck peak: 40-60 N)
+    assert 35.0 < result.final.effects["seal_friction"]["friction_force_N"] < 65.0

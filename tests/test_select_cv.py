@@ -180,6 +180,10 @@ def test_an_effect_that_passed_but_lost_its_round_is_tested_again_with_the_winne
     assert selection.settled == {"field_lag", "preyield_flow"}
     ranking = [("entrained_air", 0.5), ("recorder_filter", 0.2), ("seal_friction", 0.1), ("gas_spring", 0.05)]
     assert selection.shortlist_of(ranking, 3) == [("seal_friction", 0.1), ("recorder_filter", 0.2), ("entrained_air", 0.5)]
+    # the share of its earlier gain a re-tested effect keeps: a second true effect keeps most, a proxy little
+    assert selection.kept_share("seal_friction", 1.5) == pytest.approx(0.75)
+    assert selection.kept_share("recorder_filter", 0.04) == pytest.approx(0.04)
+    assert selection.kept_share("entrained_air", 1.0) is None  # never passed before: no earlier gain to keep
     selection.candidates.append({"name": "recorder_filter", "passed": False, "cv_gain": -1.0})
     assert selection.pending == ["seal_friction"]
     assert "recorder_filter" in selection.settled
@@ -201,5 +205,7 @@ def test_a_lag_and_a_friction_that_both_pass_round_one_are_both_named(tmp_path):
     assert sorted(result.missing_physics) == ["field_lag", "seal_friction"]
     again = next(c for c in result.candidates if c["round"] == 2 and c["name"] == "seal_friction")
     assert again["accepted"] and again["cv_gain"] > 3.0 * again["cv_sigma"]
+    # the friction's signature is its own: with the lag in the model it keeps (here: more than) its round-1 gain
+    assert again["cv_gain_kept_share"] > 0.5
     # the Coulomb level comes back near the truth's (the catalogue form has no Stribeck peak: 40-60 N)
     assert 35.0 < result.final.effects["seal_friction"]["friction_force_N"] < 65.0

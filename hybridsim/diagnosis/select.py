@@ -7,7 +7,9 @@ feeds falls beyond chance under a coloured-noise model of the residual
 (:mod:`hybridsim.diagnosis.crossval`: blocked K-fold over recordings and a
 forecast in time).  Greedy forward rounds, each candidate judged with the
 effects already accepted in the model, then a backward step (docs/design.md,
-diagnosis, step 4).  The hold-out error is still computed and reported; it no
+diagnosis, step 4).  An effect that passed a round but lost it to another is
+tested again in the next round, with the winner in the model, and must then keep
+a share of its gain: a proxy for the winner loses nearly all of it.  The hold-out error is still computed and reported; it no
 longer decides.
 """
 
@@ -27,6 +29,10 @@ from hybridsim.fitting.calibration import fit_recordings
 DECISIVE_DELTA_BIC = 10.0
 #: Candidates refitted per round.
 SHORTLIST = 3
+#: An effect tested again after another joined must keep at least this share of the CV gain it had before
+#: (:meth:`Selection.kept_share`): a second effect with a signature of its own keeps most of it, a proxy for
+#: the effect that joined keeps only that effect's form mismatch.
+MIN_KEPT_SHARE = 0.25
 
 
 def effective_bic(fit, prepared, *, n_eff=None):
@@ -139,6 +145,16 @@ class Selection:
         """Effects tried and not :attr:`pending`: the ranking of a later round leaves them out."""
         return self.tried - set(self.pending)
 
+    def kept_share(self, name, cv_gain):
+        """``cv_gain`` over the CV gain ``name`` earned when it passed in an earlier round; None if it never did.
+
+        Both are falls of the same normalised CV error, so they compare across rounds.  Near 1 (or
+        above) when ``name``'s signature is its own; near 0 when what it explained before was the
+        effect accepted since (it then only mops up that effect's form mismatch).
+        """
+        earlier = [c["cv_gain"] for c in self.candidates if c["name"] == name and c.get("passed")]
+        return cv_gain / max(earlier) if earlier else None
+
     def shortlist_of(self, ranking, shortlist=SHORTLIST):
         """The round's refits: the :attr:`pending` effects first, then the best-ranked others, ``shortlist`` in all."""
         scores = dict(ranking)
@@ -148,6 +164,9 @@ class Selection:
 
     def forward(self, ranking, round_number, *, shortlist=SHORTLIST):
         """Refit the shortlist with all parameters free; accept the passing one of largest CV gain.
+
+        An effect tested again (it passed in an earlier round and lost it) passes only if it also
+        keeps :data:`MIN_KEPT_SHARE` of its earlier CV gain (:meth:`kept_share`).
 
         Returns
         -------
@@ -165,15 +184,17 @@ class Selection:
             gain = holdout_gain(fit, self.current)
             cv = self.cross_validate(fit)
             test = compare(self.current_cv, cv, name)
-            passed = decisive(delta, test)
+            kept = self.kept_share(name, test["cv_gain"])
+            passed = decisive(delta, test) and (kept is None or kept >= MIN_KEPT_SHARE)
             self.candidates.append({"name": name, "round": round_number, "score": score, "params": dict(fit.effects[name]),
                                     "stderr": dict(fit.effect_stderr.get(name, {})), "nrmse_fit": fit.nrmse_fit,
                                     "nrmse_holdout": fit.nrmse_holdout, "delta_bic": delta, "effective_samples": n_eff,
                                     "residual_correlation": rho, "holdout_gain": gain, **test, "accepted": False,
-                                    "passed": passed})
+                                    "passed": passed, "cv_gain_kept_share": kept})
             say(self.progress, f"  {name}: NRMSE fit {fit.nrmse_fit:.4f}, hold-out {fit.nrmse_holdout:.4f} "
-                               f"({gain:+.1%}), effective-sample dBIC {delta:.1f}, {_cv_text(test)} "
-                               f"-> {'passes' if passed else 'rejected'}")
+                               f"({gain:+.1%}), effective-sample dBIC {delta:.1f}, {_cv_text(test)}"
+                               + ("" if kept is None else f", {kept:.0%} of its earlier CV gain kept")
+                               + f" -> {'passes' if passed else 'rejected'}")
             if passed and (best is None or test["cv_gain"] > best[1]):
                 best = (name, test["cv_gain"], fit, len(self.candidates) - 1, cv)
         if best is None:

@@ -194,7 +194,7 @@ def _score(case, result, truth):
         "holdout": held, "cross_validation": _cross_validation_figures(data), "elapsed_s": result.elapsed_s,
         # what the diagnosis tried and why it kept or dropped each (so a wrong answer can be read from prove.json)
         "candidates": [{key: c[key] for key in ("name", "round", "accepted", "passed", "nrmse_holdout", "delta_bic", "nrmse_cv",
-                                                         "cv_gain", "cv_sigma", "cv_relative_gain", "dropped") if key in c}
+                                                         "cv_gain", "cv_sigma", "cv_relative_gain", "cv_gain_kept_share", "dropped") if key in c}
                        for c in data.get("candidates", [])],
     }
     floor_all = _pooled_floor(energies, list(energies))

@@ -7,7 +7,9 @@ feeds falls beyond chance under a coloured-noise model of the residual
 (:mod:`hybridsim.diagnosis.crossval`: blocked K-fold over recordings and a
 forecast in time).  Greedy forward rounds, each candidate judged with the
 effects already accepted in the model, then a backward step (docs/design.md,
-diagnosis, step 4).  The hold-out error is still computed and reported; it no
+diagnosis, step 4).  An effect that passed a round but lost it to another is
+tested again in the next round, with the winner in the model, and must then keep
+a share of its gain: a proxy for the winner loses nearly all of it.  The hold-out error is still computed and reported; it no
 longer decides.
 
 **Early stop** (:class:`EarlyStop`).  A candidate's fit is ended as soon as even an
@@ -41,6 +43,10 @@ STOP_SAFETY = 10.0
 SETTLED_DELTA_BIC = 1.0
 #: A settled fit whose CV gain is below this (worse on unseen data than the current model) is rejected there.
 SETTLED_CV_GAIN = 0.0
+#: An effect tested again after another joined must keep at least this share of the CV gain it had before
+#: (:meth:`Selection.kept_share`): a second effect with a signature of its own keeps most of it, a proxy for
+#: the effect that joined keeps only that effect's form mismatch.
+MIN_KEPT_SHARE = 0.25
 
 
 def effective_bic(fit, prepared, *, n_eff=None):
@@ -193,8 +199,50 @@ class Selection:
         """The fit's :class:`hybridsim.diagnosis.crossval.CrossValidation` on this selection's folds."""
         return cross_validate(fit, self.prepared, context=self.context, folds=self.folds)
 
+    @property
+    def pending(self):
+        """Effects that passed the rule in an earlier round but lost it to another, best CV gain first.
+
+        The round's winner may be a proxy for them or they for it: each is tested again with the
+        winner in the model, and a true second effect is not left out because it was ranked beside
+        the first (its place would otherwise go to whatever mops up its residual).
+        """
+        passed = {}
+        for candidate in self.candidates:  # in the order tried: a later, failed retest settles an effect
+            name = candidate["name"]
+            if candidate.get("passed") and name not in self.accepted:
+                passed[name] = candidate["cv_gain"]
+            else:
+                passed.pop(name, None)
+        return sorted(passed, key=lambda name: -passed[name])
+
+    @property
+    def settled(self):
+        """Effects tried and not :attr:`pending`: the ranking of a later round leaves them out."""
+        return self.tried - set(self.pending)
+
+    def kept_share(self, name, cv_gain):
+        """``cv_gain`` over the CV gain ``name`` earned when it passed in an earlier round; None if it never did.
+
+        Both are falls of the same normalised CV error, so they compare across rounds.  Near 1 (or
+        above) when ``name``'s signature is its own; near 0 when what it explained before was the
+        effect accepted since (it then only mops up that effect's form mismatch).
+        """
+        earlier = [c["cv_gain"] for c in self.candidates if c["name"] == name and c.get("passed")]
+        return cv_gain / max(earlier) if earlier else None
+
+    def shortlist_of(self, ranking, shortlist=SHORTLIST):
+        """The round's refits: the :attr:`pending` effects first, then the best-ranked others, ``shortlist`` in all."""
+        scores = dict(ranking)
+        names = [name for name in self.pending if name in scores]
+        names += [name for name, _ in ranking if name not in names]
+        return [(name, scores[name]) for name in names[:shortlist]]
+
     def forward(self, ranking, round_number, *, shortlist=SHORTLIST):
         """Refit the shortlist with all parameters free; accept the passing one of largest CV gain.
+
+        An effect tested again (it passed in an earlier round and lost it) passes only if it also
+        keeps :data:`MIN_KEPT_SHARE` of its earlier CV gain (:meth:`kept_share`).
 
         Returns
         -------
@@ -202,7 +250,7 @@ class Selection:
             Whether an effect was accepted (the next round compares against it).
         """
         best = None
-        for name, score in ranking[:shortlist]:
+        for name, score in self.shortlist_of(ranking, shortlist):
             self.tried.add(name)
             say(self.progress, f"round {round_number}: refitting with {name} (all parameters free)")
             fit, cv, test, entry = self._try(name, score, round_number)
@@ -248,19 +296,21 @@ class Selection:
         bic, n_eff, rho = effective_bic(fit, self.prepared, n_eff=self.n_eff)
         delta = bic - self.current_bic
         gain = holdout_gain(fit, self.current)
-        passed = not stopped and decisive(delta, test)
+        kept = self.kept_share(name, test["cv_gain"]) if test else None
+        passed = not stopped and decisive(delta, test) and (kept is None or kept >= MIN_KEPT_SHARE)
         entry = {"name": name, "round": round_number, "score": score, "params": dict(fit.effects[name]),
                  "stderr": dict(fit.effect_stderr.get(name, {})), "nrmse_fit": fit.nrmse_fit,
                  "nrmse_holdout": fit.nrmse_holdout, "delta_bic": delta, "effective_samples": n_eff,
                  "residual_correlation": rho, "holdout_gain": gain, **(test or {}), "accepted": False,
-                 "passed": passed, "stopped_early": stopped}
+                 "passed": passed, "stopped_early": stopped, "cv_gain_kept_share": kept}
         if stopped:
             entry["stop_reason"] = ("its BIC gain cannot become decisive" if rule.reason == "cannot pass" else
                                     "settled with a CV gain below zero")
         verdict = (f"stopped early after {fit.nfev} evaluations ({entry['stop_reason']}) -> rejected" if stopped else
                    f"-> {'passes' if passed else 'rejected'}")
         say(self.progress, f"  {name}: NRMSE fit {fit.nrmse_fit:.4f}, hold-out {fit.nrmse_holdout:.4f} ({gain:+.1%}), "
-                           f"effective-sample dBIC {delta:.1f}, " + (_cv_text(test) + " " if test else "") + verdict)
+                           f"effective-sample dBIC {delta:.1f}, " + (_cv_text(test) + " " if test else "")
+                           + ("" if kept is None else f"({kept:.0%} of its earlier CV gain kept) ") + verdict)
         return fit, cv, test, entry
 
     def backward(self):

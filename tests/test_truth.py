@@ -468,3 +468,15 @@ def test_split_fluid_mass_locked_is_the_closed_form_oscillator():
     # the ringing is a real part of the answer: its force is ~1 % of the peak, 1e5 times the tolerance below
     assert np.max(np.abs(kj * free + c * free_rate)) > 1e-3 * np.max(np.abs(expected))
     assert np.max(np.abs(trace.force_N - expected)) < 1e-7 * np.max(np.abs(expected))
+
+
+def test_a_yield_loss_drawn_beside_a_thermal_drift_stays_increasing_in_the_warmed_fluid():
+    """The proof's seed-0 set of this pair (set seed 889014) once stopped in the generator: the warmed
+    fluid's damping fell to 0.26 of the base, below the half the loss law was drawn to stay
+    increasing at, and the generator refused its own draw.  The draw now keeps a margin for it."""
+    from hybridsim.synthetic.proof import set_seed
+
+    drawn = T.draw_set(set_seed(0, "exponential_yield_loss+two_node_thermal"),
+                     effects=("exponential_yield_loss", "two_node_thermal"))
+    assert [e["kind"] for e in drawn.truth["effects"]] == ["exponential_yield_loss", "two_node_thermal"]
+    assert all(np.all(np.isfinite(r.force_N)) for r in drawn.recordings)

@@ -725,7 +725,13 @@ def _non_round(rng, low, high, decimals):
             return value
 
 
-def _draw_effect(kind, rng, base, geometry, field_max, speed_max):
+#: The lowest damping, as a share of the base's, a yield-loss law is drawn to stay increasing at:
+#: half alone, a fifth with a thermal drift concealed beside, whose warmed fluid reached
+#: 0.26 of the base damping in a drawn set (the proof's seed-0 yield-loss + thermal set, set seed 889014).
+YIELD_LOSS_DAMPING_MARGIN = {False: 0.5, True: 0.2}
+
+
+def _draw_effect(kind, rng, base, geometry, field_max, speed_max, *, with_thermal=False):
     if kind == "stribeck_friction":
         coulomb = float(rng.uniform(15.0, 50.0))
         return StribeckFriction(coulomb_force_N=coulomb, static_force_N=coulomb * float(rng.uniform(1.3, 2.0)),
@@ -751,8 +757,10 @@ def _draw_effect(kind, rng, base, geometry, field_max, speed_max):
             effect = ExponentialYieldLoss(yield_loss_fraction=float(rng.uniform(0.15, 0.35)),
                                           transition_speed_m_s=float(rng.uniform(0.08, 0.3)))
             try:
-                # at half the damping: margin for a warming fluid when thermal drift is concealed with it
-                TruthModel(base, (effect,)).smallest_slope_N_s_m(field_max, 3.0 * speed_max, damping_N_s_m=0.5 * base.damping_N_s_m)
+                # at a share of the damping: margin for a warming fluid when thermal drift is concealed with it
+                margin = YIELD_LOSS_DAMPING_MARGIN[bool(with_thermal)]
+                TruthModel(base, (effect,)).smallest_slope_N_s_m(field_max, 3.0 * speed_max,
+                                                                 damping_N_s_m=margin * base.damping_N_s_m)
                 return effect
             except InputError:
                 continue
@@ -919,7 +927,8 @@ def draw_set(seed, *, effects=None, coloured_noise=None, switching_tests=None, n
     tests = draw_plan(rng, sample_hz, switching_tests=switching_tests, require_switching="slew_limited_field_lag" in kinds)
     field_max = max(max(test.field_kV_mm) for test in tests)
     speed_max = max(2.0 * math.pi * test.frequency_Hz * test.amplitude_m for test in tests)
-    model = TruthModel(base, tuple(_draw_effect(kind, rng, base, nominal.geometry, max(field_max, 4.0), speed_max) for kind in kinds))
+    model = TruthModel(base, tuple(_draw_effect(kind, rng, base, nominal.geometry, max(field_max, 4.0), speed_max,
+                                                with_thermal="two_node_thermal" in kinds) for kind in kinds))
     coloured = bool(rng.random() < 0.5) if coloured_noise is None else bool(coloured_noise)
     noise = NoiseModel(force_fraction=float(rng.uniform(0.005, 0.02)),
                        force_correlation=float(rng.uniform(0.9, 0.99)) if coloured else 0.0,

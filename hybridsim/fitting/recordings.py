@@ -46,7 +46,7 @@ import numpy as np
 
 from hybridsim.errors import InputError
 from hybridsim.model.control_signal import interpret_control
-from hybridsim.model.inputs import SampledMotion
+from hybridsim.model.inputs import SampledMotion, derivative_window
 
 MAGIC = "# hybridsim recording v1"
 
@@ -151,20 +151,27 @@ class Recording:
     def motion(self, *, window=None):
         """The measured motion, smoothed and differentiated (:class:`SampledMotion`).
 
-        The default window is about 1/10 of the motion period (odd, at least 7
-        samples): narrow enough to leave a sinusoid's shape alone (a cubic's bias
-        over 1/10 of a period is ~2e-4 of the amplitude), wide enough that
-        displacement noise near the fluid column's resonances (~100 Hz) does not
-        drive the model.  Noise the window lets through is an errors-in-variables
-        problem: a model with a resonance rings on it where the measured force does
-        not, and the fit shrinks the resonance to suppress that -- with 0.2 % of the
-        amplitude as white displacement noise, 1/20 of a period (the previous default)
-        fitted a concealed 2 kg fluid mass 16 % low, 1/10 fits it 3 % low (and the
-        force error is lower too).
+        The default Savitzky-Golay window and order are matched to the recording's displacement
+        noise (:func:`~hybridsim.model.inputs.derivative_window`), between 1/10 and 1/2 of the
+        motion period.  The 1/10 floor keeps displacement noise near the fluid column's resonances
+        (~100 Hz) from driving the model; above it the window grows with the noise.  Noise the
+        window lets through is an errors-in-variables problem: the model's force follows it where
+        the measured force does not.  On a truth-generator null with white displacement noise of
+        0.26 % of the amplitude, a fixed 1/10-period cubic left a baseline weighted residual of
+        2.0x the force-noise floor (its sum of squares), and a smoothing of the model force
+        (``recorder_filter``) gained 12 % and passed as physics; matched to the noise (quintic,
+        about half a period there) the baseline leaves 1.15x and the filter gains 0.8 %.  In the
+        half window at each end, where the long window cannot centre, a fit of at most 1/3 period
+        takes over (a quintic over half a period extrapolates to 2e-2 of the velocity amplitude
+        at the last sample; this keeps the old end error, 2.3e-3).
         """
         if window is None:
             per_period = 1.0 / (self.frequency_Hz * self.sample_interval_s)
-            window = max(7, int(per_period / 10) | 1)
+            shortest = max(7, int(per_period / 10) | 1)
+            longest = max(shortest, int(per_period / 2) | 1)
+            window, order = derivative_window(self.t_s, self.x_m, shortest=shortest, longest=longest)
+            edge = min(window, max(shortest, int(per_period / 3) | 1))
+            return SampledMotion.from_samples(self.t_s, self.x_m, window=window, polyorder=order, edge_window=edge)
         return SampledMotion.from_samples(self.t_s, self.x_m, window=window)
 
     def control_signal(self):

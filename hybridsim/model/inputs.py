@@ -7,7 +7,8 @@ Motions are evaluated inside the kernels from a code and a parameter array:
 * :class:`SampledMotion` -- motion from recorded samples.  Velocity and
   acceleration come from a **Savitzky-Golay smoothing differentiator** (a cubic
   fitted over a sliding window, default 21 samples = 21 ms at 1 kHz; the
-  seed's rig measured displacement, not velocity).  Between samples the kernel
+  seed's rig measured displacement, not velocity; a recording matches window and
+  order to its displacement noise, :func:`derivative_window`).  Between samples the kernel
   uses the cubic Hermite interpolant of the smoothed displacement and its
   derivative, and interpolates acceleration linearly.
 
@@ -84,7 +85,95 @@ class SineMotion:
         return x, self.amplitude_m * omega * np.cos(phase), -self.amplitude_m * omega**2 * np.sin(phase)
 
 
-def smooth_derivatives(t, x, *, window=21, polyorder=3):
+#: Polynomial orders the noise-matched differentiator chooses from (:func:`derivative_window`).
+DERIVATIVE_ORDERS = (3, 5)
+#: Window lengths tried between the shortest and the longest, geometrically spaced.
+DERIVATIVE_WINDOW_CANDIDATES = 24
+#: A spectral bin counts as motion (not noise) above this many times the noise level, times
+#: ``log(1000 n_bins)``: white noise's largest bin stays below it with probability ~0.999.
+_SIGNAL_BIN_FACTOR = 1000.0
+
+
+#: Order of the differences :func:`displacement_noise_std` reads the noise from.
+NOISE_DIFFERENCE_ORDER = 6
+
+
+def displacement_noise_std(x):
+    """Standard deviation of the white measurement noise on ``x``, from its sixth differences, m.
+
+    White noise of variance ``s^2`` gives sixth differences of variance ``C(12, 6) s^2 = 924 s^2``,
+    while a smooth motion's sixth difference is ``X (2 pi f dt)^6``: 5e-7 of the amplitude even
+    at 40 samples per period (third differences leave 9e-4 there, more than a rig's noise).  The
+    median absolute deviation keeps a field step or a glitch from counting as noise.  Noise that
+    was low-passed before it was recorded shows here only by what is left of it at the highest
+    frequencies, which is what a further smoothing could remove.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n,), n > 6
+        Evenly sampled displacement, m.
+    """
+    differences = np.diff(np.asarray(x, dtype=float), NOISE_DIFFERENCE_ORDER)
+    deviation = np.median(np.abs(differences - np.median(differences)))
+    gain = math.comb(2 * NOISE_DIFFERENCE_ORDER, NOISE_DIFFERENCE_ORDER)
+    return float(1.482602218505602 * deviation / math.sqrt(gain))
+
+
+def derivative_window(t, x, *, shortest, longest):
+    """The Savitzky-Golay window and order whose velocity is predicted nearest the truth.
+
+    For each candidate (order in :data:`DERIVATIVE_ORDERS`, odd windows from ``shortest`` to
+    ``longest``) the velocity's mean square error is predicted as the filter's bias on the
+    recording's own motion spectrum -- ``sum_f |H(f) - i 2 pi f|^2 S(f)``, with ``S`` the tapered
+    periodogram of ``x`` where it stands clearly above the noise -- plus its noise gain,
+    ``s^2 sum_j h_j^2`` for the displacement noise ``s`` of :func:`displacement_noise_std`.  The
+    smallest wins.  Noisy displacement so gets a longer window (a fixed one lets the noise
+    drive the model's force: an errors-in-variables error that a fit then reads as physics);
+    clean displacement keeps a short one.
+
+    Parameters
+    ----------
+    t, x : ndarray, shape (n,)
+        Evenly spaced times (s) and displacements (m).
+    shortest, longest : int
+        Odd window bounds, samples.
+
+    Returns
+    -------
+    window, polyorder : int
+    """
+    from scipy.signal import savgol_coeffs
+
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float)
+    n = x.size
+    longest = min(longest, n if n % 2 == 1 else n - 1)
+    shortest = min(shortest, longest)
+    dt = (t[-1] - t[0]) / (n - 1)
+    noise = displacement_noise_std(x)
+    taper = np.hanning(n)
+    taper_energy = float(taper @ taper)
+    power = np.abs(np.fft.rfft((x - x.mean()) * taper)) ** 2 / taper_energy
+    level = noise**2 * math.log(_SIGNAL_BIN_FACTOR * power.size)
+    # each bin's share of the motion's variance (noise-only bins left out: their excess is chance)
+    share = np.where(power > level, power - noise**2, 0.0) * 2.0 / n
+    omega = 2.0 * math.pi * np.fft.rfftfreq(n, dt)
+    windows = sorted({int(w) | 1 for w in np.geomspace(shortest, longest, DERIVATIVE_WINDOW_CANDIDATES)} | {shortest | 1})
+    best, best_error = (shortest | 1, DERIVATIVE_ORDERS[0]), math.inf
+    for order in DERIVATIVE_ORDERS:
+        for window in windows:
+            if window <= order + 1 or window > longest:
+                continue
+            weights = savgol_coeffs(window, order, deriv=1, delta=dt, use="dot")
+            # the centred filter's response sum_j h_j exp(i omega (j - m) dt), on the periodogram's bins
+            response = np.conj(np.fft.rfft(weights, n)) * np.exp(-1j * omega * (window // 2) * dt)
+            error = float(np.sum(np.abs(response - 1j * omega) ** 2 * share) + noise**2 * float(weights @ weights))
+            if error < best_error:
+                best, best_error = (window, order), error
+    return best
+
+
+def smooth_derivatives(t, x, *, window=21, polyorder=3, edge_window=None):
     """Smoothed displacement, velocity and acceleration from evenly sampled ``x``.
 
     Savitzky-Golay smoothing differentiator: a polynomial of ``polyorder``
@@ -100,6 +189,9 @@ def smooth_derivatives(t, x, *, window=21, polyorder=3):
         Odd number of samples in the fitting window.
     polyorder : int
         Degree of the local polynomial.
+    edge_window : int, optional
+        A shorter window (same order) for the ``window // 2`` samples at each end, where
+        ``window`` cannot centre; None: ``window`` throughout (SciPy's ``mode="interp"``).
 
     Returns
     -------
@@ -119,6 +211,14 @@ def smooth_derivatives(t, x, *, window=21, polyorder=3):
     x_smooth = savgol_filter(x, window, polyorder, mode="interp")
     v = savgol_filter(x, window, polyorder, deriv=1, delta=dt, mode="interp")
     a = savgol_filter(x, window, polyorder, deriv=2, delta=dt, mode="interp")
+    if edge_window is not None and edge_window < window:
+        # where the long window cannot centre its polynomial extrapolates (2e-2 of a sinusoid's velocity
+        # amplitude at the end for a quintic over half a period): the shorter fit takes over there
+        half = window // 2
+        for smoothed, derivative in ((x_smooth, 0), (v, 1), (a, 2)):
+            short = savgol_filter(x, edge_window, polyorder, deriv=derivative, delta=dt, mode="interp")
+            smoothed[:half] = short[:half]
+            smoothed[-half:] = short[-half:]
     return x_smooth, v, a
 
 
@@ -137,10 +237,10 @@ class SampledMotion:
     code = MOTION_SAMPLED
 
     @classmethod
-    def from_samples(cls, t_s, x_m, *, window=21, polyorder=3):
+    def from_samples(cls, t_s, x_m, *, window=21, polyorder=3, edge_window=None):
         """Differentiate recorded displacement (see :func:`smooth_derivatives`)."""
         t = np.ascontiguousarray(t_s, dtype=np.float64)
-        x_smooth, v, a = smooth_derivatives(t, x_m, window=window, polyorder=polyorder)
+        x_smooth, v, a = smooth_derivatives(t, x_m, window=window, polyorder=polyorder, edge_window=edge_window)
         return cls(t, np.ascontiguousarray(x_smooth), np.ascontiguousarray(v), np.ascontiguousarray(a))
 
     @classmethod

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from hybridsim.model.inputs import derivative_window, displacement_noise_std, smooth_derivatives
+from hybridsim.model.inputs import derivative_window, displacement_noise_std, savgol, smooth_derivatives
 
 AMPLITUDE_M = 8e-3
 
@@ -77,3 +77,57 @@ def test_noisy_displacement_gets_a_longer_window():
     t, x, _ = _sinusoid(2.0, 1000.0, 3.0, 0.003, seed=0)
     window, order = derivative_window(t, x, shortest=49, longest=249)
     assert window >= 150 and order == 5
+
+
+@pytest.mark.parametrize("window, polyorder", [(7, 3), (181, 5), (1095, 5), (2001, 5), (401, 7)])
+def test_the_local_polynomial_reproduces_a_polynomial_of_its_degree(window, polyorder):
+    # closed form: a least-squares polynomial of degree p reproduces any polynomial of degree <= p,
+    # its value and derivatives, at every sample, ends included (SciPy 1.17's savgol_coeffs does not
+    # for a quintic over 1095 samples: its weights sum to 2e-10)
+    dt = 4e-4
+    t = np.arange(3 * window) * dt
+    u = t / t[-1]
+    coefficients = np.random.default_rng(window).normal(size=polyorder + 1)
+    value = sum(c * u**k for k, c in enumerate(coefficients))
+    slope = sum(k * c * u ** (k - 1) for k, c in enumerate(coefficients) if k) / t[-1]
+    curvature = sum(k * (k - 1) * c * u ** (k - 2) for k, c in enumerate(coefficients) if k > 1) / t[-1] ** 2
+    for derivative, exact in ((0, value), (1, slope), (2, curvature)):
+        estimate = savgol(value, window, polyorder, derivative, dt)
+        assert np.max(np.abs(estimate - exact)) <= 1e-9 * np.max(np.abs(exact)) + 1e-12
+
+
+def test_short_windows_agree_with_scipy():
+    from scipy.signal import savgol_filter
+
+    x = np.random.default_rng(3).normal(size=500).cumsum()
+    for window, polyorder, derivative in ((7, 3, 0), (21, 3, 1), (51, 5, 2), (101, 5, 1)):
+        ours = savgol(x, window, polyorder, derivative, 1e-3)
+        reference = savgol_filter(x, window, polyorder, deriv=derivative, delta=1e-3, mode="interp")
+        assert np.max(np.abs(ours - reference)) <= 1e-8 * np.max(np.abs(reference))
+
+
+def test_a_null_with_displacement_noise_is_fitted_near_its_floor_and_not_read_as_a_filter(tmp_path):
+    """The truth generator's white null of proof seed 3 (1 kHz, displacement noise 0.26 % of the stroke).
+
+    With the old fixed tenth-period cubic its baseline left 2.0x the force-noise floor (sum of
+    squares) and a smoothing of the model force gained 12 %: ``recorder_filter`` passed.  The floor
+    is the generator's own noise draw (truth file), not anything the fit computes.
+    """
+    from hybridsim.diagnosis.crossval import CV_GAIN
+    from hybridsim.fitting.calibration import fit_recordings
+    from hybridsim.fitting.preparation import prepare_all
+    from hybridsim.fitting.recordings import read_recording_set
+    from hybridsim.model.config import load_config
+    from hybridsim.synthetic.proof import set_seed
+    from hybridsim.synthetic.truth import write_truth_set
+
+    truth, _ = write_truth_set(set_seed(3, "none/white"), tmp_path / "null", effects="none", coloured_noise=False)
+    config = load_config(tmp_path / "null" / "config.toml")
+    prepared = prepare_all(read_recording_set(tmp_path / "null", config=config))
+    baseline = fit_recordings(prepared, config, threads=1)
+    floor = sum(p.residual_weight**2 * truth["noise_energy_by_recording"][p.name]["noise_energy_offset_removed_N2"]
+                * p.mask.mean() for p in prepared if p.name not in baseline.holdout)
+    assert baseline.ssr < 1.3 * floor
+    filtered = fit_recordings(prepared, config, start=baseline.damper, effects={"recorder_filter": {}},
+                              holdout=baseline.holdout, threads=1)
+    assert 1.0 - filtered.ssr / baseline.ssr < CV_GAIN

@@ -142,8 +142,6 @@ def derivative_window(t, x, *, shortest, longest):
     -------
     window, polyorder : int
     """
-    from scipy.signal import savgol_coeffs
-
     t = np.asarray(t, dtype=float)
     x = np.asarray(x, dtype=float)
     n = x.size
@@ -164,7 +162,7 @@ def derivative_window(t, x, *, shortest, longest):
         for window in windows:
             if window <= order + 1 or window > longest:
                 continue
-            weights = savgol_coeffs(window, order, deriv=1, delta=dt, use="dot")
+            weights = savgol_weights(window, order, 1, dt)
             # the centred filter's response sum_j h_j exp(i omega (j - m) dt), on the periodogram's bins
             response = np.conj(np.fft.rfft(weights, n)) * np.exp(-1j * omega * (window // 2) * dt)
             error = float(np.sum(np.abs(response - 1j * omega) ** 2 * share) + noise**2 * float(weights @ weights))
@@ -173,12 +171,74 @@ def derivative_window(t, x, *, shortest, longest):
     return best
 
 
+def _local_polynomial_operators(window, polyorder):
+    """Least-squares operators of a polynomial fitted over ``window`` samples, positions scaled to [-1, 1].
+
+    Returns ``(solve, positions)``: ``solve @ y`` gives the polynomial's coefficients in the scaled
+    position ``u = (j - m) / m`` (``m = window // 2``) for samples ``y`` of the window.  Scaling the
+    positions keeps the fit well conditioned: SciPy's ``savgol_coeffs`` builds it on integer
+    positions and loses every digit for a quintic over ~1000 samples (1.17: weights summing to
+    2e-10 instead of 1).
+    """
+    half = window // 2
+    positions = (np.arange(window) - half) / half
+    vandermonde = positions[:, None] ** np.arange(polyorder + 1)
+    q, r = np.linalg.qr(vandermonde)
+    return np.linalg.solve(r, q.T), positions
+
+
+def _derivative_rows(points, polyorder, derivative):
+    """Rows that take polynomial coefficients (in ``u``) to the ``derivative``-th ``u``-derivative at ``points``."""
+    powers = np.arange(polyorder + 1)
+    factor = np.ones(polyorder + 1)
+    for k in range(derivative):
+        factor = factor * (powers - k)
+    exponent = np.maximum(powers - derivative, 0)
+    return np.where(powers >= derivative, factor * np.asarray(points, dtype=float)[:, None] ** exponent, 0.0)
+
+
+def savgol_weights(window, polyorder, derivative, dt):
+    """Centred Savitzky-Golay weights (``estimate_k = weights @ y[k - m : k + m + 1]``), well conditioned.
+
+    Parameters
+    ----------
+    window, polyorder, derivative : int
+        Odd window (samples), polynomial degree, order of the derivative.
+    dt : float
+        Sample interval, s; the weights of a derivative of order d carry 1/s^d.
+    """
+    solve, _ = _local_polynomial_operators(window, polyorder)
+    rows = _derivative_rows([0.0], polyorder, derivative)
+    return (rows @ solve)[0] / ((window // 2) * dt) ** derivative
+
+
+def savgol(x, window, polyorder, derivative, dt):
+    """The Savitzky-Golay estimate of ``x`` or its derivative at every sample, well conditioned.
+
+    Centred fits inside; in the ``window // 2`` samples at each end the first (last) window's
+    polynomial evaluated there, as SciPy's ``mode="interp"``.
+    """
+    x = np.asarray(x, dtype=float)
+    n = x.size
+    half = window // 2
+    solve, positions = _local_polynomial_operators(window, polyorder)
+    scale = (half * dt) ** derivative
+    rows = _derivative_rows(positions, polyorder, derivative)
+    centre = rows[half] @ solve
+    out = np.empty(n)
+    out[half:n - half] = np.correlate(x, centre, mode="valid") / scale
+    out[:half] = (rows[:half] @ (solve @ x[:window])) / scale
+    out[n - half:] = (rows[half + 1:] @ (solve @ x[n - window:])) / scale
+    return out
+
+
 def smooth_derivatives(t, x, *, window=21, polyorder=3, edge_window=None):
     """Smoothed displacement, velocity and acceleration from evenly sampled ``x``.
 
     Savitzky-Golay smoothing differentiator: a polynomial of ``polyorder``
-    least-squares fitted over ``window`` samples around each point (shortened
-    near the ends by SciPy's ``mode="interp"``).  For white noise of standard
+    least-squares fitted over ``window`` samples around each point (near the ends
+    the first or last window's polynomial, as SciPy's ``mode="interp"``; computed
+    on scaled positions, :func:`savgol`).  For white noise of standard
     deviation ``s`` on ``x`` the velocity noise is about ``s / (dt window^1.5)``.
 
     Parameters
@@ -197,8 +257,6 @@ def smooth_derivatives(t, x, *, window=21, polyorder=3, edge_window=None):
     -------
     x_smooth, v, a : ndarray, shape (n,)
     """
-    from scipy.signal import savgol_filter
-
     t = np.asarray(t, dtype=float)
     x = np.asarray(x, dtype=float)
     n = t.size
@@ -208,15 +266,13 @@ def smooth_derivatives(t, x, *, window=21, polyorder=3, edge_window=None):
     window = min(window, n if n % 2 == 1 else n - 1)
     if window <= polyorder:
         polyorder = window - 1
-    x_smooth = savgol_filter(x, window, polyorder, mode="interp")
-    v = savgol_filter(x, window, polyorder, deriv=1, delta=dt, mode="interp")
-    a = savgol_filter(x, window, polyorder, deriv=2, delta=dt, mode="interp")
+    x_smooth, v, a = (savgol(x, window, polyorder, derivative, dt) for derivative in (0, 1, 2))
     if edge_window is not None and edge_window < window:
         # where the long window cannot centre its polynomial extrapolates (2e-2 of a sinusoid's velocity
         # amplitude at the end for a quintic over half a period): the shorter fit takes over there
         half = window // 2
         for smoothed, derivative in ((x_smooth, 0), (v, 1), (a, 2)):
-            short = savgol_filter(x, edge_window, polyorder, deriv=derivative, delta=dt, mode="interp")
+            short = savgol(x, edge_window, min(polyorder, edge_window - 1), derivative, dt)
             smoothed[:half] = short[:half]
             smoothed[-half:] = short[-half:]
     return x_smooth, v, a

@@ -300,7 +300,7 @@ def discovered_step_end(t, t_end, x_end, v_start, v_end, mode, t_reversal, yield
     return t_reversal, control_lagged, force_end, work
 
 
-@inline_kernel
+@kernel
 def discovered_at_sample(t, x, v, mode, force, n_samples, sample_force, sample_t, t_reversal, yield_command,
                          control_lagged, slots):
     """The recorded force at a sample with the discovered force added, and the sample state.

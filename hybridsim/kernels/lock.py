@@ -55,6 +55,7 @@ from hybridsim.kernels.hooks import (
     discovered_on,
     discovered_step_end,
     hook_flags,
+    inertia_residual,
     parallel_force,
     preyield_creep_speed,
     slow_states_at_step_start,
@@ -67,7 +68,7 @@ from hybridsim.kernels.hooks import (
 )
 from hybridsim.kernels.jit import inline_kernel, kernel
 from hybridsim.kernels.layout import CHATTERING, EVENT_LOCATION_FAILED, LOCKED, NONFINITE, SOLVE_FAILED, SUCCESS
-from hybridsim.kernels.motion import MOTION_SINE, motion_state, sine_advance, sine_state
+from hybridsim.kernels.motion import MOTION_SINE, motion_state, motion_state_called, sine_advance, sine_state
 from hybridsim.kernels.steps import log_event, next_step_end, record_sample, record_window, stop_cursor
 from hybridsim.kernels.valve import damper_force, damper_speed_newton, damper_velocity_exact
 
@@ -353,20 +354,22 @@ def solve_inertia_step(v1, force_a, chi_a, x_end, x1, h, fluid_mass, yield_force
     scale = abs(v1) + 0.5 * h * (abs(force_a) + abs(chi_a) + yield_force) / fluid_mass + 1e-9
     low = v1 - scale
     high = v1 + scale
-    f_low = roots.residual(kind, low, args, 0, slots, slots, slots, slots, slots, slots)
-    for _ in range(60):
-        if f_low < 0.0:
+    # the residual of this kind itself, not roots.residual's dispatch on a run-time kind (which would
+    # compile every kind's residual, motion included, at each call site)
+    for expansion in range(61):
+        f_low = inertia_residual(low, v1, force_a, chi_a, x_end, x1, h, fluid_mass, yield_force, damping, stiffness,
+                                 loss, speed_c, slots)  # fmt: skip
+        if f_low < 0.0 or expansion == 60:
             break
         low -= 2.0 * scale
         scale *= 2.0
-        f_low = roots.residual(kind, low, args, 0, slots, slots, slots, slots, slots, slots)
-    f_high = roots.residual(kind, high, args, 0, slots, slots, slots, slots, slots, slots)
-    for _ in range(60):
-        if f_high > 0.0:
+    for expansion in range(61):
+        f_high = inertia_residual(high, v1, force_a, chi_a, x_end, x1, h, fluid_mass, yield_force, damping, stiffness,
+                                  loss, speed_c, slots)  # fmt: skip
+        if f_high > 0.0 or expansion == 60:
             break
         high += 2.0 * scale
         scale *= 2.0
-        f_high = roots.residual(kind, high, args, 0, slots, slots, slots, slots, slots, slots)
     v, iterations = roots.illinois(kind, low, high, f_low, f_high, args, 0, slots, slots, slots, slots, slots, slots,
                                    4e-16, STOPPED_SPEED, 2 * MAX_ITER, 60, roots.ANSWER_LAST)
     return v, iterations if iterations >= 0 else 2 * MAX_ITER
@@ -611,7 +614,7 @@ def damping_at_switch(damping_now, damping_reference, damping_commanded):
     return damping_now * (damping_commanded / damping_reference), damping_commanded
 
 
-@inline_kernel
+@kernel
 def state_at_field_switch(mode, v1, spring_now, yield_command, damping, hedstrom_loss, transition_speed, inertia, creep,
                           slots):  # fmt: skip
     """(mode, damper velocity m/s, restarted) once a field switch commands ``yield_command`` (N).
@@ -668,7 +671,7 @@ def general_step_start(h, lag_decay, yield_force, yield_command, damping_referen
     return yield_force, damping, spring_a, spring_a + mass * a_a, v1
 
 
-@inline_kernel
+@kernel
 def discovered_start(discovered, t, x, v, mode, yield_command, slots):
     """The discovered force's state at the start (which counts as a piston reversal).
 
@@ -740,6 +743,10 @@ def run_lock_logic(
     # step is solved in the force (or the velocity), events on the extension, motion evaluated directly.
     # The loop is instantiated twice: once for any hook (the path decided at run time), once for the
     # seed model with every hook a constant zero, so the seed path carries none of the hooks' code.
+    # The two are numba specialisations of one cached kernel: a constant argument reaches it as a
+    # literal type, which LLVM folds.  (Inlined here at numba's IR level instead, as before, the
+    # loop's IR was deep-copied block by block, each copy with the whole scope: two thirds of the
+    # cold start's compilation.)
     creep_on = slots[layout.PREYIELD_VISCOSITY_RATIO] > 0.0
     # the discovered force rides on the parallel hook's instantiation (its own flag inside)
     hooked = parallel_on or slow_on or gas_on or fluid_mass > 0.0 or creep_on or discovered_on(slots)
@@ -747,24 +754,12 @@ def run_lock_logic(
         return _step_loop(slow_on or gas_on or fluid_mass > 0.0, True, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,
         yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial, max_switches_per_step,
         locate_events, slots, out, events, summary)  # fmt: skip
-    return _seed_loop(t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,
-        yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial, max_switches_per_step,
-        locate_events, slots, out, events, summary)  # fmt: skip
-
-
-# The seed instantiation of the loop is compiled as a function of its own: inlined beside the hooks'
-# copy (grown with every hook) in one function, it ran ~25 % slower per step.
-@kernel
-def _seed_loop(t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,
-        yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial, max_switches_per_step,
-        locate_events, slots, out, events, summary):  # fmt: skip
-    """The step loop with every hook a constant zero: the seed model."""
     return _step_loop(False, False, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,
         yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial, max_switches_per_step,
         locate_events, slots, out, events, summary)  # fmt: skip
 
 
-@inline_kernel
+@kernel
 def _step_loop(
     general, parallel_on, t_start, dt, motion_code, params, tt, xx, vv, aa,
     stop_t, stop_code, stop_yield_force, stop_damping, yield_force_initial,
@@ -774,8 +769,11 @@ def _step_loop(
 ):  # fmt: skip
     """The fused step loop of :func:`run_lock_logic`.
 
-    ``general``: the general path; ``parallel_on``: the parallel-force hook (both constants
-    False where the seed model is inlined).
+    ``general``: the general path; ``parallel_on``: the parallel-force hook (both the literal
+    False in the seed model's specialisation, ``parallel_on`` the literal True in the hooks').
+    What runs every step is inlined at numba's IR level (small helpers: no call, and the
+    reference counts on their array arguments pruned); what runs at the start, at stops and at
+    events is called (compiled once, shared by both specialisations).
     """
     k = stiffness
     fy = yield_force_initial
@@ -793,7 +791,7 @@ def _step_loop(
     discovered = parallel_on and discovered_on(slots)
     x1 = x1_initial
     t = t_start
-    x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
+    x, v, a = motion_state_called(t, motion_code, params, tt, xx, vv, aa)
     spring_a = spring_of(gas_on, x - x1, fy, k, slots)
     v1 = 0.0
     mode = LOCKED
@@ -837,7 +835,7 @@ def _step_loop(
                 beta_full = damping * inverse_k1_full
             if code & layout.STOP_FIELD and not slots[layout.SLOW_FIELD_LAG] > 0.0:
                 # the algebraic state is re-solved under the new yield force (a lag moves it at step start)
-                x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
+                x, v, a = motion_state_called(t, motion_code, params, tt, xx, vv, aa)
                 spring_now = spring_of(gas_on, x - x1, fy_command, k, slots)
                 new_mode, v1, restarted = state_at_field_switch(mode, v1, spring_now, fy_command, c, hedstrom_loss,
                                                                 transition_speed, inertia, creep, slots)
@@ -851,7 +849,7 @@ def _step_loop(
                 force_a = spring_of(gas_on, x - x1, fy, k, slots) + mass * a
             record_window(code, summary, work, dissipation)
             if code & layout.STOP_SAMPLE:
-                x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
+                x, v, a = motion_state_called(t, motion_code, params, tt, xx, vv, aa)
                 force_now = spring_of(gas_on, x - x1, fy, k, slots) + mass * a
                 if parallel_on:
                     force_now += parallel_force(x, v, slots)
@@ -889,9 +887,11 @@ def _step_loop(
             if mode == LOCKED:
                 if creep:
                     # x1 creeps to the step end, or to the unlock (then taken below, at once)
+                    # (a creeping lock runs on the hooked instantiation only, where the parallel hook is on: the
+                    # literal True keeps one compiled creep_piece for both instantiations, as for inertia_piece)
                     (t_piece, x1, v1, x_a, v_a, a_a, spring_a, force_a, parallel_a, work, dissipation) = creep_piece(
                         t_piece, t_end, x1, x_a, v_a, a_a, spring_a, force_a, parallel_a, x_b, v_b, a_b, fy, c, k, mass,
-                        work, dissipation, locate_events, parallel_on, gas_on, slots,
+                        work, dissipation, locate_events, True, gas_on, slots,
                         motion_code, params, tt, xx, vv, aa)  # fmt: skip
                     if not (t_piece == t_piece):
                         return EVENT_LOCATION_FAILED, n_events, n_steps, t_end
@@ -929,7 +929,7 @@ def _step_loop(
                     if t_event == t_end:
                         x_e, v_e, a_e = x_b, v_b, a_b
                     else:
-                        x_e, v_e, a_e = motion_state(t_event, motion_code, params, tt, xx, vv, aa)
+                        x_e, v_e, a_e = motion_state_called(t_event, motion_code, params, tt, xx, vv, aa)
                     force_e = spring_of(gas_on, x_e - x1, fy, k, slots) + mass * a_e
                     parallel_e = parallel_force(x_e, v_e, slots) if parallel_on else 0.0
                     work += 0.5 * (power(force_a, parallel_a, v_a, parallel_on)
@@ -945,7 +945,7 @@ def _step_loop(
                 (iterations, t_piece, x1, v1, new_mode, spring_a, force_a, parallel_a, x_a, v_a, a_a, work_piece,
                  dissipation_piece, stuck) = inertia_piece(
                     mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, v_b, a_b, fy, c, k,
-                    mass, hedstrom_loss, transition_speed, fluid_mass, locate_events, parallel_on, slots,
+                    mass, hedstrom_loss, transition_speed, fluid_mass, locate_events, True, slots,
                     motion_code, params, tt, xx, vv, aa)  # fmt: skip
                 work += work_piece
                 dissipation += dissipation_piece
@@ -1031,7 +1031,7 @@ def _step_loop(
                             if not (t_event == t_event):
                                 return EVENT_LOCATION_FAILED, n_events, n_steps, t_piece
                     h = t_event - t_piece
-                    x_e, v_e, a_e = motion_state(t_event, motion_code, params, tt, xx, vv, aa)
+                    x_e, v_e, a_e = motion_state_called(t_event, motion_code, params, tt, xx, vv, aa)
                     x1 = x1 + 0.5 * h * (v1 + mode * creep_speed) if creep else x1 + 0.5 * h * v1
                     spring_e = spring_of(gas_on, x_e - x1, fy, k, slots)
                     # the seed path's work takes the lock force s F_y itself (equal to spring_e up to rounding)

@@ -61,6 +61,17 @@ def motion_state(t, code, params, table_t, table_x, table_v, table_a):
     return x, v, a
 
 
+@kernel
+def motion_state_called(t, code, params, table_t, table_x, table_v, table_a):
+    """:func:`motion_state` compiled once and called, not inlined: for a step loop's rare evaluations.
+
+    The start, the stops and the events need the motion seldom; inlining :func:`motion_state`
+    (and its table search) at each of those sites made the step loop's IR, and so its numba
+    compilation, much larger for no speed.  The per-step evaluation stays inlined.
+    """
+    return motion_state(t, code, params, table_t, table_x, table_v, table_a)
+
+
 #: Full steps advanced by rotation before the sinusoid is re-evaluated directly.
 RESYNC_STEPS = 1024
 

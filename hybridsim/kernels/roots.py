@@ -20,8 +20,10 @@ from __future__ import annotations
 
 import math
 
+from numba import types
+
 from hybridsim.kernels.hooks import inertia_residual, spring_extension
-from hybridsim.kernels.jit import inline_kernel, kernel
+from hybridsim.kernels.jit import inline_kernel, kernel, typed_kernel
 from hybridsim.kernels.motion import motion_state
 from hybridsim.kernels.valve import damper_force
 
@@ -47,6 +49,14 @@ ROOT_INERTIA_VELOCITY = 5
 #: args [s, t0, v1, F_a, chi_a, x1, m_f, F_y, c, k, d, u_c].
 ROOT_INERTIA_STICK = 6
 N_ARGS = 12
+
+_FLOATS = types.Array(types.float64, 1, "C")
+#: The one specialisation of :func:`illinois`: (kind, a, b, fa, fb, args, motion code, the motion's
+#: five arrays, slots, relative, absolute, max iterations, secant iterations, answer) -> (root, iterations).
+ILLINOIS_SIGNATURE = types.Tuple((types.float64, types.int64))(
+    types.int64, types.float64, types.float64, types.float64, types.float64, types.UniTuple(types.float64, N_ARGS),
+    types.int64, _FLOATS, _FLOATS, _FLOATS, _FLOATS, _FLOATS, _FLOATS, types.float64, types.float64,
+    types.int64, types.int64, types.int64)
 
 
 @inline_kernel
@@ -84,9 +94,13 @@ def position_residual(kind, x, t, args):
     return args[0] * (x - hermite(t - args[1], args[2], args[4], args[5], args[6], args[7])) - args[3]
 
 
-@inline_kernel
+@kernel
 def event_residual(kind, t, args, motion_code, params, tt, xx, vv, aa):
-    """:func:`position_residual` at time ``t`` (s), inlined where the step loop checks an event."""
+    """:func:`position_residual` at time ``t`` (s), where the step loop checks an event.
+
+    Called, not inlined: an event check is rare, and each inlined copy (the motion's table search,
+    every kind's residual) made the step loop's compilation longer.
+    """
     x, _, _ = motion_state(t, motion_code, params, tt, xx, vv, aa)
     return position_residual(kind, x, t, args)
 
@@ -108,7 +122,7 @@ def residual(kind, z, args, motion_code, params, tt, xx, vv, aa, slots):
     return position_residual(kind, x, z, args)
 
 
-@kernel
+@typed_kernel(ILLINOIS_SIGNATURE)
 def illinois(kind, a, b, fa, fb, args, motion_code, params, tt, xx, vv, aa, slots,
              relative, absolute, max_iterations, secant_iterations, answer):  # fmt: skip
     """Root of the kind-``kind`` function in ``[a, b]`` where ``fa``, ``fb`` have opposite signs.

@@ -32,8 +32,10 @@ model's validation residual), each recording normalised by its own squared
 force.  By chance -- ``d`` fitted to noise that the validation samples do not
 share -- ``2 r.d`` has variance ``4 d' Sigma d``, with ``Sigma`` the
 covariance of an AR(p) model fitted per unit to the validation residual of
-the better of the two models
-(:func:`hybridsim.diagnosis.noise.quadratic_form`): at lag-1 correlation 0.99
+the better of the two models, its part on the motion harmonics kept out (a
+second effect not yet modelled would otherwise count as noise;
+:meth:`hybridsim.diagnosis.noise.NoiseModel.fit_off_harmonics`,
+:func:`hybridsim.diagnosis.noise.quadratic_form`): at lag-1 correlation 0.99
 that is ~200 times the white-noise figure for a smooth ``d``, the N_eff ~ N/300
 of real rigs.  A candidate passes when the mean gain over both splits exceeds
 :data:`CV_SIGMAS` such standard deviations **and** :data:`CV_GAIN` of the
@@ -95,12 +97,15 @@ def recording_folds(prepared, folds=FOLDS):
 
 @dataclass(frozen=True)
 class Unit:
-    """One validated unit: measured and model force on its samples (N), shape (n,), and, per effect of the
-    model, the least share of its parameters' information the unit's fit had."""
+    """One validated unit: measured and model force on its samples (N), shape (n,), per effect of the
+    model the least share of its parameters' information the unit's fit had, and the motion frequency
+    in cycles per sample."""
 
     measured_N: np.ndarray
     model_N: np.ndarray
     effect_share: dict
+    #: Motion frequency over sample rate (0: unknown, then no harmonic is kept out of the noise model).
+    cycles_per_sample: float = 0.0
 
     def blind_to(self, effect):
         """Whether the fit that predicted this unit could not learn ``effect`` (see the module docstring)."""
@@ -268,8 +273,9 @@ class FoldFitter:
             forecast = chosen[-1][p.name]
             head, tail = heads[p.name], tails[p.name]
             forecast = forecast + np.mean(measured[head] - forecast[head])
-            units["kfold"][p.name] = Unit(measured, held_out, steps[fold_of[p.name]][1])
-            units["forecast"][p.name] = Unit(measured[tail], forecast[tail], steps[-1][1])
+            cycles_per_sample = p.recording.frequency_Hz * p.recording.sample_interval_s
+            units["kfold"][p.name] = Unit(measured, held_out, steps[fold_of[p.name]][1], cycles_per_sample)
+            units["forecast"][p.name] = Unit(measured[tail], forecast[tail], steps[-1][1], cycles_per_sample)
         return CrossValidation(units=units, folds=self.folds)
 
 
@@ -292,9 +298,11 @@ def _split_gain(current, candidate, split, effect):
             change = unit.model_N - base.model_N
             gain = (2.0 * float(residual @ change) - float(change @ change)) / scale
             # the noise is at most what the better of the two models leaves: fitting the noise model to the
-            # worse one's residual would count the very structure under test as noise
+            # worse one's residual would count the very structure under test as noise; and what still repeats
+            # with the motion cycle in the better one (an effect not yet modelled) is kept out of it too
             better = residual if base.error <= unit.error else residual - change
-            variance = 4.0 * quadratic_form(NoiseModel.fit(better), change) / scale**2
+            noise = NoiseModel.fit_off_harmonics(better, base.cycles_per_sample)
+            variance = 4.0 * quadratic_form(noise, change) / scale**2
         gains.append(gain)
         variances.append(variance)
         by_recording[name] = gain

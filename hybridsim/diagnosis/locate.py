@@ -18,7 +18,8 @@ from hybridsim.diagnosis.noise import coloured_structure_ratio
 from hybridsim.diagnosis.progress import say
 
 #: A residual whose whitened motion-synchronous rms exceeds its chance level under the residual's own
-#: AR noise by this factor is called structured (pure coloured noise: 1 +- ~0.03 on a ten-recording set).
+#: AR noise by this factor is called structured (pure coloured noise: 1 +- ~0.03 on a ten-recording set;
+#: the generator's nulls' baselines 0.98 to 1.10).
 STRUCTURE_RATIO = 1.3
 #: Regimes reported when their share of residual energy exceeds their share of time by this factor.
 CONCENTRATION = 1.5

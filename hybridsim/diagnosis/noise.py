@@ -14,10 +14,18 @@ independent.  Both judgements here take the noise's own colour instead:
   (its projection on the harmonics of the motion frequency, the part a damper
   model's error repeats every cycle) over what AR(p) noise of the residual's own
   spectrum would put there by chance.  About 1 for coloured noise.
+
+Both fit the AR model off the motion harmonics
+(:meth:`NoiseModel.fit_off_harmonics`): a model error that repeats with the
+cycle is structure, not noise, and fitted to the whole residual a smooth,
+dominant one would pass for low-frequency noise.  What the notch takes from
+the noise itself is restored exactly, so the estimate stays unbiased on noise
+alone (docs/design.md, "The noise model").
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -29,6 +37,12 @@ AR_ORDER = 4
 MAX_HARMONICS = 40
 #: Stationarity margin: a fitted AR polynomial's roots are kept at most this close to the unit circle.
 MAX_POLE_RADIUS = 0.9995
+#: The notched fit (:meth:`NoiseModel.fit_off_harmonics`) repeats its Yule-Walker solve at most this often ...
+FIXED_POINT_ITERATIONS = 50
+#: ... and stops when the innovation variance (relative) and the coefficients move less than this.
+FIXED_POINT_TOLERANCE = 1e-8
+#: Harmonic bases kept for reuse (a set's recordings and their forecast tails).
+BASIS_CACHE = 48
 
 
 class NoiseModel:
@@ -50,28 +64,107 @@ class NoiseModel:
 
     @classmethod
     def fit(cls, residual, *, order=AR_ORDER):
-        """The AR(``order``) model of ``residual`` (its mean removed), shape (n,) with n > 2 order."""
-        from scipy.linalg import solve_toeplitz
+        """The AR(``order``) model of ``residual`` (its mean removed), shape (n,) with n > 2 order.
 
+        Fitted to the whole residual: a structure in it counts as noise (see
+        :meth:`fit_off_harmonics`, which the diagnosis uses).
+        """
         r = np.asarray(residual, dtype=float)
         r = r - r.mean()
         n = r.size
         order = max(0, min(order, n // 3))
-        variance = float(r @ r) / n
-        if variance <= 0.0 or order == 0:
-            return cls(np.zeros(0), variance)
         autocovariance = np.array([float(r[: n - k] @ r[k:]) / n for k in range(order + 1)])
-        coefficients = solve_toeplitz(autocovariance[:order], autocovariance[1:])
-        coefficients = _shrunk_inside(coefficients)
-        innovation = max(float(autocovariance[0] - coefficients @ autocovariance[1:]), 1e-12 * variance)
-        return cls(coefficients, innovation)
+        return _yule_walker(autocovariance)
+
+    @classmethod
+    def fit_off_harmonics(cls, residual, cycles_per_sample, *, order=AR_ORDER, max_harmonics=MAX_HARMONICS,
+                          basis=None):
+        """The AR(``order``) model of the noise in ``residual``, blind to what repeats with the motion cycle.
+
+        A model error that repeats every cycle lies on the motion harmonics; fitted to the whole
+        residual, the AR spectrum would absorb it (a smooth, dominant error is mostly low-frequency
+        power) and call it noise.  So the model is fitted to the *notched* residual
+        ``e = M r``, ``M = I - Q Q^T``, with ``Q`` an orthonormal basis of the constant and
+        ``cos, sin(2 pi k f t)``, ``k = 1 .. K`` (:func:`harmonic_basis`).  The notch also removes
+        the noise's own power in those ``2 K + 1`` directions -- about a quarter of it on a
+        two-cycle recording -- so the lag-``j`` autocovariance of ``e``,
+        ``c_j = e^T A_j e / n`` (``A_j`` the lag-``j`` shift), has the expectation
+        ``tr(A_j M Sigma M) / n`` under noise of covariance ``Sigma``, not ``gamma_j``.  The
+        model is the one whose own expectation matches: the Yule-Walker equations are solved on
+        ``c_j + gamma_j(theta) - tr(A_j M Sigma(theta) M) / n`` and repeated from the model
+        found until it no longer moves (a moment estimator; on AR(p) noise its fixed point is
+        the true model in expectation).  The mean removal of :meth:`fit` is part of the same
+        correction (the constant is one of the notched directions).
+
+        Parameters
+        ----------
+        residual : ndarray, shape (n,)
+            In any unit; the model's variance is in that unit squared.
+        cycles_per_sample : float
+            Motion frequency over sample rate (no harmonic is notched when it is 0 or the
+            recording too coarse for one).
+        order : int, optional
+        max_harmonics : int, optional
+        basis : HarmonicBasis, optional
+            :func:`harmonic_basis` of ``(n, cycles_per_sample, max_harmonics)``, if already built.
+
+        Returns
+        -------
+        NoiseModel
+        """
+        r = np.asarray(residual, dtype=float)
+        n = r.size
+        order = max(0, min(order, n // 3))
+        basis = harmonic_basis(n, cycles_per_sample, max_harmonics) if basis is None else basis
+        notched = r - basis.q @ (basis.q.T @ r)
+        observed = np.array([float(notched[: n - k] @ notched[k:]) / n for k in range(order + 1)])
+        if observed[0] <= 0.0:
+            return cls(np.zeros(0), 0.0)
+        loss = basis.lost_autocovariance(order)
+        model = _yule_walker(observed)
+        for _ in range(FIXED_POINT_ITERATIONS):
+            gamma = model.autocovariance(n)
+            # expected notched autocovariance under the current model: (n - j) gamma_j / n minus what the
+            # notch removes, a linear function of the whole autocovariance sequence
+            expected = (n - np.arange(order + 1)) * gamma[: order + 1] / n - loss @ gamma
+            corrected = observed + gamma[: order + 1] - expected
+            following = _yule_walker(corrected) if corrected[0] > 0.0 else model
+            change = abs(following.innovation_variance - model.innovation_variance) / model.innovation_variance
+            change += float(np.max(np.abs(following.coefficients - model.coefficients), initial=0.0))
+            model = following
+            if change < FIXED_POINT_TOLERANCE:
+                break
+        return model
+
+    def autocovariance(self, lags):
+        """The model's autocovariance at lags ``0 .. lags - 1`` (exact: Yule-Walker system, then the AR recursion)."""
+        from scipy.signal import lfilter, lfiltic
+
+        p = self.coefficients.size
+        gamma = np.zeros(max(lags, p + 1))
+        if p == 0:
+            gamma[0] = self.innovation_variance
+            return gamma[:lags]
+        # gamma_j - sum_i a_i gamma_|j-i| = sigma^2 delta_j, j = 0 .. p: a (p + 1) x (p + 1) linear system
+        system = np.eye(p + 1)
+        for j in range(p + 1):
+            for i, a in enumerate(self.coefficients, start=1):
+                system[j, abs(j - i)] -= a
+        right = np.zeros(p + 1)
+        right[0] = self.innovation_variance
+        gamma[: p + 1] = np.linalg.solve(system, right)
+        if gamma.size > p + 1:
+            denominator = np.concatenate([[1.0], -self.coefficients])
+            state = lfiltic([1.0], denominator, gamma[p::-1][:p])
+            gamma[p + 1:], _ = lfilter([1.0], denominator, np.zeros(gamma.size - p - 1), zi=state)
+        return gamma[:lags]
 
     @property
     def lag1_correlation(self):
         """The model's lag-1 autocorrelation (0 for white noise)."""
         if self.coefficients.size == 0:
             return 0.0
-        autocovariance = _autocovariance(self, 2, 4096)
+        autocovariance = self.autocovariance(2)
         return float(autocovariance[1] / autocovariance[0])
 
     def spectrum(self, frequency):
@@ -82,6 +175,123 @@ class NoiseModel:
         return self.innovation_variance / np.abs(polynomial) ** 2
 
 
+def _yule_walker(autocovariance):
+    """The AR(``len(autocovariance) - 1``) model whose Yule-Walker equations ``autocovariance`` (lags 0 .. p) solves."""
+    from scipy.linalg import solve_toeplitz
+
+    variance = float(autocovariance[0])
+    order = autocovariance.size - 1
+    if variance <= 0.0 or order == 0:
+        return NoiseModel(np.zeros(0), max(variance, 0.0))
+    try:
+        coefficients = solve_toeplitz(autocovariance[:order], autocovariance[1:])
+    except np.linalg.LinAlgError:
+        return NoiseModel(np.zeros(0), variance)
+    if not np.all(np.isfinite(coefficients)):
+        return NoiseModel(np.zeros(0), variance)
+    coefficients = _shrunk_inside(coefficients)
+    innovation = max(float(autocovariance[0] - coefficients @ autocovariance[1:]), 1e-12 * variance)
+    return NoiseModel(coefficients, innovation)
+
+
+class HarmonicBasis:
+    """An orthonormal basis of the constant and the motion harmonics on ``n`` samples, and what notching it costs noise.
+
+    Attributes
+    ----------
+    q : ndarray, shape (n, 1 + 2 K)
+        Column 0 the constant, then ``K`` cosines and ``K`` sines orthonormalised after it (QR).
+    harmonics : int
+        ``K`` (0 when the recording is too short or too coarsely sampled for one harmonic).
+    """
+
+    def __init__(self, size, cycles_per_sample, max_harmonics=MAX_HARMONICS):
+        self.size = int(size)
+        harmonics = 0
+        if cycles_per_sample > 0.0:
+            harmonics = int(min(max_harmonics, math.floor(0.45 / cycles_per_sample)))
+            if harmonics < 1 or self.size < 4 * harmonics + 4 * AR_ORDER:
+                harmonics = 0
+        self.harmonics = harmonics
+        phase = 2.0 * np.pi * cycles_per_sample * np.arange(self.size)
+        k = np.arange(1, harmonics + 1)
+        columns = np.hstack([np.ones((self.size, 1)), np.cos(np.outer(phase, k)), np.sin(np.outer(phase, k))])
+        self.q, _ = np.linalg.qr(columns)
+        from scipy.fft import next_fast_len
+
+        # linear correlations of length-n columns need a transform of at least 2 n - 1 points
+        self._transform_size = next_fast_len(2 * self.size - 1, real=True)
+        self._lost = {}
+        self._chance = None
+        self._q_transform = None
+
+    def _transform(self):
+        """The columns' transforms on :attr:`_transform_size` points (kept: both weights use them)."""
+        if self._q_transform is None:
+            from scipy.fft import rfft
+
+            self._q_transform = rfft(self.q, self._transform_size, axis=0)
+        return self._q_transform
+
+    def _lag_sums(self, correlation):
+        """``D_l = c(l) + c(-l)`` (``D_0 = c(0)``), ``l = 0 .. n - 1``, from a circular correlation ``c``."""
+        n = self.size
+        sums = correlation[:n].copy()
+        sums[1:] += correlation[::-1][: n - 1]
+        return sums
+
+    def lost_autocovariance(self, order):
+        """``L``, shape (order + 1, n): the notch removes ``L[j] @ gamma`` from the expected lag-``j`` autocovariance.
+
+        ``n E[c_j] = tr(M A_j M Sigma)`` and ``M A_j M = A_j - Q Q^T A_j - A_j Q Q^T + Q C_j Q^T``,
+        ``C_j = Q^T A_j Q``.  For a term ``U V^T``, ``tr(U V^T Sigma) = sum_l gamma_l D_l`` with
+        ``D_l`` the sum of the term's ``+l`` and ``-l`` diagonals, the summed cross-correlation of
+        the columns of ``U`` and ``V`` (one FFT per column).
+        """
+        if order not in self._lost:
+            from scipy.fft import irfft, rfft
+
+            n, size, q = self.size, self._transform_size, self.q
+            q_transform = self._transform()
+            # a shift by j is a phase ramp on the transform, less the j rows that fall off the end
+            delay = np.exp(-2j * np.pi * np.arange(q_transform.shape[0]) / size)[:, None]
+            rows = [self._lag_sums(irfft(np.sum(np.abs(q_transform) ** 2, axis=1), size)) / n]  # M A_0 M = M
+            for j in range(1, order + 1):
+                mixing = q[: n - j].T @ q[j:]  # C_j
+                head = np.exp(-2j * np.pi * np.outer(np.arange(q_transform.shape[0]), np.arange(j)) / size) @ q[:j]
+                tail = (np.exp(-2j * np.pi * np.outer(np.arange(q_transform.shape[0]), np.arange(n - j, n)) / size)
+                        @ q[n - j:])
+                # Q Q^T A_j - Q C_j Q^T = Q (A_j^T Q - Q C_j^T)^T, row s of A_j^T Q holding Q[s - j]
+                first = delay**j * (q_transform - tail) - rfft(q @ mixing.T, size, axis=0)
+                # A_j Q Q^T, row t of A_j Q holding Q[t + j]
+                second = delay ** (-j) * (q_transform - head)
+                spectrum = np.sum(np.conj(q_transform) * first, axis=1) + np.sum(np.conj(second) * q_transform, axis=1)
+                rows.append(self._lag_sums(irfft(spectrum, size)) / n)
+            self._lost[order] = np.array(rows)
+        return self._lost[order]
+
+    def chance_weights(self):
+        """``W``, shape (2 K, n): harmonic direction ``i`` holds ``W[i] @ gamma`` of noise of autocovariance ``gamma``.
+
+        ``q_i^T Sigma q_i = sum_l gamma_l D_l(q_i q_i^T)``: each direction's exact chance level,
+        leakage to the neighbouring frequencies included (a short recording's directions are not
+        pure tones).
+        """
+        if self._chance is None:
+            from scipy.fft import irfft
+
+            transform = self._transform()[:, 1:]
+            correlations = irfft(np.abs(transform) ** 2, self._transform_size, axis=0)
+            self._chance = np.array([self._lag_sums(column) for column in correlations.T])
+        return self._chance
+
+
+@functools.lru_cache(maxsize=BASIS_CACHE)
+def harmonic_basis(size, cycles_per_sample, max_harmonics=MAX_HARMONICS):
+    """The :class:`HarmonicBasis` of ``size`` samples (kept: the cross-validation asks for the same units again)."""
+    return HarmonicBasis(size, cycles_per_sample, max_harmonics)
+
+
 def _shrunk_inside(coefficients):
     """AR coefficients whose characteristic roots lie inside :data:`MAX_POLE_RADIUS` (a near-unit root shrunk)."""
     roots = np.roots(np.concatenate([[1.0], -coefficients]))
@@ -90,12 +300,6 @@ def _shrunk_inside(coefficients):
         return coefficients
     roots = np.where(radius > MAX_POLE_RADIUS, roots / radius * MAX_POLE_RADIUS, roots)
     return -np.real(np.poly(roots))[1:]
-
-
-def _autocovariance(model, lags, grid):
-    """The model's autocovariance at lags ``0 .. lags - 1`` from its spectrum on ``grid`` frequencies."""
-    spectrum = model.spectrum(np.arange(grid) / grid)
-    return np.real(np.fft.ifft(spectrum))[:lags]
 
 
 def quadratic_form(model, change):
@@ -124,12 +328,13 @@ def quadratic_form(model, change):
 def synchronous_energy(residual, cycles_per_sample, *, max_harmonics=MAX_HARMONICS):
     """The residual's whitened energy on the motion harmonics, and its chance level under its own AR noise.
 
-    The residual is projected (least squares) on ``cos, sin(2 pi k f t)``, ``k = 1 .. K``, and an
-    AR(p) noise model is fitted to the residual (a smooth spectrum: a structure concentrated on the
-    harmonics raises it little).  For
-    stationary noise of spectrum ``S`` each orthonormal direction at ``f`` holds ``S(f)`` on
-    average, so the energy at harmonic ``k`` over ``S(k f)`` -- the whitened energy -- is about 2
-    per harmonic: each harmonic counts alike, however coloured the noise.
+    The residual is projected on an orthonormal basis of ``cos, sin(2 pi k f t)``, ``k = 1 .. K``
+    (made orthogonal to the constant: the load-cell zero is no structure), and an AR(p) noise
+    model is fitted to what the projection leaves, its lost degrees of freedom restored
+    (:meth:`NoiseModel.fit_off_harmonics`): a structure on the harmonics does not enter the
+    noise model.  Each direction's energy is divided by its own chance level under that model,
+    ``q_i^T Sigma q_i`` (:meth:`HarmonicBasis.chance_weights`), so that each direction counts 1
+    on average however coloured the noise, and the whole 2 K.
 
     Parameters
     ----------
@@ -144,6 +349,24 @@ def synchronous_energy(residual, cycles_per_sample, *, max_harmonics=MAX_HARMONI
         recording is too short or too coarsely sampled for one harmonic.
     """
     r = np.asarray(residual, dtype=float)
+    basis = harmonic_basis(r.size, float(cycles_per_sample), max_harmonics)
+    if basis.harmonics < 1:
+        return 0.0, 0.0
+    projection = basis.q[:, 1:].T @ r
+    model = NoiseModel.fit_off_harmonics(r, cycles_per_sample, max_harmonics=max_harmonics, basis=basis)
+    chance = basis.chance_weights() @ model.autocovariance(r.size)
+    if not np.all(chance > 0.0):
+        return 0.0, 0.0
+    return float(np.sum(projection**2 / chance)), float(2 * basis.harmonics)
+
+
+def synchronous_energy_whole_fit(residual, cycles_per_sample, *, max_harmonics=MAX_HARMONICS):
+    """:func:`synchronous_energy` as it was to round 19: the AR model fitted to the whole residual (for comparison).
+
+    The structure under test enters the noise model, and each direction's chance level is the
+    spectrum at its harmonic (leakage ignored).  Kept for the measurements of docs/notes.md.
+    """
+    r = np.asarray(residual, dtype=float)
     r = r - r.mean()
     harmonics = int(min(max_harmonics, math.floor(0.45 / cycles_per_sample)))
     if harmonics < 1 or r.size < 4 * harmonics + 4 * AR_ORDER:
@@ -153,12 +376,7 @@ def synchronous_energy(residual, cycles_per_sample, *, max_harmonics=MAX_HARMONI
     basis = np.hstack([np.cos(np.outer(phase, k)), np.sin(np.outer(phase, k))])
     q, _ = np.linalg.qr(basis)
     projection = q.T @ r
-    # fitted to the whole residual: what the projection leaves has lost its power at exactly the
-    # harmonics (a 25 % low bias on a two-cycle recording); the structure's own share of the fit
-    # only raises the chance level, which errs towards "noise"
     model = NoiseModel.fit(r)
-    # q spans the same plane per harmonic as (cos, sin) only approximately (QR mixes them), so the
-    # chance level of each direction is the spectrum weighted by where its energy lies
     frequency_weights = basis.T @ q
     frequency_weights = frequency_weights**2 / np.sum(frequency_weights**2, axis=0)
     chance = np.concatenate([model.spectrum(k * cycles_per_sample)] * 2) @ frequency_weights

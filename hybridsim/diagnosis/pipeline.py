@@ -65,9 +65,10 @@ def structured_residual_remains(fit, prepared):
 
     Neither the rms against a white floor nor :func:`locate`'s regime concentration is used: on
     coloured noise alone the first reaches 3.7 to 6.9 and the second names a regime in 8 of 10
-    truth-generator nulls, while the coloured measure stays at 0.96 to 1.15 there and reaches 1.34
-    to 1.89 on the out-of-catalogue sets that discovery reads (docs/notes.md, 2026-12-16, third
-    session).  Discovery's own cross-validation over recordings then judges any term.
+    truth-generator nulls, while the coloured measure (its noise model fitted off the motion
+    harmonics) stays at 0.98 to 1.10 on the baselines of 20 nulls and reaches 3.8 to 14 on the
+    out-of-catalogue sets that discovery reads, 1.44 on the measured MR set (docs/notes.md,
+    round 20).  Discovery's own cross-validation over recordings then judges any term.
     """
     return coloured_structure_ratio(fit, prepared) > STRUCTURE_RATIO
 

@@ -15,7 +15,8 @@ from scipy.signal import lfilter
 from hybridsim.diagnosis.noise import (HarmonicBasis, NoiseModel, harmonic_basis, synchronous_energy,
                                        synchronous_energy_whole_fit)
 
-MODELS = [NoiseModel(np.array([1.2, -0.3, 0.05]), 1.0), NoiseModel(np.array([0.995]), 0.01), NoiseModel(np.zeros(0), 2.0)]
+MODELS = [NoiseModel(np.array([1.2, -0.3, 0.05]), 1.0), NoiseModel(np.array([0.995]), 0.01),
+          NoiseModel(np.zeros(0), 2.0)]
 
 
 @pytest.mark.parametrize("model", MODELS)

@@ -25,7 +25,7 @@ alone (docs/design.md, "The noise model").
 
 from __future__ import annotations
 
-import functools
+import collections
 import math
 
 import numpy as np
@@ -41,8 +41,8 @@ MAX_POLE_RADIUS = 0.9995
 FIXED_POINT_ITERATIONS = 50
 #: ... and stops when the innovation variance (relative) and the coefficients move less than this.
 FIXED_POINT_TOLERANCE = 1e-8
-#: Harmonic bases kept for reuse (a set's recordings and their forecast tails).
-BASIS_CACHE = 48
+#: Bytes of harmonic bases kept for reuse (a set's recordings and their forecast tails: ~1.3 kB per sample each).
+BASIS_CACHE_BYTES = 400e6
 
 
 class NoiseModel:
@@ -223,15 +223,18 @@ class HarmonicBasis:
         self._transform_size = next_fast_len(2 * self.size - 1, real=True)
         self._lost = {}
         self._chance = None
-        self._q_transform = None
 
     def _transform(self):
-        """The columns' transforms on :attr:`_transform_size` points (kept: both weights use them)."""
-        if self._q_transform is None:
-            from scipy.fft import rfft
+        """The columns' transforms on :attr:`_transform_size` points (not kept: twice the basis's own size)."""
+        from scipy.fft import rfft
 
-            self._q_transform = rfft(self.q, self._transform_size, axis=0)
-        return self._q_transform
+        return rfft(self.q, self._transform_size, axis=0)
+
+    @property
+    def nbytes(self):
+        """Bytes held (the basis and the weights computed so far)."""
+        weights = list(self._lost.values()) + ([] if self._chance is None else [self._chance])
+        return self.q.nbytes + sum(w.nbytes for w in weights)
 
     def _lag_sums(self, correlation):
         """``D_l = c(l) + c(-l)`` (``D_0 = c(0)``), ``l = 0 .. n - 1``, from a circular correlation ``c``."""
@@ -286,10 +289,23 @@ class HarmonicBasis:
         return self._chance
 
 
-@functools.lru_cache(maxsize=BASIS_CACHE)
+_BASES = collections.OrderedDict()
+
+
 def harmonic_basis(size, cycles_per_sample, max_harmonics=MAX_HARMONICS):
-    """The :class:`HarmonicBasis` of ``size`` samples (kept: the cross-validation asks for the same units again)."""
-    return HarmonicBasis(size, cycles_per_sample, max_harmonics)
+    """The :class:`HarmonicBasis` of ``size`` samples, kept while :data:`BASIS_CACHE_BYTES` allow.
+
+    The cross-validation asks for the same units once per candidate; the least recently used
+    bases are let go first (the newest is always kept).
+    """
+    key = (int(size), float(cycles_per_sample), int(max_harmonics))
+    basis = _BASES.pop(key, None)
+    if basis is None:
+        basis = HarmonicBasis(size, cycles_per_sample, max_harmonics)
+    _BASES[key] = basis
+    while len(_BASES) > 1 and sum(b.nbytes for b in _BASES.values()) > BASIS_CACHE_BYTES:
+        _BASES.popitem(last=False)
+    return basis
 
 
 def _shrunk_inside(coefficients):

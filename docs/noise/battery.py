@@ -10,26 +10,17 @@ pools them.
 
 import math
 import sys
+from pathlib import Path
 
 import numpy as np
-from scipy.signal import lfilter
 
 from hybridsim.diagnosis.noise import synchronous_energy, synchronous_energy_whole_fit
 
+# the same noise kinds as the unbiasedness test draws: one definition, in the test
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))
+from test_noise_model import _noise as draw_noise  # noqa: E402
+
 KINDS = ("white", "ar1", "white+ar1")
-
-
-def draw_noise(rng, kind, size):
-    """Unit-rms noise of ``kind`` (see the module docstring)."""
-    if kind == "white":
-        return rng.standard_normal(size)
-    correlation = rng.uniform(0.9, 0.995)
-    start = rng.standard_normal() / math.sqrt(1.0 - correlation**2)
-    coloured = lfilter([1.0], [1.0, -correlation], rng.standard_normal(size), zi=[correlation * start])[0]
-    coloured /= 1.0 / math.sqrt(1.0 - correlation**2)
-    if kind == "ar1":
-        return coloured
-    return coloured + rng.uniform(0.05, 1.0) * rng.standard_normal(size)
 
 
 def draw_recording(rng, kind, cycles_range=(2.0, 20.0)):

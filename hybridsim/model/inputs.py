@@ -89,11 +89,9 @@ class SineMotion:
 DERIVATIVE_ORDERS = (3, 5)
 #: Window lengths tried between the shortest and the longest, geometrically spaced.
 DERIVATIVE_WINDOW_CANDIDATES = 24
-#: A spectral bin counts as motion (not noise) above this many times the noise level, times
-#: ``log(1000 n_bins)``: white noise's largest bin stays below it with probability ~0.999.
+#: A spectral bin counts as motion (not noise) above ``log(_SIGNAL_BIN_FACTOR n_bins)`` times the
+#: noise level: the largest of ``n_bins`` noise-only bins stays below it with probability ~0.999.
 _SIGNAL_BIN_FACTOR = 1000.0
-
-
 #: Order of the differences :func:`displacement_noise_std` reads the noise from.
 NOISE_DIFFERENCE_ORDER = 6
 

@@ -68,7 +68,7 @@ def structured_residual_remains(fit, prepared):
     truth-generator nulls, while the coloured measure (its noise model fitted off the motion
     harmonics) stays at 0.98 to 1.10 on the baselines of 20 nulls and reaches 3.8 to 14 on the
     out-of-catalogue sets that discovery reads, 1.44 on the measured MR set (docs/notes.md,
-    round 20).  Discovery's own cross-validation over recordings then judges any term.
+    2026-12-20).  Discovery's own cross-validation over recordings then judges any term.
     """
     return coloured_structure_ratio(fit, prepared) > STRUCTURE_RATIO
 

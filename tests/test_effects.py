@@ -227,6 +227,58 @@ def test_sensitivities_at_zero_size():
         assert np.max(np.abs(every[name])) > 0, name
 
 
+def _damping_on_the_wall(active, control):
+    """The damping at which ``TRUTH`` with ``active`` stops having an increasing valve function (bisection, 1e-9 relative)."""
+    from hybridsim.effects import assemble
+
+    def inside(damping):
+        return damper_function_is_increasing(assemble(active, TRUTH.replace(damping_N_s_m=damping)).damper, control)
+
+    low, high = 1e-7 * TRUTH.damping_N_s_m, 1e3 * TRUTH.damping_N_s_m
+    assert not inside(low) and inside(high)
+    while high - low > 1e-9 * high:
+        middle = 0.5 * (low + high)
+        low, high = (low, middle) if inside(middle) else (middle, high)
+    return high
+
+
+def test_sensitivities_never_simulate_beyond_the_falling_valve_wall():
+    """Near the wall of a falling valve function (a dynamic-Hedstrom loss too large for the damping,
+    which the simulator refuses), a direction is differenced on the side that is inside: the candidate
+    flow_yield_loss at a quarter of its start size, and the yield force backward.  The expected
+    directions are the plain one-sided differences, simulated here point by point."""
+    control = 2.0
+    recording = synthetic_recording(TRUTH, frequency_Hz=2.0, amplitude_m=X, field=control, duration_s=1.0,
+                                    force_noise=0.0)
+    prepared = prepare_recording(recording)
+    loss = effects.get("flow_yield_loss")
+    start = loss.defaults()
+    # the damping at which the start-size loss sits on the wall, halved in loss: the start size is
+    # beyond the wall, a quarter of it inside
+    half = {**start, "yield_loss_fraction": 0.5 * start["yield_loss_fraction"]}
+    damper = TRUTH.replace(damping_N_s_m=_damping_on_the_wall({"flow_yield_loss": half}, control))
+    quarter = {**start, "yield_loss_fraction": 0.25 * start["yield_loss_fraction"]}
+    base, at_quarter = prepared.simulate_forces([damper, (damper, {"flow_yield_loss": quarter})])
+    with pytest.raises(InputError):
+        prepared.simulate_forces([(damper, {"flow_yield_loss": start})])
+    found = effect_sensitivity(prepared, damper, "flow_yield_loss")
+    np.testing.assert_allclose(found, (at_quarter - base) / quarter["yield_loss_fraction"], rtol=1e-12, atol=1e-9)
+    assert np.max(np.abs(found)) > 0.0
+
+    # a fitted loss just inside the wall: a larger yield force is beyond it, a smaller one inside
+    active = {"flow_yield_loss": {**start, "yield_loss_fraction": 0.1}}
+    damper = TRUTH.replace(damping_N_s_m=_damping_on_the_wall(active, control) * (1 + 1e-6))
+    step = 1e-4
+    lower = damper.replace(yield_force_coeff_N=damper.yield_force_coeff_N * (1 - step))
+    base, backward = prepared.simulate_forces([(damper, active), (lower, active)])
+    with pytest.raises(InputError):
+        prepared.simulate_forces([(damper.replace(yield_force_coeff_N=damper.yield_force_coeff_N * (1 + step)), active)])
+    from hybridsim.diagnosis.sensitivity import sensitivities
+    found = sensitivities(prepared, damper, parameters=["yield_force_coeff_N", "damping_N_s_m"], active=active)
+    np.testing.assert_allclose(found.parameters["yield_force_coeff_N"], (backward - base) / -step, rtol=1e-12, atol=1e-6)
+    assert np.max(np.abs(found.parameters["damping_N_s_m"])) > 0.0
+
+
 # the MR additions of issue 14 have their own recovery sets (tests/test_mr_effects.py): yield_saturation
 # needs more control levels than this set's two non-zero ones
 @pytest.fixture(scope="module", params=list(SIZES))

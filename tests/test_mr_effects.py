@@ -138,6 +138,27 @@ def test_recorder_filter_records_the_moving_average_of_the_model_channels():
     assert np.max(np.abs(filtered.force - seed.force)) > 0.05 * np.max(np.abs(seed.force))
 
 
+def test_recorder_filter_counts_its_window_in_a_given_period_on_a_stretch_too_short_for_one():
+    """A stretch of 0.2 period crosses its mean at most once, so it has no period of its own: the
+    filter's window is then counted in the period given (the fit's recording's period), and the
+    force is the seed's force through a moving average of that many seconds (the average's own
+    closed form is checked above).  Without a period the stretch is refused, naming the key; a
+    period that is no period is refused the same way."""
+    window, period = 0.1, 0.5
+    t = np.arange(0.0, 0.1, 1e-3)
+    stretch = SampledMotion.from_samples(t, X * np.sin(2 * math.pi * 2.0 * t))
+    seed = simulate(TRUTH, stretch, 2.0, dt_s=1e-5, sample_times_s=t)
+    filtered = simulate(TRUTH, stretch, 2.0, dt_s=1e-5, sample_times_s=t, channel_period_s=period,
+                        effects={"recorder_filter": {"window_periods": window}})
+    np.testing.assert_allclose(filtered.force, moving_average(seed.t, seed.force, window * period), rtol=1e-12, atol=1e-9)
+    with pytest.raises(InputError, match="recorder_filter"):
+        simulate(TRUTH, stretch, 2.0, dt_s=1e-5, sample_times_s=t, effects={"recorder_filter": {"window_periods": window}})
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(InputError, match="channel_period_s"):
+            simulate(TRUTH, stretch, 2.0, dt_s=1e-5, sample_times_s=t, channel_period_s=bad,
+                     effects={"recorder_filter": {"window_periods": window}})
+
+
 # --- recovery from concealed synthetic data, base parameters free -------------------------------------
 
 

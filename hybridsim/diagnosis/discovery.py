@@ -175,7 +175,7 @@ def recording_data(p, fit, active, context, *, control_lag_s):
     t = p.recording.t_s
     result = simulate(fit.damper, p.motion, p.schedule, duration_s=t[-1] - t[0], t_start_s=t[0], dt_s=p.dt_s,
                       sample_times_s=t, x1_initial_m=float(p.motion.x_m[0]), effects=active or None,
-                      effect_context=context)
+                      effect_context=context, channel_period_s=1.0 / p.recording.frequency_Hz)
     directions = [found.parameters[name] for name in fit.free] + _effect_directions(p, fit.damper, active, context)
     base = centred(np.column_stack(directions)[p.mask] * weight, offsets) if directions else np.zeros((p.mask.sum(), 0))
     x, v = p.motion.x_m, p.motion.v_m_s

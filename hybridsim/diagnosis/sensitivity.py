@@ -7,13 +7,22 @@ diagnosis ranks candidates by how much of the baseline residual these directions
 explain (a score test, :mod:`hybridsim.diagnosis.rank`).  Base-parameter
 directions, ``dF/d ln(value)`` (``dF/d(value)`` for the yield exponent), are what
 a refit would absorb; the ranking projects them out.
+
+A difference never simulates a point beyond the wall of a falling valve function
+(a dynamic-Hedstrom loss too large for the damping, which the simulator refuses as
+outside the model): a base parameter is differenced backward there, and an
+effect at a quarter, then a sixteenth of its start size; a direction with no
+point inside is zero (no information), as in the fit's Jacobian.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from hybridsim import effects as registry
+from hybridsim.model.valve import damper_function_is_increasing
 
 @dataclass(frozen=True)
 class Sensitivities:
@@ -38,10 +47,21 @@ class Sensitivities:
 BASE_STEP = 1e-4
 
 
-def _shifted(damper, name):
-    """``damper`` with base parameter ``name`` moved by :data:`BASE_STEP`: relatively, absolutely for the exponent."""
+#: Fractions of an effect's start size tried, in order, until the model is inside the wall.
+EFFECT_STEP_FRACTIONS = (1.0, 0.25, 0.0625)
+
+
+def _shifted(damper, name, sign=1.0):
+    """``damper`` with base parameter ``name`` moved by ``sign`` :data:`BASE_STEP`: relatively, absolutely for the exponent."""
     value = getattr(damper, name)
-    return damper.replace(**{name: value + BASE_STEP if name == "yield_exponent" else value * (1 + BASE_STEP)})
+    step = sign * BASE_STEP
+    return damper.replace(**{name: value + step if name == "yield_exponent" else value * (1 + step)})
+
+
+def _inside(damper, active, control_peak, context):
+    """Whether ``(damper, active)`` has a strictly increasing valve function up to ``control_peak`` (simulable)."""
+    applied = registry.assemble(active, damper, context).damper if active else damper
+    return damper_function_is_increasing(applied, control_peak)
 
 
 def sensitivities(prepared, damper, *, effects=(), parameters=(), active=None, sizes=None, base_force=None,
@@ -70,21 +90,33 @@ def sensitivities(prepared, damper, *, effects=(), parameters=(), active=None, s
     """
     active = active or {}
     sizes = sizes or {}
+    control_peak = prepared.schedule.max_abs_value
     models = [] if base_force is not None else [(damper, active)]
-    steps = []
+    steps = []  # per direction: the step of its difference, or None (no point inside the wall)
     for name in parameters:
-        models.append((_shifted(damper, name), active))
-        steps.append(BASE_STEP)
+        step = None
+        for sign in (1.0, -1.0):
+            shifted = _shifted(damper, name, sign)
+            if _inside(shifted, active, control_peak, context):
+                models.append((shifted, active))
+                step = sign * BASE_STEP
+                break
+        steps.append(step)
     for name in effects:
         effect = registry.get(name)
-        values = effect.defaults()
-        values[effect.size.name] = sizes.get(name, effect.size.start)
-        models.append((damper, {**active, name: values}))
-        steps.append(values[effect.size.name])
-    forces = prepared.simulate_forces(models, threads=threads, context=context)
+        step = None
+        for fraction in EFFECT_STEP_FRACTIONS:
+            values = effect.defaults()
+            values[effect.size.name] = fraction * sizes.get(name, effect.size.start)
+            if _inside(damper, {**active, name: values}, control_peak, context):
+                models.append((damper, {**active, name: values}))
+                step = values[effect.size.name]
+                break
+        steps.append(step)
+    forces = prepared.simulate_forces(models, threads=threads, context=context) if models else []
     base = forces[0] if base_force is None else base_force
-    directions = forces[len(models) - len(steps):]
-    quotients = [(force - base) / step for force, step in zip(directions, steps)]
+    simulated = iter(forces[1:] if base_force is None else forces)
+    quotients = [np.zeros_like(base) if step is None else (next(simulated) - base) / step for step in steps]
     return Sensitivities(base_N=base, parameters=dict(zip(parameters, quotients[:len(parameters)])),
                          effects=dict(zip(effects, quotients[len(parameters):])))
 

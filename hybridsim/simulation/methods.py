@@ -181,7 +181,7 @@ def _assembly(effects, model, method, effect_context):
 def simulate(model, motion, field=0.0, *, method="lock", duration_s=None, t_start_s=0.0, dt_s=1e-5,
              sample_hz=1000.0, sample_times_s=None, loop_window_s=None, x1_initial_m=0.0,
              inverse="exact", table=None, max_switches_per_step=8, locate_events=True, check=True,
-             reference_rtol=1e-11, effects=None, effect_context=None):
+             reference_rtol=1e-11, effects=None, effect_context=None, channel_period_s=None):
     """Simulate the seed's spring-mass-damper model under a prescribed motion.
 
     Parameters
@@ -221,6 +221,11 @@ def simulate(model, motion, field=0.0, *, method="lock", duration_s=None, t_star
         their start values.
     effect_context : EffectContext, optional
         Rig constants some effects need (area, column volume); nominal rig by default.
+    channel_period_s : float, optional
+        The period a recorder filter's window is counted in, s (default: the
+        motion's own, :func:`hybridsim.simulation.channels.motion_period_s`).
+        A fit passes its recording's period, so that a simulation of the fitted
+        model filters as the fit did, also on a stretch too short to have a period.
 
     Returns
     -------
@@ -240,8 +245,16 @@ def simulate(model, motion, field=0.0, *, method="lock", duration_s=None, t_star
         job = prepare(model, motion, field, method=method, **options)
         result = METHODS[method](job, **run_options)
     if assembly is not None and assembly.channel_filter_periods > 0.0:
-        result = _recorded_channels(result, assembly.channel_filter_periods * motion_period_s(motion))
+        period = motion_period_s(motion) if channel_period_s is None else _positive_period(channel_period_s)
+        result = _recorded_channels(result, assembly.channel_filter_periods * period)
     return result
+
+
+def _positive_period(period_s):
+    period = float(period_s)
+    if not (math.isfinite(period) and period > 0.0):
+        raise InputError(f"must be a finite period > 0 s, got {period_s!r}", key="channel_period_s")
+    return period
 
 
 def _recorded_channels(result, window_s):

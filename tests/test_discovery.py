@@ -119,6 +119,18 @@ def test_reading_names_units_regime_and_resemblance():
     assert "free play of about 0.1 mm" in text  # 200 N / (2 x 1e6 N/m)
     assert reading("sign_v_N", 40.0, 2.0, regime="in every regime", stiffness_N_m=1e6, control_unit="A",
                    window_s=0.005, reach_m=0.01)[1] == "seal_friction"
+    text, resembles = reading("window_sign_v_N", 19.5, 2.0, regime="in a window after each piston reversal",
+                              stiffness_N_m=1e6, control_unit="A", window_s=0.005, reach_m=0.01)
+    assert "breakaway friction" in text and resembles == "seal_friction"
+    # what a term resembles is a name of the catalogue as it is now, of either sign
+    for term in UNITS:
+        for value in (-5.0, 5.0):
+            _, resembles = reading(term, value, 1.0, regime="in every regime", stiffness_N_m=1e6, control_unit="A",
+                                   window_s=0.005, reach_m=0.01)
+            assert resembles is None or resembles in effects.catalogue_names(), (term, resembles)
+    from hybridsim.diagnosis.report import _resemblance
+    assert "accepted above" in _resemblance("seal_friction", ["seal_friction", "entrained_air"])
+    assert "not accepted" in _resemblance("field_viscosity", ["seal_friction"]) and _resemblance(None, []) == ""
 
 
 def test_discovered_is_registered_but_no_catalogue_candidate():

@@ -503,7 +503,7 @@ def reading(term, value, error, *, regime, stiffness_N_m, control_unit, window_s
     -------
     reading : str
     resembles : str or None
-        A catalogue name (or a candidate to add) it resembles.
+        The catalogue effect it resembles (the report says whether that effect was accepted).
     """
     unit = "A" if control_unit in ("A", "ampere") else control_unit.replace("_per_", "/")
     u = f"(u / 1 {unit})"
@@ -512,7 +512,7 @@ def reading(term, value, error, *, regime, stiffness_N_m, control_unit, window_s
     at_reach = abs(value) * reach_m**2 if term.startswith("x2") else abs(value) * reach_m**4
     table = {
         "x_N_per_m": (f"a spring force of {size('N/m')} × x {regime}: a spring in parallel (an accumulator or bladder)",
-                      "gas_spring (not in this catalogue: a candidate to add)"),
+                      "gas_spring"),
         "v_N_s_per_m": (f"an extra viscous force of {size('N s/m')} × v {regime}", "field_viscosity"),
         "sign_v_N": ((f"a dry friction of {size('N')} × sign(v) {regime}" if value > 0 else
                       f"a force of {size('N')} × sign(v) {regime}, along the motion (less force than the model "
@@ -524,7 +524,7 @@ def reading(term, value, error, *, regime, stiffness_N_m, control_unit, window_s
         "u_lag_N": (f"a force of {size('N')} × the control lagged by {discovered_effect.CONTROL_LAG_S * 1e3:.0f} ms "
                     f"{regime}: the field follows the command late", "field_lag"),
         "u_v_N_s_per_m": (f"a viscous force of {size('N s/m')} × {u} × v {regime}: viscosity rising with the control",
-                          "field_viscosity (not in this catalogue: a candidate to add)"),
+                          "field_viscosity"),
         "u_sign_v_N": (f"an extra force of {size('N')} × {u} × sign(v) {regime}: a control-dependent friction, "
                        "not in the catalogue", None),
         "x_abs_x_N_per_m2": (f"a stiffening spring force of {size('N/m^2')} × x|x| {regime}", "entrained_air"),
@@ -545,7 +545,9 @@ def reading(term, value, error, *, regime, stiffness_N_m, control_unit, window_s
                                "a pre-yield force along the motion, not in the catalogue"), None),
         "window_sign_v_N": (f"a force of {size('N')} × sign(v) in the first {window_s * 1e3:.0f} ms after each piston "
                             "reversal: " + (f"free play of about {play_mm:.2g} mm or more in the linkage, not in the "
-                                            "catalogue" if value < 0 else "a force kick at each reversal"), None),
+                                            "catalogue" if value < 0 else "a breakaway friction at each reversal (friction at "
+                                            "rest above the sliding friction: a Stribeck shape)"),
+                            None if value < 0 else "seal_friction"),
         "since_reversal_N_per_s": (f"a force of {size('N/s')} × the time since the last piston reversal {regime}", None),
         "time_N_per_s": (f"a force drifting by {size('N/s')} over each recording {regime}", "thermal_drift"),
     }

@@ -156,6 +156,16 @@ def _missing_lines(missing, final):
     return lines
 
 
+def _resemblance(name, accepted):
+    """The reading's note on the catalogue effect a term resembles: accepted beside it (the term then
+    refines that effect's form), or a catalogue candidate that did not earn its place here."""
+    if not name:
+        return ""
+    if name in accepted:
+        return f" It resembles `{name}`, accepted above: a correction to that effect's form."
+    return f" It resembles `{name}`, a catalogue candidate that was not accepted on these recordings."
+
+
 def _discovered_lines(diagnosis):
     """The open vocabulary's section: the discovered term's readings, or what discovery tried."""
     summary = diagnosis.discovery or {}
@@ -168,7 +178,7 @@ def _discovered_lines(diagnosis):
                   f"simulator as the `discovered` force and refitted with everything else, it was accepted "
                   f"(effective-sample dBIC {entry['delta_bic']:.1f}, hold-out {entry['holdout_gain']:+.1%}).", ""]
         for r in entry["readings"]:
-            also = f" It resembles `{r['resembles']}`." if r["resembles"] else ""
+            also = _resemblance(r["resembles"], diagnosis.missing_physics)
             lines.append(f"- {r['reading']}.{also}")
         lines.append("")
     if not diagnosis.discovered:

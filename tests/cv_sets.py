@@ -21,24 +21,29 @@ CONSTANT_TESTS = ((3.37, 8e-3, 0.0), (4.43, 6e-3, 0.0), (3.91, 9e-3, 1.0), (4.87
 CYCLES = 3.0
 
 
-def plan():
-    """The ten :class:`TestSpec` (the switching test last: 0 <-> 3 kV/mm square, 0.1 s half period)."""
+def plan(switching_share=1.0, switching_cycles=CYCLES):
+    """The ten :class:`TestSpec` (the switching test last: 0 <-> 3 kV/mm square, 0.1 s half period).
+
+    ``switching_share``: the switches fall in this first share of the switching test, its field
+    held after them (1: switches throughout); ``switching_cycles``: its length in motion cycles."""
     tests = []
     for index, (frequency, amplitude, field) in enumerate(CONSTANT_TESTS):
         duration = math.floor(CYCLES / frequency * SAMPLE_HZ) / SAMPLE_HZ
         tests.append(TestSpec(f"{index + 1:02d}_{frequency:.3f}Hz_{field:.2f}kVmm.csv", frequency, amplitude, 0.3 * index,
                               duration, (0.0,), (field,)))
     frequency = 3.07
-    duration = math.floor(CYCLES / frequency * SAMPLE_HZ) / SAMPLE_HZ
-    times = tuple(np.arange(0.0, duration, 0.1))
+    duration = math.floor(switching_cycles / frequency * SAMPLE_HZ) / SAMPLE_HZ
+    times = tuple(np.arange(0.0, switching_share * duration, 0.1))
     tests.append(TestSpec(f"10_{frequency:.3f}Hz_square_switching.csv", frequency, 8e-3, 0.7, duration, times,
                           tuple(3.0 if i % 2 == 0 else 0.0 for i in range(len(times)))))
     return tuple(tests)
 
 
-def write_lag_set(folder, *, lag_s=5e-3, noise_fraction=0.01, correlation=0.95, seed=1, others=()):
+def write_lag_set(folder, *, lag_s=5e-3, noise_fraction=0.01, correlation=0.95, seed=1, others=(), switching_share=1.0,
+                  switching_cycles=CYCLES):
     """Write the set (and the nominal ``config.toml``) into ``folder``; ``lag_s = None`` conceals no lag.
 
+    ``switching_share``, ``switching_cycles``: as :func:`plan`.
     ``others``: further truth effects concealed beside the lag (``hybridsim.synthetic.truth`` instances).
     Returns the nominal config.  The true base is the nominal one with the seed's kind of errors
     (viscosity 0.5x, stiffness 0.3x, yield 1.2x).
@@ -53,7 +58,7 @@ def write_lag_set(folder, *, lag_s=5e-3, noise_fraction=0.01, correlation=0.95, 
     effects = () if lag_s is None else (SlewLimitedFieldLag(time_constant_s=lag_s, slew_rate_N_per_s=1e9),)
     model = TruthModel(base, effects + tuple(others))
     folder.mkdir(parents=True, exist_ok=True)
-    for test in plan():
+    for test in plan(switching_share, switching_cycles):
         times = np.arange(int(math.floor(test.duration_s * SAMPLE_HZ + 1e-9)) + 1) / SAMPLE_HZ
         trace = simulate_truth(model, test, sample_times_s=times, max_step_s=step_for(SAMPLE_HZ))
         white = rng.standard_normal(times.size)

@@ -151,6 +151,19 @@ def test_signature_field_lag_confined_after_steps():
     assert np.max(np.abs(constant_lagged.force - constant_seed.force)) < 1e-9 * np.max(np.abs(constant_seed.force))
 
 
+def test_a_short_field_lag_long_over_stays_finite_and_ends_at_the_command():
+    """A 0.4 ms lag at a 0.25 ms step, the field switched off at 0.1 s: by 0.4 s the lag's remaining
+    yield force, 3 kV/mm's times exp(-0.3 / 4e-4), is far below the smallest normal double, and the
+    valve's dimensionless form divides by the yield force (it became non-finite here).  The lag is
+    then over: the yield force is the command's, exactly 0 N, and the force is finite throughout."""
+    schedule = FieldSchedule([0.0, 0.1], [3.0, 0.0])
+    result = simulate(TRUTH, SineMotion(X, 3.0), schedule, duration_s=0.6, dt_s=2.5e-4,
+                      effects={"field_lag": {"time_constant_s": 4e-4}}, check=False)
+    assert result.status == 0 and np.all(np.isfinite(result.force))
+    late = result.t > 0.4
+    assert np.all(result.yield_force[late] == 0.0)
+
+
 def test_signature_flow_yield_loss_high_velocity_high_field():
     losses = {}
     for field in (0.0, 2.0, 4.0):

@@ -12,8 +12,10 @@ from scipy.signal import lfilter
 
 from cv_sets import plan, write_lag_set
 from hybridsim.diagnosis import diagnose
-from hybridsim.diagnosis.crossval import recording_folds
+from hybridsim.diagnosis.crossval import compare, cross_validate, recording_folds
 from hybridsim.diagnosis.noise import NoiseModel, quadratic_form, synchronous_energy
+from hybridsim.effects import EffectContext
+from hybridsim.fitting.calibration import fit_recordings
 from hybridsim.fitting.preparation import prepare_all
 from hybridsim.fitting.recordings import read_recording_set
 from hybridsim.model.config import load_config
@@ -93,13 +95,41 @@ def test_a_5ms_lag_in_the_one_switching_test_of_ten_is_named_field_lag(lag_diagn
     assert result.final.params["effects.field_lag.time_constant_s"] == pytest.approx(5e-3, rel=0.2)
     lag = next(c for c in result.candidates if c["name"] == "field_lag")
     assert lag["accepted"] and lag["cv_passed"]
-    # the K-fold fit that held the switching test out could not learn a lag: no credit there ...
-    assert lag["cv_gain_by_recording"]["kfold"][SWITCHING] == 0.0
-    # ... and the evidence is the forecast of that test's unseen last part
+    # the K-fold fit that held the switching test out could not learn a lag: that test is judged by
+    # the blocks within it instead (each predicted by a fit that saw the test's other switches) ...
+    assert SWITCHING in lag["cv_judged_within_recording"]
+    kfold = lag["cv_gain_by_recording"]["kfold"]
+    assert kfold[SWITCHING] > 0.9 * sum(kfold.values())
+    # ... and by the forecast of its unseen last part
     forecast = lag["cv_gain_by_recording"]["forecast"]
     assert forecast[SWITCHING] > 0.9 * sum(forecast.values())
     assert lag["cv_gain"] > 3.0 * lag["cv_sigma"]
     assert result.cross_validation["final"]["nrmse_cv"] < 0.5 * result.cross_validation["baseline"]["nrmse_cv"]
+
+
+@pytest.mark.parametrize("lag_s", [5e-3, None])
+def test_a_lag_whose_switches_all_precede_the_forecast_is_judged_within_its_recording(tmp_path, lag_s):
+    """The one switching test (four cycles) switches in its first 75 % only, so the forecast's last
+    30 % holds no switch and sees the lag only through the base parameters it frees; the K-fold fit that holds the test out cannot learn
+    one.  The test's blocks in time, each predicted by a fit of the rest, judge it: a concealed 5 ms
+    lag passes there, and with no lag concealed the candidate does not."""
+    config = write_lag_set(tmp_path / "set", lag_s=lag_s, correlation=0.95, switching_share=0.75, switching_cycles=4.0)
+    prepared = prepare_all(read_recording_set(tmp_path / "set", config=config))
+    baseline = fit_recordings(prepared, config)
+    lagged = fit_recordings(prepared, config, start=baseline.damper, effects={"field_lag": {}}, holdout=baseline.holdout)
+    context, folds = EffectContext.of(config), recording_folds(prepared)
+    test = compare(cross_validate(baseline, prepared, context=context, folds=folds),
+                   cross_validate(lagged, prepared, context=context, folds=folds), "field_lag")
+    forecast, kfold = test["cv_gain_by_recording"]["forecast"], test["cv_gain_by_recording"]["kfold"]
+    assert SWITCHING in test["cv_judged_within_recording"]
+    if lag_s is None:
+        assert not test["cv_passed"]
+        return
+    assert lagged.params["effects.field_lag.time_constant_s"] == pytest.approx(lag_s, rel=0.2)
+    # the forecast sees only what the lag's fit gives back to the base parameters (a fifth here):
+    # no switch of the test falls in its last 30 %
+    assert abs(forecast[SWITCHING]) < 0.25 * kfold[SWITCHING]
+    assert test["cv_passed"] and test["cv_gain"] > 3.0 * test["cv_sigma"]
 
 
 def test_nothing_concealed_under_strongly_coloured_noise_names_nothing(tmp_path):

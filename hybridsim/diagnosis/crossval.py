@@ -20,10 +20,16 @@ training cost, else the fold keeps the warm start (one batch of ``K + 1``
 simulations per recording: the predictions come out of the same runs).  The full fit left every fold one small perturbation away, so
 one step is what a refit would move.  A parameter the fold's rows carry almost
 no information on (under :data:`MIN_INFORMATION_SHARE` of the whole set's --
-a field lag when the only switching test is held out) is not moved, and a
-candidate whose own parameters are so blind in a fold earns nothing and loses
-nothing there: its fit could not have learnt the effect, and the warm start
-would otherwise carry the held-out data's value in.
+a field lag when the only switching test is held out) is not moved.  A
+recording whose K-fold fit is so blind to a candidate's own parameters is
+judged instead by **blocks in time within the recordings**: the recordings are
+cut into :data:`TIME_BLOCKS` blocks, and block ``b`` of every recording is
+predicted by a fit of all the rest (a gap of :data:`FORECAST_GAP` either side),
+so a field lag seen in the one switching test is learnt from that test's other
+switches and judged on the switches it did not see.  Only a recording blind
+there too earns nothing and loses nothing: its fit could not have learnt the
+effect, and the warm start would otherwise carry the held-out data's value in.
+The blocks are fitted only when some K-fold unit is blind (lazily, once per model).
 
 **The rule** (:func:`compare`).  Per validated unit (one recording in the
 K-fold, one recording's tail in the forecast) the candidate changes the
@@ -47,7 +53,7 @@ own.  A spread-over-folds t-test would not do: a gain confined to one unit of
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -62,6 +68,8 @@ FORECAST_FRACTION = 0.3
 #: Samples between the part fitted and the part forecast, as a fraction of the used samples: the
 #: coloured noise at the seam is shared by both, and would make the forecast look better than it is.
 FORECAST_GAP = 0.05
+#: Blocks in time per recording of the within-recording split that judges a K-fold unit blind to a candidate.
+TIME_BLOCKS = 5
 #: A fold whose training rows hold less than this share of a parameter's information (sum of squared
 #: sensitivities, load-cell offsets projected out) does not move it.
 MIN_INFORMATION_SHARE = 0.2
@@ -120,10 +128,24 @@ class Unit:
 
 @dataclass(frozen=True)
 class CrossValidation:
-    """A model's CV predictions: one :class:`Unit` per recording and split (``"kfold"``, ``"forecast"``)."""
+    """A model's CV predictions: one :class:`Unit` per recording and split (``"kfold"``, ``"forecast"``).
+
+    ``fitter`` (the :class:`FoldFitter` that made them) fits the within-recording blocks on demand
+    (:meth:`block_units`); None for predictions made elsewhere, which then have no blocks.
+    """
 
     units: dict
     folds: list
+    fitter: object = None
+    _blocks: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def block_units(self):
+        """``{name: Unit}`` of the within-recording blocked split (fitted once, at the first call), or None."""
+        if self.fitter is None:
+            return None
+        if not self._blocks:
+            self._blocks.update(self.fitter.block_units())
+        return self._blocks
 
     def error(self, split):
         """Mean per-recording normalised squared error of a split."""
@@ -276,7 +298,52 @@ class FoldFitter:
             cycles_per_sample = p.recording.frequency_Hz * p.recording.sample_interval_s
             units["kfold"][p.name] = Unit(measured, held_out, steps[fold_of[p.name]][1], cycles_per_sample)
             units["forecast"][p.name] = Unit(measured[tail], forecast[tail], steps[-1][1], cycles_per_sample)
-        return CrossValidation(units=units, folds=self.folds)
+        return CrossValidation(units=units, folds=self.folds, fitter=self)
+
+    def block_units(self):
+        """``{name: Unit}``: block ``b`` of every recording predicted by a fit of the rest, for each ``b``.
+
+        The blocks are :data:`TIME_BLOCKS` equal runs of a recording's used samples; a fit does not
+        see its blocks nor :data:`FORECAST_GAP` of the samples either side (the coloured noise at a
+        seam is shared).  Each predicted block takes its load-cell zero from the rest of its
+        recording, as the forecast does.  A unit's information share is the least over its blocks.
+        """
+        splits, held = [], []
+        for b in range(TIME_BLOCKS):
+            pieces, blocks = {}, {}
+            for p in self.prepared:
+                n = self.rows[p.name][0].size
+                low, high = (b * n) // TIME_BLOCKS, ((b + 1) * n) // TIME_BLOCKS
+                gap = int(round(FORECAST_GAP * n))
+                pieces[p.name] = np.r_[0:max(low - gap, 0), min(high + gap, n):n]
+                blocks[p.name] = slice(low, high)
+            splits.append(pieces)
+            held.append(blocks)
+        steps = [self._step(pieces) for pieces in splits]
+        vectors = [self._inside(np.clip(self.vector + fraction * step, *self.bounds))
+                   for step, _ in steps for fraction in STEP_FRACTIONS]
+        models = [model_of(self.parameters.with_vector(v), self.damper) for v in vectors]
+        forces = {}
+        for p in self.prepared:
+            simulated = p.simulate_forces(models, threads=self.threads, context=self.context)
+            for index, trace in enumerate(simulated):
+                forces.setdefault(divmod(index, len(STEP_FRACTIONS)), {})[p.name] = trace[p.mask]
+        warm = {name: residual + self.measured[name] for name, (residual, _, _) in self.rows.items()}
+        units = {}
+        for p in self.prepared:
+            measured = self.measured[p.name]
+            model = np.empty_like(measured)
+            share = {}
+            for split, pieces in enumerate(splits):
+                tried = [warm] + [forces[(split, f)] for f in range(len(STEP_FRACTIONS))]
+                chosen = min(tried, key=lambda candidate: self._training_cost(pieces, candidate))[p.name]
+                train, block = pieces[p.name], held[split][p.name]
+                zero = np.mean(measured[train] - chosen[train]) if train.size else np.mean(measured - chosen)
+                model[block] = chosen[block] + zero
+                for effect, value in steps[split][1].items():
+                    share[effect] = min(share.get(effect, 1.0), value)
+            units[p.name] = Unit(measured, model, share, p.recording.frequency_Hz * p.recording.sample_interval_s)
+        return units
 
 
 def cross_validate(fit, prepared, *, context, folds=None, threads=None):
@@ -286,10 +353,16 @@ def cross_validate(fit, prepared, *, context, folds=None, threads=None):
 
 
 def _split_gain(current, candidate, split, effect):
-    """Mean normalised gain of a split, its chance standard deviation, and the per-recording gains."""
-    gains, variances, by_recording = [], [], {}
+    """Mean normalised gain of a split, its chance standard deviation, the per-recording gains, and the
+    recordings judged by the within-recording blocks (K-fold units blind to ``effect``)."""
+    gains, variances, by_recording, within = [], [], {}, []
     for name, base in current.units[split].items():
         unit = candidate.units[split][name]
+        if split == "kfold" and unit.blind_to(effect):
+            current_blocks, candidate_blocks = current.block_units(), candidate.block_units()
+            if current_blocks is not None and candidate_blocks is not None:
+                base, unit = current_blocks[name], candidate_blocks[name]
+                within.append(name)
         scale = float(base.measured_N @ base.measured_N)
         if unit.blind_to(effect):
             gain, variance = 0.0, 0.0
@@ -307,25 +380,27 @@ def _split_gain(current, candidate, split, effect):
         variances.append(variance)
         by_recording[name] = gain
     count = len(gains)
-    return float(np.mean(gains)), math.sqrt(sum(variances)) / count, by_recording
+    return float(np.mean(gains)), math.sqrt(sum(variances)) / count, by_recording, within
 
 
 def compare(current, candidate, effect):
     """The CV test of ``candidate`` against ``current`` (both :class:`CrossValidation` on the same folds).
 
-    ``candidate`` is ``current`` with ``effect`` added; a unit whose fit was blind to ``effect``
-    counts as no gain and no loss.
+    ``candidate`` is ``current`` with ``effect`` added.  A K-fold unit whose fit was blind to
+    ``effect`` is judged by its recording's within-recording blocks instead; a unit blind there too
+    (or in the forecast) counts as no gain and no loss.
 
     Returns
     -------
     dict
         ``cv_gain`` (the fall of the mean normalised squared error, both splits), ``cv_sigma``
         (its chance standard deviation under the AR noise model), ``cv_relative_gain``, the same
-        per split, the per-recording gains, the candidate's CV NRMSE figures and ``cv_passed``.
+        per split, the per-recording gains, ``cv_judged_within_recording`` (the recordings so
+        judged), the candidate's CV NRMSE figures and ``cv_passed``.
     """
-    gains, sigmas, by_split = {}, {}, {}
+    gains, sigmas, by_split, within = {}, {}, {}, {}
     for split in ("kfold", "forecast"):
-        gains[split], sigmas[split], by_split[split] = _split_gain(current, candidate, split, effect)
+        gains[split], sigmas[split], by_split[split], within[split] = _split_gain(current, candidate, split, effect)
     gain = 0.5 * (gains["kfold"] + gains["forecast"])
     # the two splits share samples (a recording's tail is in both): their deviations are added, not pooled
     sigma = 0.5 * (sigmas["kfold"] + sigmas["forecast"])
@@ -336,4 +411,4 @@ def compare(current, candidate, effect):
     return {**candidate.summary(), "cv_gain": gain, "cv_sigma": sigma, "cv_relative_gain": relative,
             "cv_gain_kfold": gains["kfold"], "cv_sigma_kfold": sigmas["kfold"],
             "cv_gain_forecast": gains["forecast"], "cv_sigma_forecast": sigmas["forecast"],
-            "cv_gain_by_recording": by_split, "cv_passed": passed}
+            "cv_gain_by_recording": by_split, "cv_judged_within_recording": within["kfold"], "cv_passed": passed}

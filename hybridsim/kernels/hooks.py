@@ -102,6 +102,9 @@ def preyield_creep_speed(yield_force, damping, slots):
 
 # --- slow states ----------------------------------------------------------------------------------
 
+#: A field lag's remaining yield-force difference (N) below which the lag is over.
+LAG_OVER_N = 1e-9
+
 
 @inline_kernel
 def slow_states_at_step_start(h, lag_decay, yield_force, yield_command, damping_reference, theta, slots):
@@ -113,7 +116,11 @@ def slow_states_at_step_start(h, lag_decay, yield_force, yield_command, damping_
     lag = slots[layout.SLOW_FIELD_LAG]
     if lag > 0.0:
         decay = lag_decay if lag_decay >= 0.0 else math.exp(-h / lag)
-        yield_force = yield_command + (yield_force - yield_command) * decay
+        remaining = (yield_force - yield_command) * decay
+        # a lag long over leaves a remainder that decays into subnormal numbers (a 0.5 ms lag, 0.3 s
+        # after the field went to zero: 1e-309 N), and the valve's dimensionless form divides by the
+        # yield force: below a nanonewton the lag is over
+        yield_force = yield_command + remaining if abs(remaining) > LAG_OVER_N else yield_command
     coefficient = slots[layout.SLOW_THERMAL_COEFF]
     damping = damping_reference
     if coefficient > 0.0:

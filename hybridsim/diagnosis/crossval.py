@@ -253,6 +253,29 @@ class FoldFitter:
             cost += float(part @ part)
         return cost
 
+    def _fit_splits(self, splits):
+        """Each split's fit: ``(steps, chosen)``, the :meth:`_step` results and, per split, the forces
+        ``{name: force_N[mask]}`` of the tried point (warm start or stepped) of lowest training cost.
+
+        One batch of simulations per recording for all the splits.
+        """
+        steps = [self._step(pieces) for pieces in splits]
+        vectors = [[self._inside(np.clip(self.vector + fraction * step, *self.bounds)) for fraction in STEP_FRACTIONS]
+                   for step, _ in steps]
+        models = [model_of(self.parameters.with_vector(v), self.damper) for row in vectors for v in row]
+        # forces[(split, fraction index)][name]; the warm start's forces are the Jacobian run's
+        forces = {}
+        for p in self.prepared:
+            simulated = p.simulate_forces(models, threads=self.threads, context=self.context)
+            for index, trace in enumerate(simulated):
+                forces.setdefault(divmod(index, len(STEP_FRACTIONS)), {})[p.name] = trace[p.mask]
+        warm = {name: residual + self.measured[name] for name, (residual, _, _) in self.rows.items()}
+        chosen = []
+        for split, pieces in enumerate(splits):
+            tried = [warm] + [forces[(split, f)] for f in range(len(STEP_FRACTIONS))]
+            chosen.append(min(tried, key=lambda candidate: self._training_cost(pieces, candidate)))
+        return steps, chosen
+
     def run(self):
         """The model's :class:`CrossValidation` (one batch of simulations per recording).
 
@@ -271,21 +294,7 @@ class FoldFitter:
             heads[p.name] = slice(0, n - tail - int(round(FORECAST_GAP * n)))
             tails[p.name] = slice(n - tail, n)
         splits = [{p.name: slice(None) for p in self.prepared if p.name not in held} for held in self.folds] + [heads]
-        steps = [self._step(pieces) for pieces in splits]
-        vectors = [[self._inside(np.clip(self.vector + fraction * step, *self.bounds)) for fraction in STEP_FRACTIONS]
-                   for step, _ in steps]
-        models = [model_of(self.parameters.with_vector(v), self.damper) for row in vectors for v in row]
-        # forces[(split, fraction index)][name]; index -1 is the warm start, whose forces the Jacobian run gave
-        forces = {}
-        for p in self.prepared:
-            simulated = p.simulate_forces(models, threads=self.threads, context=self.context)
-            for index, trace in enumerate(simulated):
-                forces.setdefault(divmod(index, len(STEP_FRACTIONS)), {})[p.name] = trace[p.mask]
-        warm = {name: residual + self.measured[name] for name, (residual, _, _) in self.rows.items()}
-        chosen = []
-        for split, pieces in enumerate(splits):
-            tried = [warm] + [forces[(split, f)] for f in range(len(STEP_FRACTIONS))]
-            chosen.append(min(tried, key=lambda candidate: self._training_cost(pieces, candidate)))
+        steps, chosen = self._fit_splits(splits)
         units = {"kfold": {}, "forecast": {}}
         fold_of = {name: k for k, names in enumerate(self.folds) for name in names}
         for p in self.prepared:
@@ -319,24 +328,14 @@ class FoldFitter:
                 blocks[p.name] = slice(low, high)
             splits.append(pieces)
             held.append(blocks)
-        steps = [self._step(pieces) for pieces in splits]
-        vectors = [self._inside(np.clip(self.vector + fraction * step, *self.bounds))
-                   for step, _ in steps for fraction in STEP_FRACTIONS]
-        models = [model_of(self.parameters.with_vector(v), self.damper) for v in vectors]
-        forces = {}
-        for p in self.prepared:
-            simulated = p.simulate_forces(models, threads=self.threads, context=self.context)
-            for index, trace in enumerate(simulated):
-                forces.setdefault(divmod(index, len(STEP_FRACTIONS)), {})[p.name] = trace[p.mask]
-        warm = {name: residual + self.measured[name] for name, (residual, _, _) in self.rows.items()}
+        steps, fits = self._fit_splits(splits)
         units = {}
         for p in self.prepared:
             measured = self.measured[p.name]
             model = np.empty_like(measured)
             share = {}
             for split, pieces in enumerate(splits):
-                tried = [warm] + [forces[(split, f)] for f in range(len(STEP_FRACTIONS))]
-                chosen = min(tried, key=lambda candidate: self._training_cost(pieces, candidate))[p.name]
+                chosen = fits[split][p.name]
                 train, block = pieces[p.name], held[split][p.name]
                 zero = np.mean(measured[train] - chosen[train]) if train.size else np.mean(measured - chosen)
                 model[block] = chosen[block] + zero

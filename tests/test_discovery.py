@@ -122,6 +122,12 @@ def test_reading_names_units_regime_and_resemblance():
     text, resembles = reading("window_sign_v_N", 19.5, 2.0, regime="in a window after each piston reversal",
                               stiffness_N_m=1e6, control_unit="A", window_s=0.005, reach_m=0.01)
     assert "breakaway friction" in text and resembles == "seal_friction"
+    # a force falling with speed in proportion to the control is a yield loss, not a viscosity
+    text, resembles = reading("u_v_N_s_per_m", -308.0, 2.0, regime="in every regime", stiffness_N_m=1e6,
+                              control_unit="kV_per_mm", window_s=0.005, reach_m=0.01)
+    assert "yield lost" in text and resembles == "flow_yield_loss"
+    assert reading("u_v_N_s_per_m", 57.0, 4.0, regime="in every regime", stiffness_N_m=1e6, control_unit="A",
+                   window_s=0.005, reach_m=0.01)[1] == "field_viscosity"
     # what a term resembles is a name of the catalogue as it is now, of either sign
     for term in UNITS:
         for value in (-5.0, 5.0):

@@ -523,8 +523,10 @@ def reading(term, value, error, *, regime, stiffness_N_m, control_unit, window_s
                 "offset (cross-talk of the control into the load cell?), not in the catalogue", None),
         "u_lag_N": (f"a force of {size('N')} × the control lagged by {discovered_effect.CONTROL_LAG_S * 1e3:.0f} ms "
                     f"{regime}: the field follows the command late", "field_lag"),
-        "u_v_N_s_per_m": (f"a viscous force of {size('N s/m')} × {u} × v {regime}: viscosity rising with the control",
-                          "field_viscosity"),
+        "u_v_N_s_per_m": ((f"a viscous force of {size('N s/m')} × {u} × v {regime}: viscosity rising with the control",
+                           "field_viscosity") if value > 0 else
+                          (f"a force of {size('N s/m')} × {u} × v {regime}: less force at speed the higher the control, "
+                           "yield lost as the flow breaks the particle chains", "flow_yield_loss")),
         "u_sign_v_N": (f"an extra force of {size('N')} × {u} × sign(v) {regime}: a control-dependent friction, "
                        "not in the catalogue", None),
         "x_abs_x_N_per_m2": (f"a stiffening spring force of {size('N/m^2')} × x|x| {regime}", "entrained_air"),

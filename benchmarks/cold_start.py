@@ -126,8 +126,8 @@ def _install_phase_hooks():
     select.Selection.backward = _phase("select backward", select.Selection.backward)
     refit = select.Refit.__call__
 
-    def named_refit(self, effects, start):
-        return _phase("refit with " + "+".join(effects), refit)(self, effects, start)
+    def named_refit(self, effects, start, **options):
+        return _phase("refit with " + "+".join(effects), refit)(self, effects, start, **options)
 
     select.Refit.__call__ = named_refit
 

@@ -308,14 +308,15 @@ def discovered_step_end(t, t_end, x_end, v_start, v_end, mode, t_reversal, yield
 
 
 @kernel
-def discovered_at_sample(t, x, v, mode, force, n_samples, sample_force, sample_t, t_reversal, yield_command,
+def discovered_at_sample(t, x, v, mode, force, after_first_sample, sample_force, sample_t, t_reversal, yield_command,
                          control_lagged, slots):
     """The recorded force at a sample with the discovered force added, and the sample state.
 
     The force rate is the backward difference of ``force`` (the model's force without the
-    discovered term, N) from the previous sample (0 at the first).  Returns (force with the
-    discovered term, N; ``force``; ``t``; the rate, N/s).
+    discovered term, N) from the previous sample (0 at the first: ``after_first_sample`` False).
+    Returns (force with the discovered term, N; ``force``; ``t``; the rate, N/s).  (A bool, not the
+    sample count: the count's literal 0 at the loop's start gave numba a second specialisation.)
     """
-    rate = (force - sample_force) / (t - sample_t) if n_samples > 0 and t > sample_t else 0.0
+    rate = (force - sample_force) / (t - sample_t) if after_first_sample and t > sample_t else 0.0
     extra = discovered_force(t, x, v, mode, t - t_reversal, control_of(yield_command, slots), control_lagged, rate, slots)
     return force + extra, force, t, rate

@@ -28,7 +28,7 @@ from hybridsim.kernels.jit import inline_kernel, kernel
 
 from hybridsim.kernels import layout, roots
 from hybridsim.kernels.layout import EVENT_LOCATION_FAILED, NONFINITE, SUCCESS
-from hybridsim.kernels.motion import MOTION_SINE, RESYNC_STEPS, motion_state, sine_state
+from hybridsim.kernels.motion import MOTION_SINE, RESYNC_STEPS, motion_state, motion_state_called, sine_state
 from hybridsim.kernels.steps import log_event, next_step_end, record_sample, record_window, stop_cursor
 from hybridsim.kernels.valve import damper_velocity_exact, damper_velocity_newton, spring_force
 
@@ -84,6 +84,17 @@ def inverse_damper(force, yield_force, control, damping, hedstrom_loss, transiti
     return damper_velocity_exact(force, yield_force, damping), 0
 
 
+@kernel
+def inverse_damper_called(force, yield_force, control, damping, hedstrom_loss, transition_speed, inverse_code,
+                          control_step, force_step, table):  # fmt: skip
+    """:func:`inverse_damper` compiled once and called: for the rare evaluations (samples, mode changes).
+
+    Each inlined copy of it (the table's lookup, the three routes) is compiled again in the step loop.
+    """
+    return inverse_damper(force, yield_force, control, damping, hedstrom_loss, transition_speed, inverse_code,
+                          control_step, force_step, table)
+
+
 @inline_kernel
 def _mode_of(spring, yield_force):
     if spring > yield_force:
@@ -98,8 +109,10 @@ def _locate_band(a, b, t0, h, direction, corner, x1a, x1b, v1a, v1b, slots, moti
     """Time in [a, b] where the step's interpolated extension crosses ``direction * corner``."""
     args = roots.pack(direction, t0, h, corner, x1a, x1b, v1a, v1b)
     kind = roots.ROOT_HERMITE_BAND
-    fa = roots.residual(kind, a, args, motion_code, params, tt, xx, vv, aa, slots)
-    fb = roots.residual(kind, b, args, motion_code, params, tt, xx, vv, aa, slots)
+    # the band's residual called, not roots.residual inlined: that dispatch inlines every kind's
+    # residual (the flow force's, the inertia's) at each site, compiled here for one kind
+    fa = roots.event_residual(kind, a, args, motion_code, params, tt, xx, vv, aa)
+    fb = roots.event_residual(kind, b, args, motion_code, params, tt, xx, vv, aa)
     if fa == 0.0:
         return a
     if fb == 0.0 or (fa > 0.0) == (fb > 0.0):
@@ -158,7 +171,7 @@ def run_inverse(
     work = dissipation = peak = 0.0  # J, J, N
     n_events = n_steps = n_samples = extrapolations = 0
     n_stops, next_stop, grid_index, snap, regular_tolerance = stop_cursor(stop_t, dt)
-    x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
+    x, v, a = motion_state_called(t, motion_code, params, tt, xx, vv, aa)
     mode = _mode_of(spring_force(x - x1, fy, k), fy)
     x_s, v_s, a_s = x, v, a  # piston state at the current step start, carried over
     is_sine = motion_code == MOTION_SINE
@@ -175,16 +188,16 @@ def run_inverse(
             if code & layout.STOP_FIELD:
                 fy = stop_yield_force[next_stop]
                 control = stop_control[next_stop]
-                x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
+                x, v, a = motion_state_called(t, motion_code, params, tt, xx, vv, aa)
                 new_mode = _mode_of(spring_force(x - x1, fy, k), fy)
                 if new_mode != mode:
                     n_events = log_event(n_events, t, x1, mode, new_mode, layout.CAUSE_FIELD_STEP, events)
                     mode = new_mode
             record_window(code, summary, work, dissipation)
             if code & layout.STOP_SAMPLE:
-                x, v, a = motion_state(t, motion_code, params, tt, xx, vv, aa)
+                x, v, a = motion_state_called(t, motion_code, params, tt, xx, vv, aa)
                 spring = spring_force(x - x1, fy, k)
-                v1, _ = inverse_damper(spring, fy, control, damping, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table)
+                v1, _ = inverse_damper_called(spring, fy, control, damping, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table)
                 n_samples = record_sample(out, n_samples, t, x, v, a, x1, v1, spring + mass * a, fy, mode, work, dissipation)
             next_stop += 1
         if next_stop >= n_stops:
@@ -218,7 +231,7 @@ def run_inverse(
         if abs(spring_end + mass * a_e) > peak:
             peak = abs(spring_end + mass * a_e)
         if new_mode != mode:
-            v1_end, _ = inverse_damper(spring_end, fy, control, damping, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table)
+            v1_end, _ = inverse_damper_called(spring_end, fy, control, damping, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table)
             corner = 0.5 * fy / k
             t_from = t
             if mode != 0:

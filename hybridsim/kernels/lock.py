@@ -523,7 +523,7 @@ def inertia_stick_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, paralle
         t_event, _ = roots.illinois(roots.ROOT_INERTIA_STICK, t_piece, t_end, q_low, q_end, args, motion_code, params,
                                     tt, xx, vv, aa, slots, 4e-16, 0.0, MAX_ITER, MAX_ITER, roots.ANSWER_FAR_END)
     h = t_event - t_piece
-    x_e, v_e, a_e = motion_state(t_event, motion_code, params, tt, xx, vv, aa)
+    x_e, v_e, a_e = motion_state_called(t_event, motion_code, params, tt, xx, vv, aa)
     x1 = x1 + 0.5 * h * v1
     spring_e = spring(x_e - x1, yield_force, stiffness, slots)
     force_e = spring_e + mass * a_e
@@ -580,7 +580,7 @@ def creep_piece(t_piece, t_end, x1, x_a, v_a, a_a, spring_a, force_a, parallel_a
                                 tt, xx, vv, aa, slots)
         if not (t_e == t_e):
             return t_e, x1, v1_a, x_a, v_a, a_a, spring_a, force_a, parallel_a, work, dissipation
-        x_e, v_e, a_e = motion_state(t_e, motion_code, params, tt, xx, vv, aa)
+        x_e, v_e, a_e = motion_state_called(t_e, motion_code, params, tt, xx, vv, aa)
         x1_e = (x1 + 0.5 * (t_e - t_piece) * w + rate * (t_e - t_piece) * x_e) / (1.0 + rate * (t_e - t_piece))
     spring_e = spring_of(gas_on, x_e - x1_e, yield_force, stiffness, slots)
     force_e = spring_e + mass * a_e
@@ -855,7 +855,7 @@ def _step_loop(
                     force_now += parallel_force(x, v, slots)
                 if discovered:
                     force_now, sample_force, sample_t, force_rate = discovered_at_sample(
-                        t, x, v, mode, force_now, n_samples, sample_force, sample_t, t_reversal, fy_command,
+                        t, x, v, mode, force_now, n_samples > 0, sample_force, sample_t, t_reversal, fy_command,
                         control_lagged, slots)  # fmt: skip
                 n_samples = record_sample(out, n_samples, t, x, v, a, x1, v1, force_now, fy, mode, work, dissipation)
             next_stop += 1

@@ -37,7 +37,7 @@ SIZES = {
 def test_vocabulary_is_fixed_and_documented():
     assert effects.catalogue_names() == ["fluid_inertia", "seal_friction", "entrained_air", "thermal_drift", "field_lag",
                                "flow_yield_loss", "channel_skew", "field_viscosity", "yield_saturation",
-                               "recorder_filter", "gas_spring", "preyield_flow"]
+                               "recorder_filter", "gas_spring", "preyield_flow", "preyield_hysteresis"]
     # the open vocabulary's term is registered, not a catalogue candidate
     assert effects.names() == effects.catalogue_names() + ["discovered"]
     for name in effects.names():

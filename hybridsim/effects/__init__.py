@@ -8,7 +8,8 @@ effect is named.  Every effect is built into the simulator (the hooks of
 >>> from hybridsim import effects
 >>> effects.names()
  ['fluid_inertia', 'seal_friction', 'entrained_air', 'thermal_drift', 'field_lag', 'flow_yield_loss', 'channel_skew',
-  'field_viscosity', 'yield_saturation', 'recorder_filter', 'gas_spring', 'preyield_flow', 'discovered']
+  'field_viscosity', 'yield_saturation', 'recorder_filter', 'gas_spring', 'preyield_flow', 'preyield_hysteresis',
+  'discovered']
 >>> 'discovered' in effects.catalogue_names()
 False
 """
@@ -37,12 +38,13 @@ from hybridsim.effects import fluid_inertia
 from hybridsim.effects import recorder_filter
 from hybridsim.effects import gas_spring
 from hybridsim.effects import preyield_flow
+from hybridsim.effects import preyield_hysteresis
 from hybridsim.effects import seal_friction
 from hybridsim.effects import thermal_drift
 from hybridsim.effects import yield_saturation
 
 for _module in (fluid_inertia, seal_friction, entrained_air, thermal_drift, field_lag, flow_yield_loss, channel_skew,
-                field_viscosity, yield_saturation, recorder_filter, gas_spring, preyield_flow):
+                field_viscosity, yield_saturation, recorder_filter, gas_spring, preyield_flow, preyield_hysteresis):
     register(_module.EFFECT)
 # the open vocabulary's term: registered, but not a catalogue candidate (Effect.catalogue)
 register(discovered.EFFECT)

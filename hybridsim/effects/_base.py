@@ -3,8 +3,11 @@
 An effect reaches the model by one *route*: ``"kernel"`` (numbers in the
 technique-1 kernel's extension slots, read by one of its hooks -- see
 :mod:`hybridsim.kernels.hooks` and ``docs/design.md``, "Kernel hooks"),
-``"valve"`` (fields of the damper parameters: the valve modification), or
-``"channel"`` (a measurement-channel transform the simulation layer applies).
+``"valve"`` (fields of the damper parameters: the valve modification),
+``"channel"`` (a measurement-channel transform the simulation layer applies), or
+``"motion"`` (a force in parallel with the fluid path that reads only the prescribed
+piston motion and the control, computed by the simulation layer on the sample times:
+:mod:`hybridsim.simulation.hysteresis`).
 Every effect says *declaratively* what it feeds: :func:`assemble` is the one
 function that turns active effects into what a simulation runs, for all routes.
 """
@@ -90,7 +93,7 @@ class Effect:
         Where its residual shows in a recording.
     parameters : tuple of Parameter
         The first is the effect's *size*: zero switches the effect off.
-    route : {"kernel", "valve", "channel"}
+    route : {"kernel", "valve", "channel", "motion"}
         How the effect reaches the model (module docstring).
     slots : dict
         Kernel route: ``{"hook.field": source}`` -- the slots it fills (names from
@@ -104,6 +107,9 @@ class Effect:
     channel_filter : str
         Channel route: the parameter holding the recorder's moving-average window, in
         motion periods (:func:`hybridsim.simulation.channels.moving_average`).
+    motion_force : dict
+        Motion route: ``{"share": parameter, "displacement": parameter, "unloading": parameter}``,
+        the parameters of the pre-yield hysteresis element (:mod:`hybridsim.simulation.hysteresis`).
     generator : dict
         Sizes ``hybridsim synth`` conceals (:mod:`hybridsim.synthetic.generator`).
     catalogue : bool
@@ -123,6 +129,7 @@ class Effect:
     valve: dict = field(default_factory=dict)
     channel_delay: str = ""
     channel_filter: str = ""
+    motion_force: dict = field(default_factory=dict)
     generator: dict = field(default_factory=dict)
     catalogue: bool = True
     sparse: bool = False
@@ -181,17 +188,21 @@ class Assembly:
     channel_filter_periods : float
         Window of the recorder's centred moving average on its channels, in motion
         periods (applied by the simulation layer; 0 for none).
+    hysteresis : tuple
+        ``(share, yield displacement m, unloading ratio)`` of the motion route's pre-yield
+        hysteresis element (added by the simulation layer); empty for none.
     """
 
     slots: np.ndarray
     damper: object
     channel_delay_s: float = 0.0
     channel_filter_periods: float = 0.0
+    hysteresis: tuple = ()
 
 
 #: name -> Effect, in catalogue order (filled by :func:`register`).
 REGISTRY = {}
-_ROUTES = ("kernel", "valve", "channel")
+_ROUTES = ("kernel", "valve", "channel", "motion")
 
 
 def register(effect):
@@ -240,12 +251,14 @@ def assemble(active, damper, context=None):
 
     Missing parameters take their start values.  Kernel-route effects fill their
     slots (additive slots sum), valve-route effects replace damper fields, and
-    channel-route delays and filter windows add up.
+    channel-route delays and filter windows add up; a motion-route effect gives the
+    hysteresis element (one at most).
     """
     context = context or EffectContext()
     slots = np.zeros(layout.N_SLOTS)
     changes = {}
     delay = window = 0.0
+    hysteresis = ()
     for name, values in (active or {}).items():
         effect = get(name)
         values = effect.complete(values)
@@ -257,6 +270,14 @@ def assemble(active, damper, context=None):
             delay += float(values[effect.channel_delay])
         if effect.channel_filter:
             window += float(values[effect.channel_filter])
+        if effect.motion_force:
+            if hysteresis:
+                raise ValueError(f"{name}: only one motion-route effect can be active")
+            roles = effect.motion_force
+            hysteresis = tuple(float(values[roles[role]]) for role in ("share", "displacement", "unloading"))
     if changes:
         damper = damper.replace(**changes)
-    return Assembly(slots=slots, damper=damper, channel_delay_s=delay, channel_filter_periods=window)
+    if hysteresis and hysteresis[0] == 0.0:
+        hysteresis = ()  # a zero share is the model without the element, to the last bit
+    return Assembly(slots=slots, damper=damper, channel_delay_s=delay, channel_filter_periods=window,
+                    hysteresis=hysteresis)

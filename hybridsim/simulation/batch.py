@@ -26,6 +26,7 @@ from hybridsim.model.config import RigConfig
 from hybridsim.model.params import DamperParameters
 from hybridsim.simulation import status as codes
 from hybridsim.simulation.channels import motion_period_s, moving_average
+from hybridsim.simulation.hysteresis import hysteretic_force
 from hybridsim.simulation.job import (SAMPLE_TOLERANCE, check_unique_inverse, control_damping, prepare, schedule_of,
                                       skewed_times)
 
@@ -205,6 +206,10 @@ def forces_at_sample_times(models, motion, schedule, *, sample_times_s, dt_s, x1
             raise NumericalError(result.messages()[bad], status=int(result.status[bad]), time_s=float("nan"))
         forces[rows] = result.force if index is None else result.force[:, index]
     for i, assembly in enumerate(assemblies):
+        if assembly.hysteresis:
+            # the force channel's own times: a delayed channel sees the element at t - delay as well
+            times = np.clip(sample_times - assembly.channel_delay_s, t0, t1)
+            forces[i] += hysteretic_force(assembly.damper, motion, schedule, times, assembly.hysteresis)
         if assembly.channel_filter_periods > 0.0:
             period = motion_period_s(motion) if period_s is None else period_s
             forces[i] = moving_average(sample_times, forces[i], assembly.channel_filter_periods * period)

@@ -28,6 +28,7 @@ from hybridsim.kernels.lock import run_lock_logic
 from hybridsim.model.inputs import SineMotion
 from hybridsim.simulation import status as codes
 from hybridsim.simulation.channels import motion_period_s, moving_average
+from hybridsim.simulation.hysteresis import hysteretic_force
 from hybridsim.simulation.job import (  # noqa: F401  (prepare and skewed_times: the public names callers use here)
     METHOD_NAMES,
     SAMPLE_TOLERANCE,
@@ -239,9 +240,24 @@ def simulate(model, motion, field=0.0, *, method="lock", duration_s=None, t_star
     else:
         job = prepare(model, motion, field, method=method, **options)
         result = METHODS[method](job, **run_options)
+    if assembly is not None and assembly.hysteresis:
+        result = _with_hysteresis(result, motion, assembly)
     if assembly is not None and assembly.channel_filter_periods > 0.0:
         result = _recorded_channels(result, assembly.channel_filter_periods * motion_period_s(motion))
     return result
+
+
+def _with_hysteresis(result, motion, assembly):
+    """``result`` with the motion route's pre-yield hysteresis force added to its force channel.
+
+    The element's work is not in the kernel's loop area (it acts outside the step loop).
+    """
+    samples = result.samples.copy()
+    t = samples[:, layout.OUT_T]
+    times = np.clip(t - assembly.channel_delay_s, t[0], t[-1])
+    samples[:, layout.OUT_FORCE] += hysteretic_force(assembly.damper, motion, result.schedule, times,
+                                                     assembly.hysteresis)
+    return replace(result, samples=samples)
 
 
 def _recorded_channels(result, window_s):

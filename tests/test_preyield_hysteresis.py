@@ -1,0 +1,117 @@
+"""preyield_hysteresis (issue 14): a smooth, field-following Bouc-Wen pre-yield element in parallel.
+
+The element's closed-form stepping is checked against SciPy's solve_ivp on the Bouc-Wen ODE in
+time, written out here in plain Python (an independent integrator of the same law); the simulated
+force is the seed's plus h F_y(u) zeta; the batch path used by the fits agrees with ``simulate``;
+and the effect is recovered within 15 % from concealed synthetic data with the base parameters free.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from hybridsim import FieldSchedule, SineMotion, effects, nominal_config, simulate
+from hybridsim.fitting.calibration import fit_recordings
+from hybridsim.kernels.hysteresis import advance_state, hysteretic_states
+from hybridsim.simulation.batch import forces_at_sample_times
+from hybridsim.synthetic.generator import synthetic_recording
+
+CONFIG = nominal_config()
+NOMINAL = CONFIG.damper()
+TRUTH = NOMINAL.replace(damping_N_s_m=0.5 * NOMINAL.damping_N_s_m, stiffness_N_m=0.3 * NOMINAL.stiffness_N_m,
+                        yield_force_coeff_N=1.2 * NOMINAL.yield_force_coeff_N)
+X = 8e-3
+
+
+def _bouc_wen_in_time(t, x_of_t, v_of_t, yield_displacement, ratio):
+    """Bouc-Wen (A = 1, n = 2, gamma + beta = 1, gamma - beta = ratio - 1) in time, by SciPy."""
+    gamma, beta = 0.5 * ratio, 1.0 - 0.5 * ratio
+
+    def rate(time, state):
+        z, v = state[0], v_of_t(time)
+        return [v / yield_displacement * (1.0 - gamma * math.copysign(1.0, v * z) * z * z - beta * z * z)]
+
+    solution = solve_ivp(rate, (t[0], t[-1]), [0.0], t_eval=t, method="LSODA", rtol=1e-11, atol=1e-13, max_step=2e-4)
+    return solution.y[0]
+
+
+@pytest.mark.parametrize("ratio", [0.5, 1.0, 4.0])
+def test_exact_stepping_matches_scipy_on_the_bouc_wen_ode(ratio):
+    """A sine of 4 yield displacements' amplitude, sampled coarsely (100 per cycle): the closed form
+    on the linear pieces against SciPy's LSODA on the ODE in time, with x(t) between samples the same
+    linear interpolant (so the two solve the same problem)."""
+    yield_displacement, omega = 2e-4, 2.0 * math.pi * 2.0
+    t = np.linspace(0.0, 1.5, 301)
+    x = 4 * yield_displacement * np.sin(omega * t) + 1e-4 * np.sin(3 * omega * t)
+    velocity = np.diff(x) / np.diff(t)
+    v_of_t = lambda time: velocity[min(np.searchsorted(t, time, side="right") - 1, velocity.size - 1)]  # noqa: E731
+    reference = _bouc_wen_in_time(t, None, v_of_t, yield_displacement, ratio)
+    states = np.zeros(t.size)
+    assert hysteretic_states(np.ascontiguousarray(x), yield_displacement, ratio, states) == 0
+    np.testing.assert_allclose(states, reference, rtol=0, atol=2e-6)
+    assert np.max(np.abs(states)) < 1.0 and np.max(np.abs(states)) > 0.99  # saturates, never overshoots
+
+
+def test_saturation_and_the_unloading_ratio_in_closed_form():
+    """Loading from zero over L yield displacements gives tanh(L); just after a reversal from
+    saturation the tangent is rho times the virgin one (1 / d_y)."""
+    d, rho = 3e-4, 4.0
+    assert advance_state(0.0, 2.0 * d, d, rho) == pytest.approx(math.tanh(2.0), rel=1e-14)
+    assert advance_state(0.0, -2.0 * d, d, rho) == pytest.approx(-math.tanh(2.0), rel=1e-14)
+    near_saturation = 1.0 - 1e-12
+    step = 1e-9 * d
+    tangent = (advance_state(near_saturation, -step, d, rho) - near_saturation) / -step
+    assert tangent * d == pytest.approx(rho, rel=1e-5)
+    assert advance_state(0.4, 0.0, d, rho) == 0.4
+    assert advance_state(0.4, 1e-3, 0.0, rho) == 0.4  # no yield displacement: the state stays (never raises)
+
+
+def test_simulated_force_is_the_seed_plus_the_element_following_the_field():
+    share, d, rho = 0.3, 3e-4, 3.0
+    motion = SineMotion(X, 2.0)
+    schedule = FieldSchedule.square_wave(4.0, 1.0, 2.0, 2.0)
+    values = {"yield_share": share, "yield_displacement_m": d, "unloading_ratio": rho}
+    seed = simulate(TRUTH, motion, schedule, duration_s=2.0, dt_s=1e-5)
+    with_element = simulate(TRUTH, motion, schedule, duration_s=2.0, dt_s=1e-5, effects={"preyield_hysteresis": values})
+    assert np.array_equal(with_element.x1, seed.x1)  # the fluid path is untouched
+    x_exact = X * np.sin(2.0 * math.pi * 2.0 * seed.t)
+    states = np.zeros(seed.t.size)
+    hysteretic_states(x_exact, d, rho, states)
+    control = schedule.value_at(seed.t)
+    expected = share * TRUTH.yield_force_coeff_N * np.abs(control) ** TRUTH.yield_exponent * states
+    np.testing.assert_allclose(with_element.force - seed.force, expected, rtol=0, atol=1e-9 * np.max(np.abs(seed.force)))
+    assert np.max(np.abs(expected)) > 0.25 * share * TRUTH.yield_force_coeff_N * 4.0  # visible at the high level
+    # a zero share is the seed model to the last bit
+    off = simulate(TRUTH, motion, schedule, duration_s=2.0, dt_s=1e-5, effects={"preyield_hysteresis": {**values, "yield_share": 0.0}})
+    assert np.array_equal(off.force, seed.force)
+
+
+def test_the_fits_batch_path_agrees_with_simulate_with_filter_and_skew():
+    motion = SineMotion(X, 2.0)
+    t = np.arange(0.0, 1.5, 1e-3)
+    active = {"preyield_hysteresis": effects.get("preyield_hysteresis").generator,
+              "recorder_filter": {"window_periods": 0.1}, "channel_skew": {"delay_s": 2e-3}}
+    single = simulate(TRUTH, motion, 3.0, duration_s=t[-1], dt_s=1e-5, sample_times_s=t, effects=active)
+    batch = forces_at_sample_times([(TRUTH, active)], motion, FieldSchedule.constant(3.0), sample_times_s=t, dt_s=1e-5)[0]
+    np.testing.assert_allclose(batch, single.force, rtol=0, atol=1e-9 * np.max(np.abs(single.force)))
+
+
+def test_recovered_from_concealed_data_with_the_base_parameters_free():
+    truth = effects.get("preyield_hysteresis").generator  # h = 0.3, d_y = 0.3 mm, rho = 3
+    rng = np.random.default_rng(14)
+    tests = ((1.0, 1.0), (2.0, 2.0), (3.0, 4.0), (2.0, 4.0))
+    recordings = [synthetic_recording(TRUTH, frequency_Hz=f, amplitude_m=X, field=e, duration_s=2.5 / f, rng=rng,
+                                      effects={"preyield_hysteresis": truth}, name=f"{f:g}Hz_{e:g}kVmm.csv")
+                  for f, e in tests]
+    baseline = fit_recordings(recordings, CONFIG, holdout=["2Hz_4kVmm.csv"])
+    fitted = fit_recordings(recordings, CONFIG, start=baseline.damper, effects={"preyield_hysteresis": {}},
+                            holdout=["2Hz_4kVmm.csv"])
+    for name, value in truth.items():
+        assert fitted.params[f"effects.preyield_hysteresis.{name}"] == pytest.approx(value, rel=0.15), name
+    for base in ("damping_N_s_m", "stiffness_N_m", "yield_force_coeff_N"):
+        assert getattr(fitted.damper, base) == pytest.approx(getattr(TRUTH, base), rel=0.05)
+    assert fitted.bic < baseline.bic - 10
+    assert fitted.nrmse_holdout < baseline.nrmse_holdout
+    assert fitted.nrmse_fit < 0.02  # the noise floor (1 % white force noise)

@@ -1,7 +1,8 @@
 """preyield_hysteresis (issue 14): a smooth, field-following Bouc-Wen pre-yield element in parallel.
 
-The element's closed-form stepping is checked against SciPy's solve_ivp on the Bouc-Wen ODE in
-time, written out here in plain Python (an independent integrator of the same law); the simulated
+The element's closed-form stepping, and its creeping form's RK4, are checked against SciPy's
+solve_ivp on the ODEs in time, written out here in plain Python (an independent integrator of the
+same laws); the simulated
 force is the seed's plus h F_y(u) zeta; the batch path used by the fits agrees with ``simulate``;
 and the effect is recovered within 15 % from concealed synthetic data with the base parameters free.
 """
@@ -14,7 +15,7 @@ from scipy.integrate import solve_ivp
 
 from hybridsim import FieldSchedule, SineMotion, effects, nominal_config, simulate
 from hybridsim.fitting.calibration import fit_recordings
-from hybridsim.kernels.hysteresis import advance_state, hysteretic_states
+from hybridsim.kernels.hysteresis import advance_state, creeping_states, hysteretic_states
 from hybridsim.simulation.batch import forces_at_sample_times
 from hybridsim.synthetic.generator import synthetic_recording
 
@@ -54,6 +55,32 @@ def test_exact_stepping_matches_scipy_on_the_bouc_wen_ode(ratio):
     assert np.max(np.abs(states)) < 1.0 and np.max(np.abs(states)) > 0.99  # saturates, never overshoots
 
 
+def test_creeping_states_match_scipy_on_the_series_ode():
+    """The slider in series with a pre-yield dashpot: zeta' = r g(zeta, sign(r zeta)), r = x'/d_y - lambda zeta,
+    written out here for SciPy's LSODA; a decaying stroke at 5 Hz sampled at 5 ms (the measured set's
+    hold-out rate), so the state relaxes while the piston comes to rest."""
+    d, rho, creep = 2.5e-4, 10.0, 60.0
+    t = np.arange(0.0, 1.0, 5e-3)
+    x = 1.6e-3 * np.sin(2 * np.pi * 5 * t) * np.minimum(1.0, (1.0 - t) / 0.3)
+    velocity = np.diff(x) / np.diff(t)
+
+    def rate(time, state):
+        z = state[0]
+        net = velocity[min(np.searchsorted(t, time, side="right") - 1, velocity.size - 1)] / d - creep * z
+        return [net * ((1.0 - z * z) if net * z >= 0.0 else (1.0 + (rho - 1.0) * z * z))]
+
+    reference = solve_ivp(rate, (0.0, t[-1]), [0.0], t_eval=t, method="LSODA", rtol=1e-10, atol=1e-12, max_step=1e-4).y[0]
+    states = np.zeros(t.size)
+    assert creeping_states(t, x, d, rho, creep, states) == 0
+    np.testing.assert_allclose(states, reference, rtol=0, atol=1e-6)
+    held = np.zeros(t.size)
+    hysteretic_states(x, d, rho, held)
+    assert np.max(np.abs(held - states)) > 0.1  # the creep is visible: the state relaxes as the stroke dies
+    # no creep is the exact stepping to the last bit
+    creeping_states(t, x, d, rho, 0.0, states)
+    assert np.array_equal(states, held)
+
+
 def test_saturation_and_the_unloading_ratio_in_closed_form():
     """Loading from zero over L yield displacements gives tanh(L); just after a reversal from
     saturation the tangent is rho times the virgin one (1 / d_y)."""
@@ -69,16 +96,16 @@ def test_saturation_and_the_unloading_ratio_in_closed_form():
 
 
 def test_simulated_force_is_the_seed_plus_the_element_following_the_field():
-    share, d, rho = 0.3, 3e-4, 3.0
+    share, d, rho, creep = 0.3, 3e-4, 3.0, 40.0
     motion = SineMotion(X, 2.0)
     schedule = FieldSchedule.square_wave(4.0, 1.0, 2.0, 2.0)
-    values = {"yield_share": share, "yield_displacement_m": d, "unloading_ratio": rho}
+    values = {"yield_share": share, "yield_displacement_m": d, "unloading_ratio": rho, "creep_rate_per_s": creep}
     seed = simulate(TRUTH, motion, schedule, duration_s=2.0, dt_s=1e-5)
     with_element = simulate(TRUTH, motion, schedule, duration_s=2.0, dt_s=1e-5, effects={"preyield_hysteresis": values})
     assert np.array_equal(with_element.x1, seed.x1)  # the fluid path is untouched
     x_exact = X * np.sin(2.0 * math.pi * 2.0 * seed.t)
     states = np.zeros(seed.t.size)
-    hysteretic_states(x_exact, d, rho, states)
+    creeping_states(seed.t, x_exact, d, rho, creep, states)
     control = schedule.value_at(seed.t)
     expected = share * TRUTH.yield_force_coeff_N * np.abs(control) ** TRUTH.yield_exponent * states
     np.testing.assert_allclose(with_element.force - seed.force, expected, rtol=0, atol=1e-9 * np.max(np.abs(seed.force)))
@@ -99,15 +126,17 @@ def test_the_fits_batch_path_agrees_with_simulate_with_filter_and_skew():
 
 
 def test_recovered_from_concealed_data_with_the_base_parameters_free():
-    truth = effects.get("preyield_hysteresis").generator  # h = 0.3, d_y = 0.3 mm, rho = 3
+    truth = effects.get("preyield_hysteresis").generator  # h = 0.3, d_y = 0.3 mm, rho = 3, lambda = 50 / s
     rng = np.random.default_rng(14)
-    tests = ((1.0, 1.0), (2.0, 2.0), (3.0, 4.0), (2.0, 4.0))
-    recordings = [synthetic_recording(TRUTH, frequency_Hz=f, amplitude_m=X, field=e, duration_s=2.5 / f, rng=rng,
-                                      effects={"preyield_hysteresis": truth}, name=f"{f:g}Hz_{e:g}kVmm.csv")
-                  for f, e in tests]
-    baseline = fit_recordings(recordings, CONFIG, holdout=["2Hz_4kVmm.csv"])
-    fitted = fit_recordings(recordings, CONFIG, start=baseline.damper, effects={"preyield_hysteresis": {}},
-                            holdout=["2Hz_4kVmm.csv"])
+    # strokes of 1 and 4 yield-displacement scales apart and rates 6x apart: the creep (rate-dependent)
+    # is told from the unloading shape (rate-independent) only across both
+    tests = ((0.5, 2.0, X), (1.0, 4.0, 0.25 * X), (3.0, 4.0, 0.25 * X), (3.0, 2.0, X), (2.0, 4.0, X))
+    recordings = [synthetic_recording(TRUTH, frequency_Hz=f, amplitude_m=a, field=e, duration_s=2.5 / f, rng=rng,
+                                      effects={"preyield_hysteresis": truth}, name=f"{f:g}Hz_{e:g}kVmm_{a * 1e3:g}mm.csv")
+                  for f, e, a in tests]
+    holdout = [f"2Hz_4kVmm_{X * 1e3:g}mm.csv"]
+    baseline = fit_recordings(recordings, CONFIG, holdout=holdout)
+    fitted = fit_recordings(recordings, CONFIG, start=baseline.damper, effects={"preyield_hysteresis": {}}, holdout=holdout)
     for name, value in truth.items():
         assert fitted.params[f"effects.preyield_hysteresis.{name}"] == pytest.approx(value, rel=0.15), name
     for base in ("damping_N_s_m", "stiffness_N_m", "yield_force_coeff_N"):

@@ -108,7 +108,7 @@ class Effect:
         Channel route: the parameter holding the recorder's moving-average window, in
         motion periods (:func:`hybridsim.simulation.channels.moving_average`).
     motion_force : dict
-        Motion route: ``{"share": parameter, "displacement": parameter, "unloading": parameter}``,
+        Motion route: ``{"share": ..., "displacement": ..., "unloading": ..., "creep": ...}`` (parameter names),
         the parameters of the pre-yield hysteresis element (:mod:`hybridsim.simulation.hysteresis`).
     generator : dict
         Sizes ``hybridsim synth`` conceals (:mod:`hybridsim.synthetic.generator`).
@@ -189,7 +189,7 @@ class Assembly:
         Window of the recorder's centred moving average on its channels, in motion
         periods (applied by the simulation layer; 0 for none).
     hysteresis : tuple
-        ``(share, yield displacement m, unloading ratio)`` of the motion route's pre-yield
+        ``(share, yield displacement m, unloading ratio, creep rate 1/s)`` of the motion route's pre-yield
         hysteresis element (added by the simulation layer); empty for none.
     """
 
@@ -274,7 +274,7 @@ def assemble(active, damper, context=None):
             if hysteresis:
                 raise ValueError(f"{name}: only one motion-route effect can be active")
             roles = effect.motion_force
-            hysteresis = tuple(float(values[roles[role]]) for role in ("share", "displacement", "unloading"))
+            hysteresis = tuple(float(values[roles[role]]) for role in ("share", "displacement", "unloading", "creep"))
     if changes:
         damper = damper.replace(**changes)
     if hysteresis and hysteresis[0] == 0.0:

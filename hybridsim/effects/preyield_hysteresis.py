@@ -16,10 +16,15 @@ EFFECT = Effect(
         "path: F_h = h F_y(u) zeta, with the Bouc-Wen state (exponent 2, A = 1) d_y zeta' = "
         "x' (1 - zeta^2) while loading and d_y zeta' = x' (1 + (rho - 1) zeta^2) while unloading.  Its "
         "strength follows the control through the yield law, so its pre-yield stiffness h F_y / d_y "
-        "rises with the field at a fixed yield displacement, as in Spencer's model.  Chosen beside "
-        "preyield_flow (a Maxwell creep, rate-dependent) because the loops of the measured MR set "
-        "keep their pre-yield shape in displacement from 0.25 to 5 Hz: it is rate-independent, and "
-        "stepped exactly on the displacement (closed form), with no stiff state to sub-step."
+        "rises with the field at a fixed yield displacement, as in Spencer's model.  The slider sits in "
+        "series with a pre-yield dashpot c_h (Spencer's c1), so a force held with the piston still "
+        "relaxes at the rate lambda = k_h / c_h, k_h = h F_y / d_y the virgin stiffness: the slider "
+        "moves at x' - lambda d_y zeta, and lambda is field-independent when c_h grows with the field "
+        "as the stiffness does.  Chosen beside "
+        "preyield_flow (a Maxwell creep of the rigid lock) because the loops of the measured MR set "
+        "keep their pre-yield shape in displacement from 0.25 to 5 Hz: without creep it is "
+        "rate-independent and stepped exactly on the displacement (closed form); with creep, RK4 on "
+        "sub-steps sized from the rates."
     ),
     signature="a rounded rise into yield over a fixed stroke after every reversal, steeper just after the reversal, "
               "growing with the field; most at small strokes, where it fills a large part of the stroke",
@@ -31,10 +36,14 @@ EFFECT = Effect(
         Parameter("unloading_ratio", "1", 0.1, 20.0, 8.0,
                   "stiffness just after a reversal from saturation over the virgin stiffness rho",
                   scan=(0.5, 1.0, 2.0, 4.0, 8.0)),
+        Parameter("creep_rate_per_s", "1/s", 0.0, 2000.0, 30.0,
+                  "creep rate lambda = k_h / c_h of the element through its pre-yield dashpot (0: no creep)",
+                  scan=(3.0, 10.0, 30.0, 100.0, 300.0)),
     ),
     # the starts: where the score test against a recalibrated seed model sees the element best (on the
     # measured MR set 0.06-0.07 at d_y 0.5-1 mm, 0.01 at 0.2 mm, where the lock's own corner absorbs it)
     route="motion",
-    motion_force={"share": "yield_share", "displacement": "yield_displacement_m", "unloading": "unloading_ratio"},
-    generator={"yield_share": 0.3, "yield_displacement_m": 3e-4, "unloading_ratio": 3.0},
+    motion_force={"share": "yield_share", "displacement": "yield_displacement_m", "unloading": "unloading_ratio",
+                  "creep": "creep_rate_per_s"},
+    generator={"yield_share": 0.3, "yield_displacement_m": 3e-4, "unloading_ratio": 3.0, "creep_rate_per_s": 50.0},
 )

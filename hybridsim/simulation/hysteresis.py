@@ -6,14 +6,15 @@ piston displacement and the control.  So it is computed here, on the sample
 times, and added to the piston force before the recorder's channel transforms
 (a delayed force channel sees it at its own, delayed, times; the recorder's
 moving average smooths it with the rest of the force).  The state is stepped
-exactly by :func:`hybridsim.kernels.hysteresis.hysteretic_states`.
+exactly by :func:`hybridsim.kernels.hysteresis.hysteretic_states` (without creep) or by RK4 on
+sub-steps (:func:`hybridsim.kernels.hysteresis.creeping_states`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from hybridsim.kernels.hysteresis import hysteretic_states
+from hybridsim.kernels.hysteresis import creeping_states
 from hybridsim.model.inputs import FieldSchedule, SineMotion
 
 
@@ -40,16 +41,17 @@ def hysteretic_force(damper, motion, field, times_s, hysteresis):
     times_s : ndarray, shape (n,)
         Increasing times, s.
     hysteresis : tuple
-        ``(share h, yield displacement d_y in m, unloading ratio rho)`` (``Assembly.hysteresis``).
+        ``(share h, yield displacement d_y in m, unloading ratio rho, creep rate lambda in 1/s)``
+        (``Assembly.hysteresis``).
 
     Returns
     -------
     ndarray, shape (n,)
     """
-    share, yield_displacement, unloading_ratio = (float(value) for value in hysteresis)
+    share, yield_displacement, unloading_ratio, creep_rate = (float(value) for value in hysteresis)
     times = np.asarray(times_s, dtype=float)
     x = np.ascontiguousarray(displacement_at(motion, times), dtype=np.float64)
     control = field.value_at(times) if isinstance(field, FieldSchedule) else np.full(times.size, float(field))
     states = np.zeros(times.size)
-    hysteretic_states(x, yield_displacement, unloading_ratio, states)
+    creeping_states(np.ascontiguousarray(times), x, yield_displacement, unloading_ratio, creep_rate, states)
     return share * np.asarray(damper.yield_force(control), dtype=float) * states

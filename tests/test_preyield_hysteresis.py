@@ -126,10 +126,9 @@ def test_the_fits_batch_path_agrees_with_simulate_with_filter_and_skew():
 
 
 def test_recovered_from_concealed_data_with_the_base_parameters_free():
-    truth = effects.get("preyield_hysteresis").generator  # h = 0.3, d_y = 0.3 mm, rho = 3, lambda = 50 / s
+    truth = effects.get("preyield_hysteresis").generator  # h = 0.3, d_y = 0.3 mm, rho = 3 (no creep: fixed)
     rng = np.random.default_rng(14)
-    # strokes of 1 and 4 yield-displacement scales apart and rates 6x apart: the creep (rate-dependent)
-    # is told from the unloading shape (rate-independent) only across both
+    # strokes 4x and rates 6x apart: the element's shape is seen at small and large strokes alike
     tests = ((0.5, 2.0, X), (1.0, 4.0, 0.25 * X), (3.0, 4.0, 0.25 * X), (3.0, 2.0, X), (2.0, 4.0, X))
     recordings = [synthetic_recording(TRUTH, frequency_Hz=f, amplitude_m=a, field=e, duration_s=2.5 / f, rng=rng,
                                       effects={"preyield_hysteresis": truth}, name=f"{f:g}Hz_{e:g}kVmm_{a * 1e3:g}mm.csv")

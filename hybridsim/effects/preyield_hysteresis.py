@@ -36,14 +36,17 @@ EFFECT = Effect(
         Parameter("unloading_ratio", "1", 0.1, 20.0, 8.0,
                   "stiffness just after a reversal from saturation over the virgin stiffness rho",
                   scan=(0.5, 1.0, 2.0, 4.0, 8.0)),
-        Parameter("creep_rate_per_s", "1/s", 0.0, 2000.0, 30.0,
+        # fixed at no creep: freed on the measured MR set it ran to its bounds (lambda 2000/s, rho 20,
+        # d_y 0.024 mm: a field-dependent dashpot, not a creeping slider), the hold-out rose from
+        # 0.093 to 0.104, and the RK4 sub-steps cost 9x the CPU (docs/notes.md, round 20)
+        Parameter("creep_rate_per_s", "1/s", 0.0, 2000.0, 0.0,
                   "creep rate lambda = k_h / c_h of the element through its pre-yield dashpot (0: no creep)",
-                  scan=(3.0, 10.0, 30.0, 100.0, 300.0)),
+                  fit=False),
     ),
     # the starts: where the score test against a recalibrated seed model sees the element best (on the
     # measured MR set 0.06-0.07 at d_y 0.5-1 mm, 0.01 at 0.2 mm, where the lock's own corner absorbs it)
     route="motion",
     motion_force={"share": "yield_share", "displacement": "yield_displacement_m", "unloading": "unloading_ratio",
                   "creep": "creep_rate_per_s"},
-    generator={"yield_share": 0.3, "yield_displacement_m": 3e-4, "unloading_ratio": 3.0, "creep_rate_per_s": 50.0},
+    generator={"yield_share": 0.3, "yield_displacement_m": 3e-4, "unloading_ratio": 3.0},
 )

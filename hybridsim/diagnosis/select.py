@@ -13,7 +13,8 @@ a share of its gain: a proxy for the winner loses nearly all of it.  The hold-ou
 longer decides.
 
 **Early stop** (:class:`EarlyStop`).  A candidate's fit is ended as soon as even an
-optimistic bound of its final cost says the BIC gain cannot be decisive (rejected
+optimistic bound of its final cost (ten times the fall its local linear model predicts, more for a
+fit that has already outrun such predictions) says the BIC gain cannot be decisive (rejected
 without its cross-validation), or once it has settled with a decisive BIC gain (its
 CV judged there: a CV gain below zero rejects it, anything else refits it in full).
 A candidate rejected early is reported with ``"stopped_early": true`` and its
@@ -37,8 +38,15 @@ DECISIVE_DELTA_BIC = 10.0
 #: Candidates refitted per round.
 SHORTLIST = 3
 #: The early stop's optimism: the fall of the cost still to come is taken as this many times the fall the
-#: iterate's Gauss-Newton model predicts (over all free columns, within the bounds), see :class:`EarlyStop`.
+#: iterate's Gauss-Newton model predicts (over all free columns, within the bounds), times how far the fit has
+#: already outrun its earlier iterates' predictions where it has, see :class:`EarlyStop`.
 STOP_SAFETY = 10.0
+#: The early stop trusts the local model only where it predicted the fit's last step: a step that fell more than
+#: this many times the fall its Gauss-Newton model predicted for it (1 for a linear model) says the model is
+#: pessimistic there, and the fit is not stopped at that iterate (see :class:`EarlyStop`).
+STOP_STEP_TRUST = 1.1
+#: Falls of the cost smaller than this share of it are the finite-difference model's rounding: no evidence.
+STOP_ROUNDING = 1e-6
 #: A candidate's fit has settled when even that optimistic fall would lower its BIC by less than this.
 SETTLED_DELTA_BIC = 1.0
 #: A settled fit whose CV gain is below this (worse on unseen data than the current model) is rejected there.
@@ -112,33 +120,73 @@ class EarlyStop:
 
     At an iterate of cost ``S`` (sum of squared weighted residuals) the Gauss-Newton model over all
     free columns predicts the least cost ``S_lin`` within the bounds (:func:`linear_least_cost`).  The
-    bound taken is more optimistic, ``S_opt = S - safety (S - S_lin)``: the cost still to fall is taken
-    as ``safety`` times what the local model predicts.  BIC gains are on the current model's ``n_eff``
-    (as :func:`effective_bic`).  The fit stops, and :attr:`reason` says why, when
+    bound taken is more optimistic, ``S_opt = S - q (S - S_lin)``: the cost still to fall is taken
+    as ``q`` times what the local model predicts, with the optimism ``q = safety x max(1, outrun)``.
+    ``outrun`` is the fit's own record of how far its local models have underestimated it: the
+    largest ``(S_i - S) / (S_i - S_lin,i)`` over the earlier iterates ``i`` of this fit, the fall
+    since iterate ``i`` over the fall its Gauss-Newton model predicted there (counted where that fall
+    lowers the BIC by at least :data:`SETTLED_DELTA_BIC`: smaller ones are rounding near convergence).
+    For a linear model it is at most 1 (no fit falls below the least cost within the bounds, the
+    same from every iterate), so the rule is then the plain ``safety``-fold one; a fit that has
+    outrun its predictions ``k``-fold is given ``k`` times the optimism, since its present prediction
+    may be as wrong.  BIC gains are on the current model's ``n_eff`` (as :func:`effective_bic`).  The
+    fit stops, and :attr:`reason` says why, when
 
     * ``"cannot pass"``: the BIC gain at ``S_opt`` would not be decisive.  The full fit's cost only
       falls from ``S``, and by less than ``S - S_opt`` unless the fit beats its own Gauss-Newton
-      prediction ``safety``-fold, so it would fail the BIC part of :func:`decisive`: rejected without
+      prediction ``q``-fold, so it would fail the BIC part of :func:`decisive`: rejected without
       the cross-validation.
     * ``"settled"`` (with ``settle``): the BIC gain is decisive already, and going on to ``S_opt``
       would lower the BIC by less than :data:`SETTLED_DELTA_BIC` -- the fit is all but converged, and
       the CV (whose fold fits are themselves Gauss-Newton steps from the fit) can be judged here.
 
-    Never stops when ``S_opt <= 0``.
+    Never stops when ``S_opt <= 0`` or ``outrun`` is infinite, nor at an iterate whose step from the
+    last one fell more than :data:`STOP_STEP_TRUST` times the fall the last iterate's Gauss-Newton
+    model predicted for that step (``|r|^2 - |r + J s|^2``, the step ``s`` read off the two step
+    bounds): there the local model is seen to be pessimistic, as in a curved valley whose floor
+    recedes at every step, where no multiple of the local prediction bounds the fall to come.  A
+    linear model predicts its steps exactly, so there neither guard acts.  Falls below
+    :data:`STOP_ROUNDING` of the cost are no evidence.  One rule watches one fit (it keeps that fit's
+    iterates).
     """
 
     def __init__(self, current, n_eff, *, safety=STOP_SAFETY, settle=True):
         self.current, self.n_eff, self.safety, self.settle = current, n_eff, safety, settle
         self.reason = None
+        #: ``(S_i, S_i - S_lin,i)`` of the iterates seen so far.
+        self.iterates = []
+        #: The largest fall over predicted fall seen so far (``outrun`` above; 0 before a second iterate).
+        self.outrun = 0.0
+        #: The last step's fall over the fall predicted for it (NaN before a step, or where it is no evidence).
+        self.step_outrun = math.nan
+        self._last = None  # (residual, jacobian, lowest, highest) of the last iterate
 
     def delta_bic(self, cost, n_varying):
         """The effective-sample BIC change from the current model to a fit of ``cost`` and ``n_varying`` parameters."""
         return (self.n_eff * math.log(cost / self.current.ssr)
                 + (n_varying - self.current.n_varying) * math.log(self.n_eff))
 
+    @property
+    def optimism(self):
+        """``q``: the multiple of the predicted fall taken as still to come."""
+        return self.safety * max(1.0, self.outrun)
+
     def __call__(self, residual, jacobian, step_bounds):
         cost = float(residual @ residual)
-        optimistic = cost - self.safety * (cost - linear_least_cost(residual, jacobian, step_bounds))
+        predicted = cost - linear_least_cost(residual, jacobian, step_bounds)
+        for earlier, earlier_predicted in self.iterates:
+            # a fall too small to move the BIC by SETTLED_DELTA_BIC is no evidence either way (near convergence
+            # a finite-difference model's predicted and actual falls are both rounding)
+            if self.n_eff * math.log(earlier / cost) >= SETTLED_DELTA_BIC:
+                fall = earlier - cost
+                # a fall that matters where none was predicted: the local model was no guide at all there
+                self.outrun = max(self.outrun, fall / earlier_predicted if earlier_predicted > 0.0 else math.inf)
+        self.step_outrun = self._step_outrun(cost, step_bounds)
+        self.iterates.append((cost, predicted))
+        self._last = (residual, jacobian, *step_bounds)
+        if math.isinf(self.outrun) or self.step_outrun > STOP_STEP_TRUST:
+            return False
+        optimistic = cost - self.optimism * predicted
         if optimistic <= 0.0:
             return False
         best = self.delta_bic(optimistic, jacobian.shape[1])
@@ -147,6 +195,24 @@ class EarlyStop:
         elif self.settle and self.delta_bic(cost, jacobian.shape[1]) - best < SETTLED_DELTA_BIC:
             self.reason = "settled"
         return self.reason is not None
+
+
+    def _step_outrun(self, cost, step_bounds):
+        """The fall from the last iterate to this one over the fall its Gauss-Newton model predicted for the step."""
+        if self._last is None:
+            return math.nan
+        residual, jacobian, lowest, highest = self._last
+        earlier = float(residual @ residual)
+        fall = earlier - cost
+        if fall < STOP_ROUNDING * earlier:
+            return math.nan
+        # the bounds are fixed, so the steps they allow moved by minus the step (either side, where finite)
+        step = np.where(np.isfinite(lowest), lowest - step_bounds[0], highest - step_bounds[1])
+        if not np.all(np.isfinite(step)):
+            return math.nan
+        reduced = residual + jacobian @ step
+        predicted = earlier - float(reduced @ reduced)
+        return fall / predicted if predicted > 0.0 else math.inf
 
 
 def _cv_text(test):
@@ -306,7 +372,8 @@ class Selection:
         if stopped:
             entry["stop_reason"] = ("its BIC gain cannot become decisive" if rule.reason == "cannot pass" else
                                     "settled with a CV gain below zero")
-        verdict = (f"stopped early after {fit.nfev} evaluations ({entry['stop_reason']}) -> rejected" if stopped else
+        verdict = (f"stopped early after {fit.nfev} evaluations ({entry['stop_reason']}; optimism "
+                   f"{rule.optimism:.0f}x the predicted fall) -> rejected" if stopped else
                    f"-> {'passes' if passed else 'rejected'}")
         say(self.progress, f"  {name}: NRMSE fit {fit.nrmse_fit:.4f}, hold-out {fit.nrmse_holdout:.4f} ({gain:+.1%}), "
                            f"effective-sample dBIC {delta:.1f}, " + (_cv_text(test) + " " if test else "")

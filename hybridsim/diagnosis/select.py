@@ -196,7 +196,6 @@ class EarlyStop:
             self.reason = "settled"
         return self.reason is not None
 
-
     def _step_outrun(self, cost, step_bounds):
         """The fall from the last iterate to this one over the fall its Gauss-Newton model predicted for the step."""
         if self._last is None:

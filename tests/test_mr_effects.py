@@ -154,9 +154,9 @@ def test_recorder_filter_counts_its_window_in_a_given_period_on_a_stretch_too_sh
     with pytest.raises(InputError, match="recorder_filter"):
         simulate(TRUTH, stretch, 2.0, dt_s=1e-5, sample_times_s=t, effects={"recorder_filter": {"window_periods": window}})
     for bad in (0.0, -1.0, float("nan")):
-        with pytest.raises(InputError, match="channel_period_s"):
-            simulate(TRUTH, stretch, 2.0, dt_s=1e-5, sample_times_s=t, channel_period_s=bad,
-                     effects={"recorder_filter": {"window_periods": window}})
+        for active in ({"recorder_filter": {"window_periods": window}}, None):  # refused with or without a filter
+            with pytest.raises(InputError, match="channel_period_s"):
+                simulate(TRUTH, stretch, 2.0, dt_s=1e-5, sample_times_s=t, channel_period_s=bad, effects=active)
 
 
 # --- recovery from concealed synthetic data, base parameters free -------------------------------------

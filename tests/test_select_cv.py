@@ -99,7 +99,7 @@ def test_a_5ms_lag_in_the_one_switching_test_of_ten_is_named_field_lag(lag_diagn
     # the blocks within it instead (each predicted by a fit that saw the test's other switches) ...
     assert SWITCHING in lag["cv_judged_within_recording"]
     kfold = lag["cv_gain_by_recording"]["kfold"]
-    assert kfold[SWITCHING] > 0.9 * sum(kfold.values())
+    assert kfold[SWITCHING] > 0.0 and kfold[SWITCHING] > 0.9 * sum(kfold.values())
     # ... and by the forecast of its unseen last part
     forecast = lag["cv_gain_by_recording"]["forecast"]
     assert forecast[SWITCHING] > 0.9 * sum(forecast.values())
@@ -121,13 +121,14 @@ def test_a_lag_whose_switches_all_precede_the_forecast_is_judged_within_its_reco
     test = compare(cross_validate(baseline, prepared, context=context, folds=folds),
                    cross_validate(lagged, prepared, context=context, folds=folds), "field_lag")
     forecast, kfold = test["cv_gain_by_recording"]["forecast"], test["cv_gain_by_recording"]["kfold"]
-    assert SWITCHING in test["cv_judged_within_recording"]
     if lag_s is None:
         assert not test["cv_passed"]
         return
+    assert SWITCHING in test["cv_judged_within_recording"] and kfold[SWITCHING] > 0.0
     assert lagged.params["effects.field_lag.time_constant_s"] == pytest.approx(lag_s, rel=0.2)
-    # the forecast sees only what the lag's fit gives back to the base parameters (a fifth here):
-    # no switch of the test falls in its last 30 %
+    # no switch of the test falls in its last 30 %: the forecast sees the tail of the last switch's
+    # transient (12 ms, 2.4 lag constants, before the tail) and what the lag's fit gives back to the
+    # base parameters, a fifth of what the blocks see here
     assert abs(forecast[SWITCHING]) < 0.25 * kfold[SWITCHING]
     assert test["cv_passed"] and test["cv_gain"] > 3.0 * test["cv_sigma"]
 

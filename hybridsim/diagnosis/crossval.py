@@ -137,7 +137,7 @@ class CrossValidation:
     units: dict
     folds: list
     fitter: object = None
-    _blocks: dict = field(default_factory=dict, repr=False, compare=False)
+    _blocks: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def block_units(self):
         """``{name: Unit}`` of the within-recording blocked split (fitted once, at the first call), or None."""
@@ -361,7 +361,8 @@ def _split_gain(current, candidate, split, effect):
             current_blocks, candidate_blocks = current.block_units(), candidate.block_units()
             if current_blocks is not None and candidate_blocks is not None:
                 base, unit = current_blocks[name], candidate_blocks[name]
-                within.append(name)
+                if not unit.blind_to(effect):
+                    within.append(name)
         scale = float(base.measured_N @ base.measured_N)
         if unit.blind_to(effect):
             gain, variance = 0.0, 0.0

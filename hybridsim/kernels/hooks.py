@@ -117,9 +117,10 @@ def slow_states_at_step_start(h, lag_decay, yield_force, yield_command, damping_
     if lag > 0.0:
         decay = lag_decay if lag_decay >= 0.0 else math.exp(-h / lag)
         remaining = (yield_force - yield_command) * decay
-        # a lag long over leaves a remainder that decays into subnormal numbers (a 0.5 ms lag, 0.3 s
-        # after the field went to zero: 1e-309 N), and the valve's dimensionless form divides by the
-        # yield force: below a nanonewton the lag is over
+        # a lag long over leaves a remainder that decays towards subnormal numbers (a 0.5 ms lag from
+        # 1 kN: 1e-258 N 0.3 s after the field went to zero, subnormal by 0.36 s), and the valve's
+        # dimensionless form divides by the yield force and raises it to powers, which overflows
+        # long before that: below a nanonewton the lag is over
         yield_force = yield_command + remaining if abs(remaining) > LAG_OVER_N else yield_command
     coefficient = slots[layout.SLOW_THERMAL_COEFF]
     damping = damping_reference

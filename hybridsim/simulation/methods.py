@@ -232,6 +232,8 @@ def simulate(model, motion, field=0.0, *, method="lock", duration_s=None, t_star
     -------
     SimulationResult
     """
+    if channel_period_s is not None:
+        channel_period_s = _positive_period(channel_period_s)
     assembly = _assembly(effects, model, method, effect_context)
     slots = None
     if assembly is not None:
@@ -248,7 +250,7 @@ def simulate(model, motion, field=0.0, *, method="lock", duration_s=None, t_star
     if assembly is not None and assembly.hysteresis:
         result = _with_hysteresis(result, motion, assembly)
     if assembly is not None and assembly.channel_filter_periods > 0.0:
-        period = motion_period_s(motion) if channel_period_s is None else _positive_period(channel_period_s)
+        period = motion_period_s(motion) if channel_period_s is None else channel_period_s
         result = _recorded_channels(result, assembly.channel_filter_periods * period)
     return result
 

@@ -15,6 +15,7 @@ from scipy.integrate import solve_ivp
 
 from hybridsim import FieldSchedule, SineMotion, effects, nominal_config, simulate
 from hybridsim.fitting.calibration import fit_recordings
+from hybridsim.kernels import layout
 from hybridsim.kernels.hysteresis import advance_state, creeping_states, hysteretic_states
 from hybridsim.simulation.batch import forces_at_sample_times
 from hybridsim.synthetic.generator import synthetic_recording
@@ -113,6 +114,30 @@ def test_simulated_force_is_the_seed_plus_the_element_following_the_field():
     # a zero share is the seed model to the last bit
     off = simulate(TRUTH, motion, schedule, duration_s=2.0, dt_s=1e-5, effects={"preyield_hysteresis": {**values, "yield_share": 0.0}})
     assert np.array_equal(off.force, seed.force)
+
+
+def test_the_element_s_work_is_in_the_loop_area_and_the_running_work():
+    """The element is damper physics: the loop area over the last cycle gains h F_y closed-integral
+    zeta dx, computed here from SciPy's LSODA on the Bouc-Wen ODE in time at the exact sine velocity
+    (trapezoids at 1e-5 s); the running work gains the same integral from the start."""
+    share, d, rho, field = 0.3, 3e-4, 3.0, 3.0
+    motion = SineMotion(X, 2.0)
+    values = {"yield_share": share, "yield_displacement_m": d, "unloading_ratio": rho}
+    seed = simulate(TRUTH, motion, field, duration_s=1.5, dt_s=1e-5)
+    with_element = simulate(TRUTH, motion, field, duration_s=1.5, dt_s=1e-5, effects={"preyield_hysteresis": values})
+    omega = 2.0 * math.pi * 2.0
+    t = np.linspace(0.0, 1.5, 150001)
+    zeta = _bouc_wen_in_time(t, None, lambda time: X * omega * math.cos(omega * time), d, rho)
+    force = share * TRUTH.yield_force_coeff_N * field**TRUTH.yield_exponent * zeta
+    power = force * X * omega * np.cos(omega * t)
+    start, end = with_element.loop_window_s
+    window = (t >= start - 1e-12) & (t <= end + 1e-12)
+    loop = np.sum(0.5 * (power[window][1:] + power[window][:-1]) * np.diff(t[window]))
+    assert loop > 0.05 * seed.loop_area_J  # a visible share of the damper's loop
+    assert with_element.loop_area_J - seed.loop_area_J == pytest.approx(loop, rel=1e-4)
+    total = np.sum(0.5 * (power[1:] + power[:-1]) * np.diff(t))
+    added = with_element.samples[-1, layout.OUT_WORK] - seed.samples[-1, layout.OUT_WORK]  # the running work at the end
+    assert added == pytest.approx(total, rel=1e-3)  # trapezoids between the 1 kHz samples
 
 
 def test_the_fits_batch_path_agrees_with_simulate_with_filter_and_skew():

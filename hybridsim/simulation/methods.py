@@ -28,7 +28,7 @@ from hybridsim.kernels.lock import run_lock_logic
 from hybridsim.model.inputs import SineMotion
 from hybridsim.simulation import status as codes
 from hybridsim.simulation.channels import motion_period_s, moving_average
-from hybridsim.simulation.hysteresis import hysteretic_force
+from hybridsim.simulation.hysteresis import displacement_at, hysteretic_force
 from hybridsim.simulation.job import (  # noqa: F401  (prepare and skewed_times: the public names callers use here)
     METHOD_NAMES,
     SAMPLE_TOLERANCE,
@@ -258,14 +258,27 @@ def simulate(model, motion, field=0.0, *, method="lock", duration_s=None, t_star
 def _with_hysteresis(result, motion, assembly):
     """``result`` with the motion route's pre-yield hysteresis force added to its force channel.
 
-    The element's work is not in the kernel's loop area (it acts outside the step loop).
+    The element is damper physics, so its work ``integral F_h dx`` joins the running work (trapezoids
+    between the samples) and the loop area (trapezoids on the step grid over the loop window);
+    ``peak_force_N`` becomes the largest ``|F|`` over the samples, since the kernel's step-resolution
+    peak did not see the element.
     """
     samples = result.samples.copy()
     t = samples[:, layout.OUT_T]
     times = np.clip(t - assembly.channel_delay_s, t[0], t[-1])
     samples[:, layout.OUT_FORCE] += hysteretic_force(assembly.damper, motion, result.schedule, times,
                                                      assembly.hysteresis)
-    return replace(result, samples=samples)
+    # the work at the true times (a skewed channel delays the record, not the damper)
+    element = hysteretic_force(assembly.damper, motion, result.schedule, t, assembly.hysteresis)
+    pieces = 0.5 * (element[1:] + element[:-1]) * np.diff(samples[:, layout.OUT_X])
+    samples[:, layout.OUT_WORK] += np.concatenate([[0.0], np.cumsum(pieces)])
+    start, end = result.loop_window_s
+    grid = np.union1d(np.arange(t[0], end, result.dt_s), [start, end])
+    force = hysteretic_force(assembly.damper, motion, result.schedule, grid, assembly.hysteresis)
+    inside = (grid >= start) & (grid <= end)
+    loop = float(np.sum(0.5 * (force[inside][1:] + force[inside][:-1]) * np.diff(displacement_at(motion, grid[inside]))))
+    return replace(result, samples=samples, loop_area_J=result.loop_area_J + loop,
+                   peak_force_N=float(np.max(np.abs(samples[:, layout.OUT_FORCE]))))
 
 
 def _positive_period(period_s):

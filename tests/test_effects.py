@@ -117,6 +117,35 @@ def test_signature_seal_friction_jump_at_piston_reversal_field_independent(field
     assert difference[reversal - 5] - difference[reversal + 5] == pytest.approx(2 * 60.0 * np.sign(v[reversal - 5]), rel=0.05)
 
 
+def test_seal_friction_breakaway_is_the_stribeck_closed_form_on_the_piston():
+    """Closed form: the parallel friction leaves the fluid path alone, so the force added to the seed's is
+    ``(F_c + F_b exp(-|v| / v_s)) v / sqrt(v^2 + v_r^2)`` at every sample, and the work over the last full
+    cycle is the integral of that force times v (here by the trapezoid rule on a fine grid of the sine)."""
+    coulomb, breakaway, stribeck, regularising = 40.0, 25.0, 8e-3, 2e-3
+    motion = SineMotion(X, 2.0)
+    seed = simulate(TRUTH, motion, 2.0, duration_s=1.0, dt_s=1e-5)
+    friction = simulate(TRUTH, motion, 2.0, duration_s=1.0, dt_s=1e-5, effects={"seal_friction": {
+        "friction_force_N": coulomb, "breakaway_force_N": breakaway, "stribeck_speed_m_s": stribeck}})
+    v = seed.v
+    expected = (coulomb + breakaway * np.exp(-np.abs(v) / stribeck)) * v / np.sqrt(v**2 + regularising**2)
+    assert np.array_equal(friction.x1, seed.x1)
+    np.testing.assert_allclose(friction.force - seed.force, expected, rtol=0, atol=1e-9 * np.max(np.abs(seed.force)))
+    # just after a reversal the friction stands above its sliding level (the peak), at speed it is back to it
+    slow = (np.abs(v) > 3 * regularising) & (np.abs(v) < stribeck)
+    assert np.all(np.abs(friction.force - seed.force)[slow] > coulomb + 0.3 * breakaway)
+    omega = 2 * np.pi * motion.frequency_Hz
+    phase = np.linspace(0.0, 2 * np.pi, 400_001)
+    speed = X * omega * np.cos(phase)
+    level = (coulomb + breakaway * np.exp(-np.abs(speed) / stribeck)) * speed / np.sqrt(speed**2 + regularising**2)
+    work = np.trapezoid(level * speed, phase / omega)
+    assert friction.loop_area_J - seed.loop_area_J == pytest.approx(work, rel=1e-5)
+    # no excess is the Coulomb friction exactly, and a config that omits it means no excess
+    coulomb_only = simulate(TRUTH, motion, 2.0, duration_s=1.0, dt_s=1e-5, effects={"seal_friction": {"friction_force_N": coulomb}})
+    np.testing.assert_array_equal(coulomb_only.force - seed.force,
+                                  simulate(TRUTH, motion, 2.0, duration_s=1.0, dt_s=1e-5, effects={"seal_friction": {
+                                      "friction_force_N": coulomb, "breakaway_force_N": 0.0}}).force - seed.force)
+
+
 def test_signature_entrained_air_stiffening_pre_yield():
     seed, air = _pair("entrained_air", 4.0, size=1e-3)  # a clear size for the picture (the concealed one is 2e-4)
     for result, stiffening in ((seed, False), (air, True)):

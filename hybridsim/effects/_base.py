@@ -41,6 +41,9 @@ class Parameter:
         sweep of the physically plausible range, so a local method need not find
         its way from ``start`` through an error that is flat (an effect too small
         to see) or piecewise (events moving by whole steps).
+    typical_size : float
+        A typical non-zero size in the parameter's units, which sets a fit's finite-difference
+        step where ``start`` is zero (0: the step scales with ``start``).
     """
 
     name: str
@@ -51,6 +54,7 @@ class Parameter:
     description: str
     fit: bool = True
     scan: tuple = ()
+    typical_size: float = 0.0
 
 
 @dataclass(frozen=True)

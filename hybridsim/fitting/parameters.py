@@ -194,7 +194,7 @@ def effect_parameters(effect, values):
     """
     return [Parameter(p.name, values[p.name], p.lower, p.upper, vary=p.fit and (not effect.sparse or values[p.name] != 0.0),
                       effect=effect.name,
-                      step_floor=abs(p.start), relative_step=EFFECT_RELATIVE_FD_STEP, scan=tuple(p.scan))
+                      step_floor=abs(p.start) or p.typical_size, relative_step=EFFECT_RELATIVE_FD_STEP, scan=tuple(p.scan))
             for p in effect.parameters]
 
 

@@ -6,8 +6,8 @@ a block of zeros is the seed model, and the step loop
 which hooks are on.  The hooks (``docs/design.md``, "Kernel hooks"):
 
 * **parallel** -- piston forces in parallel with the fluid path, on the prescribed
-  piston motion: ``F_p = preload + c_p v + F_c v / sqrt(v^2 + v_r^2) + F_g(x)`` with the
-  polytropic gas spring ``F_g = (k_g L / n) ((1 - x / L)^-n - 1)`` (:func:`parallel_force`,
+  piston motion: ``F_p = preload + c_p v + (F_c + F_b exp(-|v| / v_s)) v / sqrt(v^2 + v_r^2) + F_g(x)``
+  (a Coulomb friction with a Stribeck breakaway excess ``F_b``) with the polytropic gas spring ``F_g = (k_g L / n) ((1 - x / L)^-n - 1)`` (:func:`parallel_force`,
   :func:`gas_spring_parallel_force`); added to the output force and to the work in the loop.
 * **slow** -- slow states stepped at step start: the yield force following the
   command through ``tau F_y' = F_y,cmd - F_y`` (exact exponential per step), and a
@@ -46,7 +46,8 @@ MAX_ITER = 200
 @inline_kernel
 def hook_flags(slots):
     """(parallel on, slow states on, gas spring on, fluid mass kg) of an extension array."""
-    parallel = (slots[layout.PARALLEL_COULOMB_FORCE] > 0.0 or slots[layout.PARALLEL_VISCOUS] != 0.0
+    parallel = (slots[layout.PARALLEL_COULOMB_FORCE] > 0.0 or slots[layout.PARALLEL_BREAKAWAY_FORCE] > 0.0
+                or slots[layout.PARALLEL_VISCOUS] != 0.0
                 or slots[layout.PARALLEL_PRELOAD] != 0.0 or slots[layout.PARALLEL_GAS_STIFFNESS] != 0.0)
     slow = slots[layout.SLOW_FIELD_LAG] > 0.0 or slots[layout.SLOW_THERMAL_COEFF] > 0.0
     return parallel, slow, slots[layout.SPRING_GAS_FRACTION] > 0.0, slots[layout.INERTIA_FLUID_MASS]
@@ -65,8 +66,12 @@ def parallel_force(x, v, slots):
     """Force in parallel with the fluid path at piston position ``x`` (m) and velocity ``v`` (m/s), N."""
     force = slots[layout.PARALLEL_PRELOAD] + slots[layout.PARALLEL_VISCOUS] * v
     coulomb = slots[layout.PARALLEL_COULOMB_FORCE]
-    if coulomb > 0.0:
+    breakaway = slots[layout.PARALLEL_BREAKAWAY_FORCE]
+    if coulomb > 0.0 or breakaway > 0.0:
         speed = slots[layout.PARALLEL_COULOMB_SPEED]
+        if breakaway > 0.0:
+            # the Stribeck excess of the static over the sliding friction fades with the sliding speed
+            coulomb += breakaway * math.exp(-abs(v) / slots[layout.PARALLEL_STRIBECK_SPEED])
         force += coulomb * v / math.sqrt(v * v + speed * speed)
     if slots[layout.PARALLEL_GAS_STIFFNESS] != 0.0:
         force += gas_spring_parallel_force(x, slots)

@@ -93,14 +93,15 @@ DISCOVERED_TERMS = (
 #: (``u = (F_y / coeff) ** (1 / exponent)``), the control lag (s) and the reversal window (s).
 DISCOVERED_CONSTANTS = ("yield_coeff_N", "yield_exponent", "control_lag_s", "reversal_window_s")
 #: (hook, fields) in slot order.  ``parallel``: piston forces in parallel with the fluid path,
-#: ``F = preload + viscous v + F_c v / sqrt(v^2 + v_r^2)`` plus a polytropic gas spring on the
-#: piston position; ``slow``: slow states stepped at step start (lagged yield force, fluid
+#: ``F = preload + viscous v + (F_c + F_b exp(-|v| / v_s)) v / sqrt(v^2 + v_r^2)`` (Coulomb friction with
+#: a Stribeck breakaway excess) plus a polytropic gas spring on the piston position; ``slow``: slow states stepped at step start (lagged yield force, fluid
 #: temperature); ``spring``: the gas-laden fluid column; ``inertia``: the fluid mass between spring
 #: and valve (its own flow-step solve); ``preyield``: a finite pre-yield viscosity (the locked
 #: damper creeps, the biviscous Bingham beyond yield).
 SLOT_BLOCKS = (
     ("parallel", ("coulomb_force_N", "coulomb_speed_m_s", "viscous_N_s_m", "preload_N",
-                  "gas_stiffness_N_m", "gas_length_m", "gas_polytropic_index")),
+                  "gas_stiffness_N_m", "gas_length_m", "gas_polytropic_index",
+                  "breakaway_force_N", "stribeck_speed_m_s")),
     ("slow", ("field_lag_s", "thermal_coeff_per_K", "heat_capacity_J_per_K", "cooling_W_per_K")),
     ("spring", ("gas_fraction", "gas_pressure_Pa", "area_m2", "column_m3", "polytropic_index")),
     ("inertia", ("fluid_mass_kg",)),
@@ -125,6 +126,8 @@ N_SLOTS = len(SLOT)
 
 PARALLEL_COULOMB_FORCE = SLOT["parallel.coulomb_force_N"]
 PARALLEL_COULOMB_SPEED = SLOT["parallel.coulomb_speed_m_s"]
+PARALLEL_BREAKAWAY_FORCE = SLOT["parallel.breakaway_force_N"]
+PARALLEL_STRIBECK_SPEED = SLOT["parallel.stribeck_speed_m_s"]
 PARALLEL_VISCOUS = SLOT["parallel.viscous_N_s_m"]
 PARALLEL_PRELOAD = SLOT["parallel.preload_N"]
 PARALLEL_GAS_STIFFNESS = SLOT["parallel.gas_stiffness_N_m"]

@@ -193,6 +193,44 @@ def test_a_short_field_lag_long_over_stays_finite_and_ends_at_the_command():
     assert np.all(result.yield_force[late] == 0.0)
 
 
+def _slewed_lag_reference(start_N, command_N, lag_s, slew_time_s_per_kN, times):
+    """The saturated lag F' = g / sqrt(1 + (g T / 1 kN)^2), g = (F_cmd - F) / tau, by SciPy at tight tolerance."""
+    from scipy.integrate import solve_ivp
+
+    def rate(_, force):
+        gap = (command_N - force) / lag_s
+        return gap / np.sqrt(1.0 + (gap * slew_time_s_per_kN / 1000.0) ** 2)
+
+    return solve_ivp(rate, (0.0, times[-1]), [start_N], t_eval=times, rtol=1e-11, atol=1e-9, method="DOP853").y[0]
+
+
+def test_a_field_lag_with_a_driver_slew_follows_the_saturated_lag_at_first_order():
+    """Reference: SciPy's DOP853 on the saturated lag (closed under the step the kernel takes per step).
+    The yield force after a 0 -> 3 kV/mm step, 4 ms lag, 5 ms per kN slew (at most 200 kN/s): the kernel's
+    error against it falls at first order in the step (the saturation is applied to the exact lag's change
+    over each step), and the slew caps the rate where the plain lag would be twice as fast."""
+    lag, slew_time, switch = 4e-3, 5e-3, 0.05
+    schedule = FieldSchedule([0.0, switch], [0.0, 3.0])
+    command = TRUTH.yield_force(3.0)
+    errors = []
+    for dt in (2e-5, 1e-5, 5e-6):
+        result = simulate(TRUTH, SineMotion(X, 2.0), schedule, duration_s=0.1, dt_s=dt, sample_hz=20000.0,
+                          effects={"field_lag": {"time_constant_s": lag, "slew_time_s_per_kN": slew_time}})
+        after = result.t >= switch
+        reference = _slewed_lag_reference(0.0, command, lag, slew_time, result.t[after] - switch)
+        errors.append(np.max(np.abs(result.yield_force[after] - reference)))
+    order = np.polyfit(np.log([2e-5, 1e-5, 5e-6]), np.log(errors), 1)[0]
+    assert 0.8 < order < 1.3
+    assert errors[-1] < 2e-3 * command
+    rate = np.diff(result.yield_force[after]) / np.diff(result.t[after])
+    assert rate.max() < 1.01 * 1000.0 / slew_time < 0.5 * command / lag
+    plain = simulate(TRUTH, SineMotion(X, 2.0), schedule, duration_s=0.1, dt_s=1e-5, sample_hz=20000.0,
+                     effects={"field_lag": {"time_constant_s": lag}})
+    no_slew = simulate(TRUTH, SineMotion(X, 2.0), schedule, duration_s=0.1, dt_s=1e-5, sample_hz=20000.0,
+                       effects={"field_lag": {"time_constant_s": lag, "slew_time_s_per_kN": 0.0}})
+    np.testing.assert_array_equal(plain.force, no_slew.force)  # no slew time: the plain lag, exactly
+
+
 def test_signature_flow_yield_loss_high_velocity_high_field():
     losses = {}
     for field in (0.0, 2.0, 4.0):

@@ -85,6 +85,22 @@ def test_a_prepared_set_is_fitted_without_preparing_again(small_set, monkeypatch
     assert from_prepared.nrmse == from_recordings.nrmse and from_prepared.nfev == from_recordings.nfev
 
 
+def test_a_parameter_the_model_does_not_feel_gets_no_standard_error_and_spoils_none_of_the_others():
+    """Closed form: for a linear model the standard errors are sqrt(diag((X^T X)^-1) SSR / (N - p)); a zero
+    column (a Stribeck speed with no breakaway excess) is NaN, the others are those of the model without it,
+    with p counting every fitted parameter."""
+    from hybridsim.fitting.least_squares import Solution
+
+    rng = np.random.default_rng(3)
+    design = np.column_stack([np.ones(200), np.linspace(-1.0, 1.0, 200)])
+    residual = 0.1 * rng.standard_normal(200)
+    expected = np.sqrt(np.diag(np.linalg.inv(design.T @ design)) * (residual @ residual) / (200 - 3))
+    with_unfelt = np.column_stack([design[:, 0], np.zeros(200), design[:, 1]])
+    errors = Solution(vector=np.zeros(3), residual=residual, jacobian=with_unfelt, nfev=1).stderr(3)
+    assert math.isnan(errors[1])
+    np.testing.assert_allclose(errors[[0, 2]], expected, rtol=1e-12)
+
+
 def test_fitted_effects_are_structured_and_match_the_fit_json_keys(small_set):
     prepared = [prepare_recording(r) for r in small_set]
     fit = fit_recordings(prepared, NOMINAL, start=TRUTH, effects={"seal_friction": {}}, max_nfev=5)
@@ -95,7 +111,7 @@ def test_fitted_effects_are_structured_and_match_the_fit_json_keys(small_set):
     for name, value in fit.effects["seal_friction"].items():
         assert fit.params[f"effects.seal_friction.{name}"] == value
     for name, error in fit.effect_stderr["seal_friction"].items():
-        assert fit.stderr[f"effects.seal_friction.{name}"] == error
+        assert fit.stderr[f"effects.seal_friction.{name}"] == pytest.approx(error, nan_ok=True)
     assert fit.n_varying == len(fit.free) + len(fit.effect_stderr["seal_friction"])
     keys = list(fit.to_json())
     assert keys == ["params", "stderr", "nrmse", "nrmse_fit", "nrmse_holdout", "holdout", "aic", "bic", "nfev", "free",

@@ -150,10 +150,19 @@ def _missing_lines(missing, final):
     for name in missing:
         effect = registry.get(name)
         errors = final.effect_stderr.get(name, {})
-        values = ", ".join(f"{k} = {v:.4g} +/- {errors[k]:.2g}" if k in errors else f"{k} = {v:.4g} (fixed)"
-                           for k, v in final.effects[name].items() if not effect.sparse or k in errors)
+        values = ", ".join(_fitted_value(k, v, errors) for k, v in final.effects[name].items()
+                           if not effect.sparse or k in errors)
         lines += [f"**{name}** -- {effect.physics}", "", f"Fitted: {values}.", f"Expected signature: {effect.signature}.", ""]
     return lines
+
+
+def _fitted_value(key, value, errors):
+    """``key = value +/- stderr``; ``(fixed)`` for a constant, ``(not felt ...)`` where the model ignores it."""
+    if key not in errors:
+        return f"{key} = {value:.4g} (fixed)"
+    if not math.isfinite(errors[key]):
+        return f"{key} = {value:.4g} (not felt by the fitted model: no standard error)"
+    return f"{key} = {value:.4g} +/- {errors[key]:.2g}"
 
 
 def _resemblance(name, accepted):

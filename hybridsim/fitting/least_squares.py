@@ -8,6 +8,8 @@ import numpy as np
 
 #: Tolerances of the trust-region reflective method (relative change of cost, step and gradient).
 TOLERANCE = 1e-8
+#: A Jacobian column this small against the largest is a parameter the model does not feel (no standard error).
+UNFELT_COLUMN = 1e-12
 
 
 @dataclass(frozen=True)
@@ -41,14 +43,21 @@ class Solution:
         """Standard errors of the vector (optimiser units) from ``(J^T J)^-1 SSR / (N - p)``.
 
         ``n_parameters`` counts every fitted parameter, the eliminated load-cell offsets included.
-        NaN where ``J^T J`` is singular.
+        NaN for a parameter the model does not feel at the solution (its Jacobian column is zero:
+        a Stribeck speed with no breakaway excess), the others from the rest of the columns; all
+        NaN where the rest of ``J^T J`` is singular.
         """
         dof = max(self.residual.size - n_parameters, 1)
+        errors = np.full(self.vector.size, np.nan)
+        norms = np.linalg.norm(self.jacobian, axis=0)
+        felt = norms > UNFELT_COLUMN * max(float(norms.max(initial=0.0)), 1e-300)
+        columns = self.jacobian[:, felt]
         try:
-            covariance = np.linalg.inv(self.jacobian.T @ self.jacobian) * self.ssr / dof
-            return np.sqrt(np.clip(np.diag(covariance), 0, None))
+            covariance = np.linalg.inv(columns.T @ columns) * self.ssr / dof
         except np.linalg.LinAlgError:
-            return np.full(self.vector.size, np.nan)
+            return errors
+        errors[felt] = np.sqrt(np.clip(np.diag(covariance), 0, None))
+        return errors
 
 
 def solve(objective, start, bounds, *, max_nfev, stop=None):

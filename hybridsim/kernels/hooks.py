@@ -10,7 +10,8 @@ which hooks are on.  The hooks (``docs/design.md``, "Kernel hooks"):
   (a Coulomb friction with a Stribeck breakaway excess ``F_b``) with the polytropic gas spring ``F_g = (k_g L / n) ((1 - x / L)^-n - 1)`` (:func:`parallel_force`,
   :func:`gas_spring_parallel_force`); added to the output force and to the work in the loop.
 * **slow** -- slow states stepped at step start: the yield force following the
-  command through ``tau F_y' = F_y,cmd - F_y`` (exact exponential per step), and a
+  command through ``tau F_y' = F_y,cmd - F_y`` (exact exponential per step; with a driver's
+  slew time ``T`` per kN the step's change saturates smoothly at ``h / T`` kN), and a
   fluid temperature rise ``C theta' = P - G theta`` with ``c = c0 exp(-b theta)``
   (:func:`slow_states_at_step_start`, :func:`temperature_after_step`).
 * **spring** -- the fluid column with entrained gas: each column's compliance is
@@ -109,6 +110,8 @@ def preyield_creep_speed(yield_force, damping, slots):
 
 #: A field lag's remaining yield-force difference (N) below which the lag is over.
 LAG_OVER_N = 1e-9
+#: The force (N) a field lag's slew time is given per: the driver slews 1 kN in the slew time.
+SLEW_FORCE_N = 1000.0
 
 
 @inline_kernel
@@ -122,6 +125,14 @@ def slow_states_at_step_start(h, lag_decay, yield_force, yield_command, damping_
     if lag > 0.0:
         decay = lag_decay if lag_decay >= 0.0 else math.exp(-h / lag)
         remaining = (yield_force - yield_command) * decay
+        slew_time = slots[layout.SLOW_FIELD_SLEW_TIME]
+        if slew_time > 0.0:
+            # the driver's slew: the lag's change over the step saturates smoothly at the most the
+            # driver can slew in it, h / (slew time per kN) kN (a first-order step of the
+            # saturated lag F_y' = g / sqrt(1 + (g T / 1 kN)^2), g = (F_cmd - F_y) / tau)
+            change = remaining - (yield_force - yield_command)
+            most = h * SLEW_FORCE_N / slew_time
+            remaining = (yield_force - yield_command) + change / math.sqrt(1.0 + (change / most) ** 2)
         # a lag long over leaves a remainder that decays towards subnormal numbers (a 0.5 ms lag from
         # 1 kN: 1e-258 N 0.3 s after the field went to zero, subnormal by 0.36 s), and the valve's
         # dimensionless form divides by the yield force and raises it to powers, which overflows

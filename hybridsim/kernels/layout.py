@@ -102,7 +102,8 @@ SLOT_BLOCKS = (
     ("parallel", ("coulomb_force_N", "coulomb_speed_m_s", "viscous_N_s_m", "preload_N",
                   "gas_stiffness_N_m", "gas_length_m", "gas_polytropic_index",
                   "breakaway_force_N", "stribeck_speed_m_s")),
-    ("slow", ("field_lag_s", "thermal_coeff_per_K", "heat_capacity_J_per_K", "cooling_W_per_K")),
+    ("slow", ("field_lag_s", "thermal_coeff_per_K", "heat_capacity_J_per_K", "cooling_W_per_K",
+              "field_slew_time_s_per_kN")),
     ("spring", ("gas_fraction", "gas_pressure_Pa", "area_m2", "column_m3", "polytropic_index")),
     ("inertia", ("fluid_mass_kg",)),
     ("preyield", ("viscosity_ratio",)),
@@ -137,6 +138,7 @@ SLOW_FIELD_LAG = SLOT["slow.field_lag_s"]
 SLOW_THERMAL_COEFF = SLOT["slow.thermal_coeff_per_K"]
 SLOW_HEAT_CAPACITY = SLOT["slow.heat_capacity_J_per_K"]
 SLOW_COOLING = SLOT["slow.cooling_W_per_K"]
+SLOW_FIELD_SLEW_TIME = SLOT["slow.field_slew_time_s_per_kN"]
 SPRING_GAS_FRACTION = SLOT["spring.gas_fraction"]
 SPRING_GAS_PRESSURE = SLOT["spring.gas_pressure_Pa"]
 SPRING_AREA = SLOT["spring.area_m2"]

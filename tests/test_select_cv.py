@@ -274,7 +274,7 @@ def test_an_effect_that_passed_but_lost_its_round_is_tested_again_with_the_winne
 
     selection = Selection.__new__(Selection)
     selection.accepted = {"field_lag": {}}
-    selection.tried = {"field_lag", "seal_friction", "recorder_filter", "preyield_flow"}
+    selection.tried_against_current = {"field_lag", "seal_friction", "recorder_filter", "preyield_flow"}
     selection.candidates = [
         {"name": "field_lag", "passed": True, "cv_gain": 3.0},
         {"name": "seal_friction", "passed": True, "cv_gain": 2.0},
@@ -292,6 +292,34 @@ def test_an_effect_that_passed_but_lost_its_round_is_tested_again_with_the_winne
     selection.candidates.append({"name": "recorder_filter", "passed": False, "cv_gain": -1.0})
     assert selection.pending == ["seal_friction"]
     assert "recorder_filter" in selection.settled
+
+
+def test_an_effect_rejected_against_one_model_is_ranked_again_once_another_joined(monkeypatch):
+    # the bookkeeping alone (the refits stubbed): entrained air, masked by a thermal drift, is rejected in
+    # round 1 and left out of round 1's re-ranking; once the drift is accepted it is ranked again in round 2
+    from hybridsim.diagnosis import select
+
+    class Fit:
+        effects = {"thermal_drift": {"viscosity_temperature_coeff_per_K": 0.1}}
+
+    selection = select.Selection.__new__(select.Selection)
+    selection.accepted, selection.candidates, selection.tried_against_current = {}, [], set()
+    selection.progress, selection.prepared = False, None
+    outcomes = {"thermal_drift": True, "entrained_air": False, "seal_friction": False}
+
+    def stub_try(name, score, round_number):
+        entry = {"name": name, "round": round_number, "passed": outcomes[name], "cv_gain": 1.0, "accepted": False}
+        return Fit(), None, {"cv_gain": 1.0}, entry
+
+    monkeypatch.setattr(selection, "_try", stub_try)
+    monkeypatch.setattr(select, "effective_bic", lambda *args, **kwargs: (0.0, 1.0, 0.0))
+    selection.tried_against_current = {"entrained_air"}  # tried earlier against this same model: left out
+    assert selection.settled == {"entrained_air"}
+    assert selection.forward([("thermal_drift", 2.0), ("seal_friction", 1.0)], 1, shortlist=2)
+    assert selection.accepted == {"thermal_drift": {"viscosity_temperature_coeff_per_K": 0.1}}
+    assert selection.settled == set()  # the model changed: every rejected effect is ranked again
+    assert [name for name, _ in selection.shortlist_of([("entrained_air", 0.5), ("seal_friction", 0.1)], 1)] == [
+        "entrained_air"]
 
 
 def test_a_lag_and_a_friction_that_both_pass_round_one_are_both_named(tmp_path):

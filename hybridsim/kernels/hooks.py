@@ -7,7 +7,8 @@ which hooks are on.  The hooks (``docs/design.md``, "Kernel hooks"):
 
 * **parallel** -- piston forces in parallel with the fluid path, on the prescribed
   piston motion: ``F_p = preload + c_p v + (F_c + F_b exp(-|v| / v_s)) v / sqrt(v^2 + v_r^2) + F_g(x)``
-  (a Coulomb friction with a Stribeck breakaway excess ``F_b``) with the polytropic gas spring ``F_g = (k_g L / n) ((1 - x / L)^-n - 1)`` (:func:`parallel_force`,
+  (a Coulomb friction with a Stribeck breakaway excess ``F_b``) with the polytropic gas spring
+  ``F_g = (k_g L / n) ((1 - x / L)^-n - 1)`` (:func:`parallel_force`,
   :func:`gas_spring_parallel_force`); added to the output force and to the work in the loop.
 * **slow** -- slow states stepped at step start: the yield force following the
   command through ``tau F_y' = F_y,cmd - F_y`` (exact exponential per step; with a driver's
@@ -126,7 +127,7 @@ def slow_states_at_step_start(h, lag_decay, yield_force, yield_command, damping_
         decay = lag_decay if lag_decay >= 0.0 else math.exp(-h / lag)
         remaining = (yield_force - yield_command) * decay
         slew_time = slots[layout.SLOW_FIELD_SLEW_TIME]
-        if slew_time > 0.0:
+        if slew_time > 0.0 and h > 0.0:  # (a zero-length piece changes nothing, and 0 / 0 is no answer)
             # the driver's slew: the lag's change over the step saturates smoothly at the most the
             # driver can slew in it, h / (slew time per kN) kN (a first-order step of the
             # saturated lag F_y' = g / sqrt(1 + (g T / 1 kN)^2), g = (F_cmd - F_y) / tau)

@@ -269,12 +269,11 @@ def test_a_candidate_that_cannot_pass_is_stopped_early_and_one_that_passes_is_fi
 
 def test_an_effect_that_passed_but_lost_its_round_is_tested_again_with_the_winner_in():
     # the bookkeeping alone, on a hand-written candidate log (no fits): round 1's passing loser is re-tested
-    # first in round 2; a rejected one stays out; a failed re-test settles it
+    # first in round 2; a failed re-test ends its pending
     from hybridsim.diagnosis.select import Selection
 
     selection = Selection.__new__(Selection)
     selection.accepted = {"field_lag": {}}
-    selection.tried_against_current = {"field_lag", "seal_friction", "recorder_filter", "preyield_flow"}
     selection.candidates = [
         {"name": "field_lag", "passed": True, "cv_gain": 3.0},
         {"name": "seal_friction", "passed": True, "cv_gain": 2.0},
@@ -282,7 +281,6 @@ def test_an_effect_that_passed_but_lost_its_round_is_tested_again_with_the_winne
         {"name": "preyield_flow", "passed": False, "cv_gain": 0.5},
     ]
     assert selection.pending == ["seal_friction", "recorder_filter"]
-    assert selection.settled == {"field_lag", "preyield_flow"}
     ranking = [("entrained_air", 0.5), ("recorder_filter", 0.2), ("seal_friction", 0.1), ("gas_spring", 0.05)]
     assert selection.shortlist_of(ranking, 3) == [("seal_friction", 0.1), ("recorder_filter", 0.2), ("entrained_air", 0.5)]
     # the share of its earlier gain a re-tested effect keeps: a second true effect keeps most, a proxy little
@@ -291,35 +289,6 @@ def test_an_effect_that_passed_but_lost_its_round_is_tested_again_with_the_winne
     assert selection.kept_share("entrained_air", 1.0) is None  # never passed before: no earlier gain to keep
     selection.candidates.append({"name": "recorder_filter", "passed": False, "cv_gain": -1.0})
     assert selection.pending == ["seal_friction"]
-    assert "recorder_filter" in selection.settled
-
-
-def test_an_effect_rejected_against_one_model_is_ranked_again_once_another_joined(monkeypatch):
-    # the bookkeeping alone (the refits stubbed): entrained air, masked by a thermal drift, is rejected in
-    # round 1 and left out of round 1's re-ranking; once the drift is accepted it is ranked again in round 2
-    from hybridsim.diagnosis import select
-
-    class Fit:
-        effects = {"thermal_drift": {"viscosity_temperature_coeff_per_K": 0.1}}
-
-    selection = select.Selection.__new__(select.Selection)
-    selection.accepted, selection.candidates, selection.tried_against_current = {}, [], set()
-    selection.progress, selection.prepared = False, None
-    outcomes = {"thermal_drift": True, "entrained_air": False, "seal_friction": False}
-
-    def stub_try(name, score, round_number):
-        entry = {"name": name, "round": round_number, "passed": outcomes[name], "cv_gain": 1.0, "accepted": False}
-        return Fit(), None, {"cv_gain": 1.0}, entry
-
-    monkeypatch.setattr(selection, "_try", stub_try)
-    monkeypatch.setattr(select, "effective_bic", lambda *args, **kwargs: (0.0, 1.0, 0.0))
-    selection.tried_against_current = {"entrained_air"}  # tried earlier against this same model: left out
-    assert selection.settled == {"entrained_air"}
-    assert selection.forward([("thermal_drift", 2.0), ("seal_friction", 1.0)], 1, shortlist=2)
-    assert selection.accepted == {"thermal_drift": {"viscosity_temperature_coeff_per_K": 0.1}}
-    assert selection.settled == set()  # the model changed: every rejected effect is ranked again
-    assert [name for name, _ in selection.shortlist_of([("entrained_air", 0.5), ("seal_friction", 0.1)], 1)] == [
-        "entrained_air"]
 
 
 def test_a_lag_and_a_friction_that_both_pass_round_one_are_both_named(tmp_path):
@@ -342,3 +311,29 @@ def test_a_lag_and_a_friction_that_both_pass_round_one_are_both_named(tmp_path):
     assert again["cv_gain_kept_share"] > 0.5
     # the Coulomb level comes back near the truth's (the catalogue form has no Stribeck peak: 40-60 N)
     assert 35.0 < result.final.effects["seal_friction"]["friction_force_N"] < 65.0
+
+
+def test_a_parameter_the_model_does_not_feel_leaves_its_effect_judged_by_the_others():
+    # the fold step's information shares on hand-written rows (no fits): a Stribeck speed whose column is
+    # rounding (no breakaway excess) neither blinds a unit to seal_friction nor moves; with no column of
+    # the effect felt at all, the unit is blind to it
+    from types import SimpleNamespace
+
+    from hybridsim.diagnosis.crossval import MIN_INFORMATION_SHARE, FoldFitter
+
+    rng = np.random.default_rng(5)
+    rows = {name: (rng.standard_normal(50), np.column_stack([rng.standard_normal(50), rng.standard_normal(50),
+                                                             1e-20 * rng.standard_normal(50)]), 1.0)
+            for name in ("a.csv", "b.csv")}
+    fitter = FoldFitter.__new__(FoldFitter)
+    fitter.rows, fitter.vector = rows, np.zeros(3)
+    fitter.information = sum(np.sum((j - j.mean(axis=0)) ** 2, axis=0) for _, j, _ in rows.values())
+    fitter.parameters = SimpleNamespace(varying=[SimpleNamespace(effect=None), SimpleNamespace(effect="seal_friction"),
+                                                 SimpleNamespace(effect="seal_friction")])
+    step, shares = fitter._step({"a.csv": np.arange(50)})
+    assert 0.3 < shares["seal_friction"] < 0.7  # the level's share of the information, about a half
+    assert shares["seal_friction"] > MIN_INFORMATION_SHARE and step[2] == 0.0
+    for _, jacobian, _ in rows.values():
+        jacobian[:, 1] *= 1e-20  # now no column of the effect is felt
+    fitter.information = sum(np.sum((j - j.mean(axis=0)) ** 2, axis=0) for _, j, _ in rows.values())
+    assert fitter._step({"a.csv": np.arange(50)})[1]["seal_friction"] == 0.0

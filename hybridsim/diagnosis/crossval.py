@@ -58,6 +58,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hybridsim.diagnosis.noise import NoiseModel, quadratic_form
+from hybridsim.fitting.least_squares import UNFELT_COLUMN
 from hybridsim.fitting.objective import Objective
 from hybridsim.fitting.parameters import model_of, model_parameters
 
@@ -221,11 +222,18 @@ class FoldFitter:
         stacked_residual, stacked_jacobian = np.concatenate(residuals), np.vstack(jacobians)
         totals = self.information
         share = np.sum(stacked_jacobian**2, axis=0) / np.where(totals > 0, totals, 1.0)
-        moving = np.flatnonzero((share >= MIN_INFORMATION_SHARE) & (totals > 0))
-        effect_share = {}
+        # a parameter the model does not feel (a Stribeck speed with no breakaway excess: a column of
+        # rounding) says nothing of how well a unit sees its effect and is not moved; an effect with
+        # none felt is blind
+        felt = totals > UNFELT_COLUMN**2 * max(float(totals.max(initial=0.0)), 1e-300)
+        moving = np.flatnonzero((share >= MIN_INFORMATION_SHARE) & felt)
+        felt_shares = {}
         for j, parameter in enumerate(self.parameters.varying):
             if parameter.effect is not None:
-                effect_share[parameter.effect] = min(effect_share.get(parameter.effect, 1.0), float(share[j]))
+                felt_shares.setdefault(parameter.effect, [])
+                if felt[j]:
+                    felt_shares[parameter.effect].append(float(share[j]))
+        effect_share = {effect: min(shares) if shares else 0.0 for effect, shares in felt_shares.items()}
         step = np.zeros(self.vector.size)
         if moving.size:
             columns = stacked_jacobian[:, moving]

@@ -151,8 +151,9 @@ def _diagnose(recordings, config, progress, shortlist, rounds, peers, discovery)
     selection = Selection(Refit(prepared, config, baseline.holdout), baseline, progress=progress)
     rankings = []
     for round_number in range(1, rounds + 1):
-        ranking = rank(selection.current, prepared, context=context, active=selection.accepted,
-                       exclude=selection.settled, progress=progress)
+        # every effect not accepted is ranked again: the model it was judged against has changed (a large
+        # effect can mask a smaller one in round 1: a thermal drift over entrained air's stiffening)
+        ranking = rank(selection.current, prepared, context=context, active=selection.accepted, progress=progress)
         rankings.append(ranking)
         advance(progress)
         if not selection.forward(ranking, round_number, shortlist=shortlist):

@@ -258,7 +258,6 @@ class Selection:
         self.baseline_cv = self.current_cv.summary()
         self.accepted = {}
         self.candidates = []
-        self.tried_against_current = set()
 
     def cross_validate(self, fit):
         """The fit's :class:`hybridsim.diagnosis.crossval.CrossValidation` on this selection's folds."""
@@ -273,23 +272,13 @@ class Selection:
         the first (its place would otherwise go to whatever mops up its residual).
         """
         passed = {}
-        for candidate in self.candidates:  # in the order tried: a later, failed retest settles an effect
+        for candidate in self.candidates:  # in the order tried: a later, failed retest ends its pending
             name = candidate["name"]
             if candidate.get("passed") and name not in self.accepted:
                 passed[name] = candidate["cv_gain"]
             else:
                 passed.pop(name, None)
         return sorted(passed, key=lambda name: -passed[name])
-
-    @property
-    def settled(self):
-        """Effects tried against the current model and not :attr:`pending`: the next ranking leaves them out.
-
-        Once another effect joins, the model they were judged against is gone, and they are ranked again:
-        a large effect can mask a smaller one (a thermal drift's falling viscosity over the stiffening of
-        entrained air), which is then rejected in round 1 for want of a signature it shows only beside it.
-        """
-        return self.tried_against_current - set(self.pending)
 
     def kept_share(self, name, cv_gain):
         """``cv_gain`` over the CV gain ``name`` earned when it passed in an earlier round; None if it never did.
@@ -321,7 +310,6 @@ class Selection:
         """
         best = None
         for name, score in self.shortlist_of(ranking, shortlist):
-            self.tried_against_current.add(name)
             say(self.progress, f"round {round_number}: refitting with {name} (all parameters free)")
             fit, cv, test, entry = self._try(name, score, round_number)
             advance(self.progress)
@@ -334,7 +322,6 @@ class Selection:
         self.candidates[index]["accepted"] = True
         self.current_bic, self.n_eff, _ = effective_bic(self.current, self.prepared)
         self.accepted[name] = dict(self.current.effects[name])
-        self.tried_against_current = set()
         say(self.progress, f"accepted {name}")
         return True
 

@@ -13,7 +13,8 @@ EFFECT = Effect(
         "high-voltage supply against the electrodes' capacitance) can change its output only so fast: "
         "after a large step the lag's rate saturates smoothly at what the driver can slew, "
         "F_y' = g / sqrt(1 + (g T / 1 kN)^2) with g = (F_y,cmd - F_y) / tau and T the time it takes to "
-        "slew 1 kN of yield force (T = 0: no limit)."
+        "slew 1 kN of yield force (T = 0: no limit; with no lag, tau = 0, there is nothing to saturate "
+        "and the slew is not applied)."
     ),
     signature="a monotone residual confined to the tens of milliseconds after each field step",
     parameters=(

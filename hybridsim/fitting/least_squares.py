@@ -49,6 +49,8 @@ class Solution:
         """
         dof = max(self.residual.size - n_parameters, 1)
         errors = np.full(self.vector.size, np.nan)
+        if not np.all(np.isfinite(self.jacobian)):
+            return errors  # a failed evaluation, not parameters the model does not feel
         norms = np.linalg.norm(self.jacobian, axis=0)
         felt = norms > UNFELT_COLUMN * max(float(norms.max(initial=0.0)), 1e-300)
         columns = self.jacobian[:, felt]

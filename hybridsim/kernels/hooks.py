@@ -120,7 +120,8 @@ def slow_states_at_step_start(h, lag_decay, yield_force, yield_command, damping_
     """Yield force (N) and damping (N s/m) for a step of length ``h`` (s) from the slow states.
 
     ``lag_decay``: ``exp(-h / tau)`` where the caller has it (a full step's, computed once), else
-    negative (then it is computed here).
+    negative (then it is computed here).  The lag is exact over the step; with a slew time the
+    step's change is saturated, a first-order step of the saturated lag.
     """
     lag = slots[layout.SLOW_FIELD_LAG]
     if lag > 0.0:

@@ -198,3 +198,18 @@ def test_no_discovered_term_on_a_null_set(tmp_path):
     # when measured), a gate on that would have opened discovery on noise alone
     assert white_ratio > 2.0 and not structured
     assert discovered == [] and not summary["accepted"] and "discovered" not in selection.accepted
+
+
+def test_the_projection_basis_has_no_direction_a_zero_column_would_add():
+    # closed form: the span of [a, 0, b] is that of [a, b]; a QR of the three returns a third, arbitrary
+    # direction, and a feature orthogonal to a and b would lose its part along it
+    from hybridsim.diagnosis.discovery import orthonormal_basis
+
+    rng = np.random.default_rng(11)
+    a, b, feature = rng.standard_normal((3, 400))
+    basis = orthonormal_basis(np.column_stack([a, np.zeros(400), b]))
+    assert basis.shape == (400, 2)
+    np.testing.assert_allclose(basis.T @ basis, np.eye(2), atol=1e-12)
+    reference = np.linalg.qr(np.column_stack([a, b]))[0]
+    np.testing.assert_allclose(basis @ (basis.T @ feature), reference @ (reference.T @ feature), atol=1e-10)
+    assert orthonormal_basis(np.zeros((400, 2))).shape == (400, 0)

@@ -144,6 +144,24 @@ class RecordingData:
     weight: float
 
 
+#: Singular values of the base directions below this share of the largest are no direction (a parameter
+#: the model does not feel: a Stribeck speed with no breakaway excess, a column of rounding).
+BASIS_RANK_SHARE = 1e-10
+
+
+def orthonormal_basis(columns):
+    """An orthonormal basis of the span of ``columns`` (shape (n, p)), without the directions they lack.
+
+    A QR factorisation of a rank-deficient set returns an orthonormal column for every input column,
+    an arbitrary direction for each one that adds nothing; features projected off it lose a part
+    that no base direction explains.
+    """
+    left, singular, _ = np.linalg.svd(columns, full_matrices=False)
+    if singular.size == 0 or singular[0] == 0.0:
+        return left[:, :0]
+    return left[:, singular > BASIS_RANK_SHARE * singular[0]]
+
+
 def _effect_directions(prepared, damper, active, context):
     """dF/d(parameter) of every fitted parameter of the accepted effects, at their values (N per unit)."""
     from hybridsim import effects as registry
@@ -156,7 +174,8 @@ def _effect_directions(prepared, damper, active, context):
         for parameter in effect.parameters:
             if not parameter.fit or (effect.sparse and complete[parameter.name] == 0.0):
                 continue
-            step = EFFECT_RELATIVE_FD_STEP * max(abs(complete[parameter.name]), abs(parameter.start), 1e-12)
+            step = EFFECT_RELATIVE_FD_STEP * max(abs(complete[parameter.name]), abs(parameter.start),
+                                                 parameter.typical_size, 1e-12)
             models.append((damper, {**active, name: {**complete, parameter.name: complete[parameter.name] + step}}))
             steps.append(step)
     if not models:
@@ -274,7 +293,7 @@ def screen(base, features, names):
         ``{term: reason}``.
     """
     if base.shape[1]:
-        basis, _ = np.linalg.qr(base)
+        basis = orthonormal_basis(base)
         projected = features - basis @ (basis.T @ features)
     else:
         projected = features.copy()
@@ -345,7 +364,7 @@ def regress(data):
     groups = np.concatenate([np.full(d.residual.size, i) for i, d in enumerate(data)])
     base = np.vstack([d.base for d in data])
     if base.shape[1]:
-        basis, _ = np.linalg.qr(base)
+        basis = orthonormal_basis(base)
         target = target - basis @ (basis.T @ target)
     best = None
     for window in WINDOWS_S:

@@ -58,7 +58,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hybridsim.diagnosis.noise import NoiseModel, quadratic_form
-from hybridsim.fitting.least_squares import UNFELT_COLUMN
+from hybridsim.fitting.least_squares import felt_columns
 from hybridsim.fitting.objective import Objective
 from hybridsim.fitting.parameters import model_of, model_parameters
 
@@ -225,7 +225,7 @@ class FoldFitter:
         # a parameter the model does not feel (a Stribeck speed with no breakaway excess: a column of
         # rounding) says nothing of how well a unit sees its effect and is not moved; an effect with
         # none felt is blind
-        felt = totals > UNFELT_COLUMN**2 * max(float(totals.max(initial=0.0)), 1e-300)
+        felt = felt_columns(np.sqrt(totals))
         moving = np.flatnonzero((share >= MIN_INFORMATION_SHARE) & felt)
         felt_shares = {}
         for j, parameter in enumerate(self.parameters.varying):

@@ -17,7 +17,7 @@ from hybridsim.diagnosis.sensitivity import sensitivities
 from hybridsim.fitting.objective import centred
 
 
-def rank(fit, prepared, *, context=None, active=None, exclude=(), progress=False):
+def rank(fit, prepared, *, context=None, active=None, progress=False):
     """Candidates by score: the fraction of the residual energy each one's sensitivity explains.
 
     Parameters
@@ -27,9 +27,8 @@ def rank(fit, prepared, *, context=None, active=None, exclude=(), progress=False
     prepared : list of PreparedRecording
     context : EffectContext, optional
     active : dict, optional
-        Effects already in the model, ``{name: {parameter: value}}``.
-    exclude : iterable of str
-        Candidates already tried.
+        Effects already in the model, ``{name: {parameter: value}}``; every other catalogue
+        effect is ranked (one rejected against an earlier model too).
 
     Returns
     -------
@@ -37,7 +36,7 @@ def rank(fit, prepared, *, context=None, active=None, exclude=(), progress=False
         ``(name, score)``, best first; a score is in [0, 1].
     """
     active = active or {}
-    names = [n for n in registry.catalogue_names() if n not in active and n not in exclude]
+    names = [n for n in registry.catalogue_names() if n not in active]
     free = list(fit.free)
     # the per-recording force offsets are fitted too: project the constants out with the base directions
     offsets = bool(fit.force_offsets_N)

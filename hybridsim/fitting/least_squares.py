@@ -12,6 +12,16 @@ TOLERANCE = 1e-8
 UNFELT_COLUMN = 1e-12
 
 
+def felt_columns(norms):
+    """Which Jacobian columns, of 2-norms ``norms`` (shape (p,)), the model feels (bool, shape (p,)).
+
+    A column below :data:`UNFELT_COLUMN` of the largest is a parameter the model does not feel: a
+    Stribeck speed with no breakaway excess, whose column is rounding.
+    """
+    norms = np.asarray(norms, dtype=float)
+    return norms > UNFELT_COLUMN * max(float(norms.max(initial=0.0)), 1e-300)
+
+
 @dataclass(frozen=True)
 class Solution:
     """Where the optimiser stopped.
@@ -51,8 +61,7 @@ class Solution:
         errors = np.full(self.vector.size, np.nan)
         if not np.all(np.isfinite(self.jacobian)):
             return errors  # a failed evaluation, not parameters the model does not feel
-        norms = np.linalg.norm(self.jacobian, axis=0)
-        felt = norms > UNFELT_COLUMN * max(float(norms.max(initial=0.0)), 1e-300)
+        felt = felt_columns(np.linalg.norm(self.jacobian, axis=0))
         columns = self.jacobian[:, felt]
         try:
             covariance = np.linalg.inv(columns.T @ columns) * self.ssr / dof

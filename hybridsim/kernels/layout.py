@@ -93,8 +93,9 @@ DISCOVERED_TERMS = (
 #: (``u = (F_y / coeff) ** (1 / exponent)``), the control lag (s) and the reversal window (s).
 DISCOVERED_CONSTANTS = ("yield_coeff_N", "yield_exponent", "control_lag_s", "reversal_window_s")
 #: (hook, fields) in slot order.  ``parallel``: piston forces in parallel with the fluid path,
-#: ``F = preload + viscous v + (F_c + F_b exp(-|v| / v_s)) v / sqrt(v^2 + v_r^2)`` (Coulomb friction with
-#: a Stribeck breakaway excess) plus a polytropic gas spring on the piston position; ``slow``: slow states stepped at step start (lagged yield force, fluid
+#: ``F = preload + viscous v + (F_c + F_b exp(-|v| / v_s)) v / sqrt(v^2 + v_r^2)`` (Coulomb friction
+#: with a Stribeck breakaway excess) plus a polytropic gas spring on the piston position; ``slow``:
+#: slow states stepped at step start (lagged yield force, fluid
 #: temperature); ``spring``: the gas-laden fluid column; ``inertia``: the fluid mass between spring
 #: and valve (its own flow-step solve); ``preyield``: a finite pre-yield viscosity (the locked
 #: damper creeps, the biviscous Bingham beyond yield).

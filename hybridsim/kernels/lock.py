@@ -649,7 +649,8 @@ def general_step_start(h, lag_decay, yield_force, yield_command, damping_referen
     ``lag_decay``: the lag's ``exp(-h / tau)`` where the caller knows it (a full step's), else negative.
 
     The slow states are stepped outside the flow solve: the lag exactly (exponential over the
-    step; with a driver's slew, its change saturated at first order), the temperature explicitly from the last step's heat; both time constants are
+    step; with a driver's slew, its change saturated at first order), the temperature
+    explicitly from the last step's heat; both time constants are
     >> dt (ms to minutes against dt <= 1e-4 s), so holding them over one step is an
     O(dt / tau) error per step, the order the event times already have.  The algebraic
     velocity follows the new F_y and c (a stale one is an O(dt) error per step, a jump as the

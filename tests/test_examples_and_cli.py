@@ -114,6 +114,33 @@ def test_a_fit_ending_in_nan_exits_1_and_writes_nothing(tmp_path, monkeypatch, c
     assert "Traceback" not in err and len([l for l in err.splitlines() if l.startswith("hybridsim:")]) == 1
 
 
+def test_a_set_of_passive_tests_is_fitted_without_its_yield_law(tmp_path, capsys):
+    """At zero field the yield force is zero whatever its coefficient: fitted, the coefficient had no
+    standard error and ``fit`` refused the whole result.  Now it keeps the config's value and the rest
+    is fitted.  The truth is the nominal damper itself (a passive Maxwell element: damping in series
+    with the column stiffness), so the fitted damping must come back to it."""
+    import numpy as np
+
+    from hybridsim import nominal_config
+    from hybridsim.fitting.recordings import write_recording
+    from hybridsim.synthetic.generator import synthetic_recording
+
+    folder = tmp_path / "passive"
+    folder.mkdir()
+    damper = nominal_config().damper()
+    rng = np.random.default_rng(3)
+    for frequency in (1.0, 2.0, 4.0):
+        recording = synthetic_recording(damper, frequency_Hz=frequency, amplitude_m=8e-3, field=0.0,
+                                        duration_s=2.5 / frequency, rng=rng, name=f"{frequency:g}Hz.csv")
+        write_recording(folder / recording.name, recording.t_s, recording.x_m, recording.force_N, recording.control)
+    assert main(["fit", str(folder), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    data = json.loads((tmp_path / "out" / "fit.json").read_text())
+    assert data["params"]["fluid.yield_coeff_Pa"] == nominal_config().geometry.yield_coeff_Pa
+    assert "fluid.yield_coeff_Pa" not in data["stderr"] and "fluid.viscosity_Pa_s" in data["stderr"]
+    assert data["params"]["fluid.viscosity_Pa_s"] == pytest.approx(nominal_config().geometry.viscosity_Pa_s, rel=0.02)
+    assert "fluid.yield_coeff_Pa = 943 (fixed)" in capsys.readouterr().out
+
+
 def test_fit_json_check():
     from hybridsim.app.cli import _fit_json
 

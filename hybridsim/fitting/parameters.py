@@ -160,10 +160,14 @@ class Parameters:
 def default_free(fit_set_levels):
     """The base parameters a calibration frees by default (names of :data:`LUMPED_KEYS`).
 
-    Damping, yield coefficient and stiffness, and the yield exponent when the fit
-    recordings hold two or more distinct non-zero control levels (``fit_set_levels``).
+    Damping and stiffness; the yield coefficient when the fit recordings hold a non-zero
+    control level (``fit_set_levels``), and the yield exponent when they hold two or more.
+    At zero field the yield force is zero whatever its coefficient, so a set of passive tests
+    cannot determine it: the config's value is kept rather than fitted to noise.
     """
-    free = ["damping_N_s_m", "yield_force_coeff_N", "stiffness_N_m"]
+    free = ["damping_N_s_m", "stiffness_N_m"]
+    if len(fit_set_levels) >= 1:
+        free.insert(1, "yield_force_coeff_N")
     if len(fit_set_levels) >= 2:
         free.append("yield_exponent")
     return free

@@ -141,3 +141,29 @@ def test_a_smooth_dominant_structure_is_not_absorbed_into_the_noise_model():
         directions += count
     assert math.sqrt(new / directions) > 2.0
     assert math.sqrt(old / directions) < 1.6  # the whole-residual fit sees little of it
+
+
+def test_a_smooth_moving_averaged_residual_keeps_a_proper_noise_model():
+    """The measured MR set was smoothed by its source with a moving average over a tenth of the period.  On
+    such noise the notched fit's fixed-point iteration could step outside the autocovariances (Yule-Walker
+    roots at the unit circle); carried on with the roots shrunk, it ended in a near-integrated model whose
+    innovation was 1e-14 of the variance, and one recording's ratio read 2e4 (the verdict said "4294x the
+    coloured-noise floor").  Reference: the chance levels of the true covariance, in closed form from the
+    filter (white noise through two 33-sample moving averages: the autocorrelation of their kernel), so the
+    ratio it gives is what an exact noise model would give; the fitted model must read within a factor of
+    1.5 of it on every trial (its spread across the eight is 0.7 to 1.3 of the true reading)."""
+    rng = np.random.default_rng(5)
+    window, size, cycles_per_sample = 33, 3700, 0.003  # 3 Hz at 1 ms, as the measured 3 Hz tests
+    kernel = np.convolve(np.ones(window) / window, np.ones(window) / window)
+    gamma = np.zeros(size)
+    gamma[: kernel.size] = np.correlate(kernel, kernel, "full")[kernel.size - 1:]
+    basis = harmonic_basis(size, cycles_per_sample)
+    true_chance = basis.chance_weights() @ gamma
+    for _ in range(8):
+        smooth = np.convolve(np.convolve(rng.standard_normal(size + 2 * window), np.ones(window) / window, "valid"),
+                             np.ones(window) / window, "valid")[:size]
+        energy, directions = synchronous_energy(smooth, cycles_per_sample)
+        exact = math.sqrt(np.sum((basis.q[:, 1:].T @ smooth) ** 2 / true_chance) / directions)
+        assert 1.0 / 1.5 < math.sqrt(energy / directions) / exact < 1.5
+        model = NoiseModel.fit_off_harmonics(smooth, cycles_per_sample)
+        assert model.innovation_variance > 1e-8 * np.var(smooth)  # a proper one here: 7e-5 to 1e-3 of it

@@ -128,7 +128,13 @@ class NoiseModel:
             # notch removes, a linear function of the whole autocovariance sequence
             expected = (n - np.arange(order + 1)) * gamma[: order + 1] / n - loss @ gamma
             corrected = observed + gamma[: order + 1] - expected
-            following = _yule_walker(corrected) if corrected[0] > 0.0 else model
+            following = _yule_walker(corrected, stationary_only=True) if corrected[0] > 0.0 else None
+            if following is None:
+                # the corrected lags are no autocovariance (their Yule-Walker roots reach the unit circle):
+                # the iteration has left what a noise model can be, so it stops at the last model that was one.
+                # (Carried on, with the roots shrunk, it ended in a near-integrated model whose innovation
+                # fell to 1e-14 of the variance, and chance levels 1e4 times too small, on a smooth residual.)
+                break
             change = abs(following.innovation_variance - model.innovation_variance) / model.innovation_variance
             change += float(np.max(np.abs(following.coefficients - model.coefficients), initial=0.0))
             model = following
@@ -175,8 +181,12 @@ class NoiseModel:
         return self.innovation_variance / np.abs(polynomial) ** 2
 
 
-def _yule_walker(autocovariance):
-    """The AR(``len(autocovariance) - 1``) model whose Yule-Walker equations ``autocovariance`` (lags 0 .. p) solves."""
+def _yule_walker(autocovariance, *, stationary_only=False):
+    """The AR(``len(autocovariance) - 1``) model whose Yule-Walker equations ``autocovariance`` (lags 0 .. p) solves.
+
+    A root beyond :data:`MAX_POLE_RADIUS` is shrunk onto it; with ``stationary_only`` such a
+    solution (the lags were no positive-definite autocovariance) gives None instead.
+    """
     from scipy.linalg import solve_toeplitz
 
     variance = float(autocovariance[0])
@@ -189,7 +199,10 @@ def _yule_walker(autocovariance):
         return NoiseModel(np.zeros(0), variance)
     if not np.all(np.isfinite(coefficients)):
         return NoiseModel(np.zeros(0), variance)
-    coefficients = _shrunk_inside(coefficients)
+    shrunk = _shrunk_inside(coefficients)
+    if stationary_only and shrunk is not coefficients:
+        return None
+    coefficients = shrunk
     innovation = max(float(autocovariance[0] - coefficients @ autocovariance[1:]), 1e-12 * variance)
     return NoiseModel(coefficients, innovation)
 

@@ -96,6 +96,10 @@ BAD = [
     ("uneven sampling", lambda L: replace_cell(L, 30, 0, "0.1310"), 31, "t_s", "uneven sampling"),
     ("short row", lambda L: L[:40] + [",".join(L[40].split(",")[:3])] + L[41:], 41, None, "3 cells"),
     ("field out of range", lambda L: replace_cell(L, 50, 3, "40"), 51, "E_kV_per_mm", "beyond the config's rated range"),
+    # a spreadsheet export in a decimal-comma locale: named by its header, not by the cell count of its first row
+    ("semicolons and decimal commas", lambda L: L[:3] + [l.replace(",", ";").replace(".", ",") for l in L[3:]], 4, 1,
+     "header is separated by ';'"),
+    ("tabs", lambda L: L[:3] + [l.replace(",", "\t") for l in L[3:]], 4, 1, "header is separated by tabs"),
     ("displacement in the wrong unit", lambda L: L[:3] + ["t_s,x_m,F_kN,E_kV_per_mm"] + L[4:], 6, "x_m", "beyond the stroke"),
 ]
 

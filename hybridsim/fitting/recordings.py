@@ -208,6 +208,12 @@ def _parse_header(names, path, line):
     for index, name in enumerate(names):
         if name not in COLUMNS:
             known = ", ".join(COLUMNS)
+            separator = next((mark for mark in (";", "\t", "|") if mark in name), None)
+            if separator is not None:
+                # a spreadsheet's export in a locale with decimal commas separates by ';' (or by tabs)
+                shown = {"\t": "tabs", ";": "';'", "|": "'|'"}[separator]
+                _fail(f"the header is separated by {shown}: a hybridsim recording separates its columns by commas "
+                      f"and writes decimals with a point (e.g. t_s,x_m,F_N,E_kV_per_mm)", path, line, index + 1)
             _fail(f"unknown column or unit {name!r} (known: {known})", path, line, index + 1)
         quantity = COLUMNS[name][0]
         if quantity in roles:
@@ -252,6 +258,8 @@ def read_csv(path):
             continue
         cells = [cell.strip() for cell in line.split(",")]
         if header is None:
+            # judged before the rows, so a file in another format is named by its header, not by its first row
+            roles = _parse_header(cells, path, number)
             header = (cells, number)
             continue
         if len(cells) != len(header[0]):
@@ -261,7 +269,6 @@ def read_csv(path):
     if header is None:
         _fail("no header line (e.g. t_s,x_m,F_N,E_kV_per_mm)", path)
     names, header_line = header
-    roles = _parse_header(names, path, header_line)
     if not rows:
         _fail("no data rows", path, header_line)
     columns = {}

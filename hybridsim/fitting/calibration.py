@@ -128,7 +128,9 @@ def _fit(recordings, config, free, holdout, start, updating, threads, progress, 
     say = progress.note if hasattr(progress, "note") else _reporter(progress)
     prepared = prepare_all(recordings)
     holdout, fit_set = split_holdout(prepared, holdout)
-    free = check_free(default_free(nonzero_control_levels(fit_set)) if free is None else free)
+    if free is None:
+        free = default_free(nonzero_control_levels(fit_set), field_on=any(p.schedule.max_abs_value > 0.0 for p in fit_set))
+    free = check_free(free)
     damper = start if start is not None else config.damper()
     steps = {}
     if updating and start is None:

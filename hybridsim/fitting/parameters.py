@@ -157,16 +157,17 @@ class Parameters:
         return {p.key: p.external_stderr(e) for p, e in zip(self.varying, internal_stderr)}
 
 
-def default_free(fit_set_levels):
+def default_free(fit_set_levels, *, field_on=True):
     """The base parameters a calibration frees by default (names of :data:`LUMPED_KEYS`).
 
-    Damping and stiffness; the yield coefficient when the fit recordings hold a non-zero
-    control level (``fit_set_levels``), and the yield exponent when they hold two or more.
+    Damping and stiffness; the yield coefficient when any fit recording has a non-zero control
+    (``field_on``: a constant level or a switching one), and the yield exponent when the
+    constant-control recordings hold two or more distinct non-zero levels (``fit_set_levels``).
     At zero field the yield force is zero whatever its coefficient, so a set of passive tests
     cannot determine it: the config's value is kept rather than fitted to noise.
     """
     free = ["damping_N_s_m", "stiffness_N_m"]
-    if len(fit_set_levels) >= 1:
+    if field_on:
         free.insert(1, "yield_force_coeff_N")
     if len(fit_set_levels) >= 2:
         free.append("yield_exponent")

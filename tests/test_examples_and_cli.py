@@ -58,6 +58,7 @@ def test_compare_json(tmp_path):
         (["simulate", "--field-schedule", "0:4,zero:1"], "--field-schedule"),
         (["simulate", "--config", "/nonexistent/rig.toml"], "/nonexistent/rig.toml"),
         (["simulate", "--no-such-option"], "unrecognized arguments"),
+        (["diagnose", "/nonexistent", "--out", "/nonexistent/out", "--rounds", "0"], "--rounds"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(argv, words):
@@ -168,6 +169,23 @@ def test_exit_status_by_kind_of_failure(monkeypatch, capsys, error, status, word
     err = capsys.readouterr().err
     assert words in err and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_diagnose_takes_its_rounds_from_the_command_line(tmp_path, monkeypatch):
+    import hybridsim.diagnosis.pipeline as pipeline
+
+    asked = {}
+
+    def stop(recordings, config, **options):
+        asked.update(options)
+        raise NumericalError("stopped by the test", step="baseline")
+
+    monkeypatch.setattr(pipeline, "diagnose", stop)
+    folder = one_recording_set(tmp_path / "set")
+    assert main(["diagnose", str(folder), "--out", str(tmp_path / "out"), "--rounds", "4", "--quiet"]) == 1
+    assert asked["rounds"] == 4
+    assert main(["diagnose", str(folder), "--out", str(tmp_path / "out"), "--quiet"]) == 1
+    assert asked["rounds"] == 2
 
 
 def test_a_numerical_failure_names_the_recording_and_the_step(tmp_path, monkeypatch, capsys):

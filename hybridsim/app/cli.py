@@ -386,10 +386,12 @@ def _command_diagnose(args):
     from hybridsim.diagnosis.pipeline import diagnose, write_report
 
     peers = _peer_names(args.peers)  # refused before any work is done
+    if args.rounds < 1:
+        raise InputError(f"must be at least 1 (the most effects the search adds), got {args.rounds}", key="--rounds")
 
     config, recordings, out = _read_set_and_output(args)
     args.stage(f"diagnosis of {args.directory}")
-    result = diagnose(recordings, config, progress=True, quiet=args.quiet, peers=peers)
+    result = diagnose(recordings, config, progress=True, quiet=args.quiet, peers=peers, rounds=args.rounds)
     args.stage(f"writing the report to {out}")
     json_path, report_path = write_report(result, out)
     print(result.verdict)
@@ -467,6 +469,9 @@ def build_parser():
     diag.add_argument("--peers", default="bouc_wen,spencer",
                       help="phenomenological models fitted beside with the same split: comma-separated names from "
                            "bouc_wen, spencer, or 'none' (default: both)")
+    diag.add_argument("--rounds", type=int, default=2,
+                      help="selection rounds, the most catalogue effects the search adds (default 2); each round "
+                           "refits its shortlist, so more rounds take longer")
     _add_quiet_option(diag)
     diag.set_defaults(handler=_command_diagnose)
     prove = sub.add_parser("prove", help="diagnose synthetic sets with each effect (and none) concealed: the confusion table")

@@ -1,6 +1,7 @@
 """The example scripts run (so they cannot rot) and the command line keeps its contract."""
 
 import json
+import re
 import runpy
 import subprocess
 import sys
@@ -186,6 +187,17 @@ def test_diagnose_takes_its_rounds_from_the_command_line(tmp_path, monkeypatch):
     assert asked["rounds"] == 4
     assert main(["diagnose", str(folder), "--out", str(tmp_path / "out"), "--quiet"]) == 1
     assert asked["rounds"] == 2
+
+
+def test_a_single_recording_is_diagnosed_with_no_hold_out_and_says_so(tmp_path, capsys):
+    """One recording leaves nothing to hold out: the hold-out NRMSE is NaN inside (null in JSON), and the
+    command line and the report say "none held out" instead of printing nan."""
+    folder = one_recording_set(tmp_path / "set")
+    assert main(["diagnose", str(folder), "--out", str(tmp_path / "out"), "--peers", "none", "--rounds", "1", "--quiet"]) == 0
+    assert "no recording held out" in capsys.readouterr().out
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "none held out" in report and not re.search(r"\bnan\b", report, flags=re.IGNORECASE)
+    assert json.loads((tmp_path / "out" / "diagnosis.json").read_text())["final"]["nrmse_holdout"] is None
 
 
 def test_a_numerical_failure_names_the_recording_and_the_step(tmp_path, monkeypatch, capsys):

@@ -396,7 +396,8 @@ def _command_diagnose(args):
     json_path, report_path = write_report(result, out)
     print(result.verdict)
     print(f"NRMSE fit {result.baseline.nrmse_fit:.4f} -> {result.final.nrmse_fit:.4f}, "
-          f"hold-out {result.baseline.nrmse_holdout:.4f} -> {result.final.nrmse_holdout:.4f} ({result.elapsed_s:.0f} s)")
+          + (f"hold-out {result.baseline.nrmse_holdout:.4f} -> {result.final.nrmse_holdout:.4f}" if result.baseline.holdout
+             else "no recording held out") + f" ({result.elapsed_s:.0f} s)")
     print(f"wrote {json_path}, {report_path} and figures in {out / 'figures'}")
     return 0
 

@@ -128,6 +128,11 @@ def _rejection(candidate):
     return "no"
 
 
+def _nrmse(value):
+    """An NRMSE for a table cell: four decimals, or "none held out" where there is no hold-out (NaN)."""
+    return f"{value:.4f}" if value is not None and math.isfinite(value) else "none held out"
+
+
 def _candidate_lines(candidates):
     lines = ["## Candidates tested", "", RULE, "",
              "| effect | round | score | NRMSE fit | NRMSE hold-out | effective-sample dBIC | NRMSE CV (K-fold, forecast) "
@@ -136,7 +141,7 @@ def _candidate_lines(candidates):
         cv = (f"{c['nrmse_cv']:.4f} ({c['nrmse_cv_kfold']:.4f}, {c['nrmse_cv_forecast']:.4f}) | "
               f"{c['cv_gain'] / c['cv_sigma'] if c['cv_sigma'] > 0 else float('nan'):.1f} ({c['cv_relative_gain']:+.1%})"
               if "nrmse_cv" in c else " | ")
-        lines.append(f"| {c['name']} | {c['round']} | {c['score']:.3f} | {c['nrmse_fit']:.4f} | {c['nrmse_holdout']:.4f} | "
+        lines.append(f"| {c['name']} | {c['round']} | {c['score']:.3f} | {c['nrmse_fit']:.4f} | {_nrmse(c['nrmse_holdout'])} | "
                      f"{c['delta_bic']:.1f} | {cv} | "
                      f"{'yes' if c['accepted'] else _rejection(c)} |")
     return lines
@@ -241,10 +246,10 @@ def _peer_lines(diagnosis):
              "switches), their field parameters linear in the control, fitted to the same recordings with the same "
              "hold-out split and load-cell offsets.", "",
              "| model | parameters (offsets aside) | NRMSE fit | NRMSE hold-out |", "|---|---|---|---|",
-             f"| recalibrated seed model | {base.n_varying} | {base.nrmse_fit:.4f} | {base.nrmse_holdout:.4f} |",
-             f"| diagnosed model | {final.n_varying} | {final.nrmse_fit:.4f} | {final.nrmse_holdout:.4f} |"]
+             f"| recalibrated seed model | {base.n_varying} | {base.nrmse_fit:.4f} | {_nrmse(base.nrmse_holdout)} |",
+             f"| diagnosed model | {final.n_varying} | {final.nrmse_fit:.4f} | {_nrmse(final.nrmse_holdout)} |"]
     for name, fit in diagnosis.peers.items():
-        lines.append(f"| {name} | {len(fit.params)} | {fit.nrmse_fit:.4f} | {fit.nrmse_holdout:.4f} |")
+        lines.append(f"| {name} | {len(fit.params)} | {fit.nrmse_fit:.4f} | {_nrmse(fit.nrmse_holdout)} |")
     for name, message in diagnosis.peer_errors.items():
         lines.append(f"| {name} | | could not be fitted: {message} | |")
     masks_by_recording = {}
@@ -295,8 +300,8 @@ def write_report(diagnosis: Diagnosis, out):
     cv = diagnosis.cross_validation
     cv_cells = [f" {cv[key]['nrmse_cv']:.4f} |" if key in cv else " |" for key in ("baseline", "final")]
     lines += ["", "## Fit before and after", "", "| | NRMSE fit | NRMSE hold-out | NRMSE CV |", "|---|---|---|---|",
-              f"| recalibrated seed model | {base.nrmse_fit:.4f} | {base.nrmse_holdout:.4f} |{cv_cells[0]}",
-              f"| final model | {final.nrmse_fit:.4f} | {final.nrmse_holdout:.4f} |{cv_cells[1]}", "",
+              f"| recalibrated seed model | {base.nrmse_fit:.4f} | {_nrmse(base.nrmse_holdout)} |{cv_cells[0]}",
+              f"| final model | {final.nrmse_fit:.4f} | {_nrmse(final.nrmse_holdout)} |{cv_cells[1]}", "",
               f"Hold-out recordings (not used in any fit): {', '.join(base.holdout) or 'none'}.", "",
               "Figures: `figures/before_worst.png`, `figures/after_worst.png`, `figures/residual_map.png`.", ""]
     lines += _discovered_lines(diagnosis)

@@ -257,6 +257,23 @@ def test_a_falling_valve_function_is_refused():
     assert caught.value.key == "hedstrom_loss"
 
 
+@pytest.mark.parametrize("effect, parameter, value, words", [
+    ("seal_friction", "stribeck_speed_m_s", -0.01, "must be positive"),  # ran: exp(+|v| / 0.01), 7e5 N, status 0
+    ("seal_friction", "stribeck_speed_m_s", 0.0, "must be positive"),
+    ("seal_friction", "breakaway_force_N", float("nan"), "must be finite"),  # ran: NaN force, status 0
+    ("field_lag", "time_constant_s", -1e-3, "must not be negative"),
+    ("thermal_drift", "heat_capacity_J_per_K", 0.0, "must be positive"),
+    ("fluid_inertia", "fluid_mass_kg", "heavy", "must be a number"),
+])
+def test_an_effect_value_the_physics_rules_out_is_refused_by_its_key(effect, parameter, value, words):
+    size = {"seal_friction": {"friction_force_N": 50.0, "breakaway_force_N": 30.0}}.get(effect, {})
+    with pytest.raises(InputError) as caught:
+        simulate(TRUTH, SineMotion(X, 2.0), 2.0, duration_s=0.2, dt_s=1e-5, effects={effect: {**size, parameter: value}})
+    assert caught.value.key == f"effects.{effect}.{parameter}" and words in str(caught.value)
+    # a negative value is the user's where the parameter may be negative (a channel leading the other)
+    simulate(TRUTH, SineMotion(X, 2.0), 2.0, duration_s=0.2, dt_s=1e-5, effects={"channel_skew": {"delay_s": -1e-3}})
+
+
 def test_forces_are_smooth_in_the_parameters_of_a_lossy_valve():
     """A fit's Jacobian is finite differences, so the force must be smooth in the parameters.
     Difference quotients at h and 10 h (h = 1e-6 on log c, log F_y, log k; 1e-3 of the effect's

@@ -153,11 +153,35 @@ class Effect:
         return {p.name: p.start for p in self.parameters}
 
     def complete(self, values):
-        """``values`` with missing parameters at their start values (unknown names raise)."""
+        """``values`` with missing parameters at their start values (unknown names raise KeyError).
+
+        A value that is not a finite number, or negative where the parameter cannot be (its fit
+        bound is 0 or above), or zero where it must be positive (a speed, a length, a heat
+        capacity: its fit bound is above 0; the size, the first parameter, may be 0, which
+        switches the effect off), raises :class:`hybridsim.errors.InputError` naming
+        ``effects.NAME.PARAMETER``: the kernels would otherwise run on it and return NaN or a force
+        of 1e5 N with a clean status.  Values beyond the upper fit bound are the user's to choose.
+        """
+        from hybridsim.errors import InputError
+
         known = {p.name for p in self.parameters}
         unknown = set(values) - known
         if unknown:
             raise KeyError(f"{self.name} has no parameter {sorted(unknown)[0]!r} (known: {', '.join(sorted(known))})")
+        for parameter in self.parameters:
+            if parameter.name not in values:
+                continue
+            key = f"effects.{self.name}.{parameter.name}"
+            try:
+                value = float(values[parameter.name])
+            except (TypeError, ValueError):
+                raise InputError(f"must be a number, got {values[parameter.name]!r}", key=key) from None
+            if not np.isfinite(value):
+                raise InputError(f"must be finite, got {value}", key=key)
+            if parameter.lower > 0.0 and value <= 0.0 and not (value == 0.0 and parameter is self.parameters[0]):
+                raise InputError(f"must be positive ({parameter.description}), got {value:g} {parameter.unit}", key=key)
+            if parameter.lower >= 0.0 and value < 0.0:
+                raise InputError(f"must not be negative ({parameter.description}), got {value:g} {parameter.unit}", key=key)
         return {**self.defaults(), **values}
 
     def slot_values(self, values, context, damper=None):

@@ -54,8 +54,13 @@ def test_diagnose_command_writes_the_contract(friction_set, friction_diagnosis, 
         assert set(candidate) >= {"name", "params", "nrmse_fit", "nrmse_holdout", "delta_bic", "accepted"}
         assert candidate["name"] in effects.names()
     assert all(name in effects.names() for name in data["missing_physics"])
+    assert data["final_structure"]["rms_to_white_floor"] == pytest.approx(
+        friction_diagnosis.final_location["structure"]["rms_to_white_floor"])
+    assert isinstance(data["final_mismatch"], list)
     report = (out / "report.md").read_text()
     assert "Verdict" in report and "hold-out" in report
+    worst = max(friction_diagnosis.final.nrmse, key=friction_diagnosis.final.nrmse.get)
+    assert "## What remains" in report and f"{worst} {friction_diagnosis.final.nrmse[worst]:.3f}" in report
     for figure in ("before_worst.png", "after_worst.png", "residual_map.png"):
         assert (out / "figures" / figure).stat().st_size > 10_000
 
@@ -73,6 +78,10 @@ def test_concealed_seal_friction_is_named_and_the_holdout_improves(friction_set,
 
     assert result.location["structure"]["structured"]
     assert structure_ratio(result.final, result.prepared) < 0.8 * result.location["structure"]["rms_to_white_floor"]
+    # what remains is located on the diagnosed model itself (the white-floor ratio above, computed again here)
+    assert result.final_location["structure"]["rms_to_white_floor"] == pytest.approx(structure_ratio(result.final, result.prepared))
+    assert result.final_location["structure"]["synchronous_to_coloured_floor"] == \
+        result.cross_validation["final_synchronous_to_coloured_floor"]
 
 
 def test_nothing_concealed_nothing_named(tmp_path):

@@ -167,7 +167,8 @@ def _diagnose(recordings, config, progress, shortlist, rounds, peers, discovery)
         discovered, discovery_summary = run_discovery(selection, context=context, round_number=len(rankings) + 1,
                                                       progress=progress)
     missing = list(selection.accepted)
-    final_ratio = coloured_structure_ratio(selection.current, prepared)
+    final_location = locate(selection.current, prepared) if missing or discovered else location
+    final_ratio = final_location["structure"]["synchronous_to_coloured_floor"]
     verdict = verdict_of(missing, final_ratio, location)
     say(progress, verdict)
     fitted_peers, peer_errors = {}, {}
@@ -188,7 +189,8 @@ def _diagnose(recordings, config, progress, shortlist, rounds, peers, discovery)
                      elapsed_s=0.0, peers=fitted_peers, peer_errors=peer_errors,
                      discovered=discovered, discovery=discovery_summary,
                      cross_validation={"baseline": selection.baseline_cv, "final": selection.current_cv.summary(),
-                                       "folds": selection.folds, "final_synchronous_to_coloured_floor": final_ratio})
+                                       "folds": selection.folds, "final_synchronous_to_coloured_floor": final_ratio},
+                     final_location=final_location)
 
 
 __all__ = ["Diagnosis", "diagnose", "structured_residual_remains", "verdict_of", "write_report"]

@@ -49,6 +49,9 @@ class Diagnosis:
     cross_validation : dict
         CV figures of the baseline and final models, the folds, and the final residual's
         synchronous-to-coloured-floor ratio (empty when not computed).
+    final_location : dict
+        :func:`hybridsim.diagnosis.locate.locate`'s answer for the diagnosed model: what remains,
+        and where (empty when not computed).
     """
 
     baseline: object
@@ -65,6 +68,7 @@ class Diagnosis:
     discovered: list = field(default_factory=list)
     discovery: dict = field(default_factory=dict)
     cross_validation: dict = field(default_factory=dict)
+    final_location: dict = field(default_factory=dict)
 
     def to_json(self):
         """The ``diagnosis.json`` mapping."""
@@ -85,6 +89,9 @@ class Diagnosis:
             "elapsed_s": self.elapsed_s,
             "peers": {**{name: fit.to_json() for name, fit in self.peers.items()},
                       **{name: {"error": message} for name, message in self.peer_errors.items()}},
+            # what the diagnosed model still leaves, located as the baseline's mismatch is
+            "final_mismatch": self.final_location.get("mismatch", []),
+            "final_structure": self.final_location.get("structure", {}),
         }
 
 
@@ -117,6 +124,29 @@ def _location_lines(location):
     else:
         lines.append("The residual is spread over the regimes in proportion to their duration.")
     return lines
+
+
+def _remaining_lines(diagnosis):
+    """What the diagnosed model still leaves and where: the worst recordings, and the regimes where the residual concentrates."""
+    location, final = diagnosis.final_location, diagnosis.final
+    if not location:
+        return []
+    structure = location["structure"]
+    worst = sorted(final.nrmse, key=final.nrmse.get, reverse=True)[:3]
+    held = set(diagnosis.baseline.holdout)
+    lines = ["## What remains", "",
+             f"The diagnosed model's residual is {structure['rms_to_white_floor']:.2f} times the white-noise floor; its part "
+             f"that repeats with the motion cycle is {structure.get('synchronous_to_coloured_floor', float('nan')):.2f} times "
+             "its coloured-noise chance level. Worst recordings (NRMSE): "
+             + ", ".join(f"{name} {final.nrmse[name]:.3f}{' (held out)' if name in held else ''}" for name in worst) + "."]
+    if location["mismatch"]:
+        lines += ["", "| regime | share of residual energy | share of time | recordings where it concentrates |",
+                  "|---|---|---|---|"]
+        for m in location["mismatch"]:
+            lines.append(f"| {m['regime']} | {m['share']:.0%} | {m['time_share']:.0%} | {', '.join(m['recordings'][:4])} |")
+    else:
+        lines += ["", "The residual is spread over the regimes in proportion to their duration."]
+    return lines + [""]
 
 
 def _rejection(candidate):
@@ -305,6 +335,7 @@ def write_report(diagnosis: Diagnosis, out):
               f"Hold-out recordings (not used in any fit): {', '.join(base.holdout) or 'none'}.", "",
               "Figures: `figures/before_worst.png`, `figures/after_worst.png`, `figures/residual_map.png`.", ""]
     lines += _discovered_lines(diagnosis)
+    lines += _remaining_lines(diagnosis)
     peer_lines = _peer_lines(diagnosis)
     if peer_lines:
         lines += peer_lines + [""]

@@ -136,38 +136,3 @@ def test_a_diagnosis_prepares_each_recording_once(small_set, monkeypatch):
     result = diagnose(small_set, NOMINAL, shortlist=1, rounds=1)
     assert len(result.candidates) == 1  # the baseline and one refit ran
     assert sorted(calls) == sorted(r.name for r in small_set)
-
-
-def test_an_inert_column_is_not_simulated_and_is_the_zero_it_would_be(small_set, monkeypatch):
-    """A Stribeck speed with no breakaway excess changes no force by a bit: its Jacobian column is exactly zero
-    when simulated (reference: the same Jacobian with the skip switched off), and it is not simulated."""
-    from hybridsim.effects import EffectContext
-    from hybridsim.fitting.objective import Objective
-
-    prepared = prepare_all(small_set)
-    active = {"seal_friction": effects.get("seal_friction").complete({"friction_force_N": 40.0})}
-    parameters = model_parameters(DAMPER, ["damping_N_s_m", "stiffness_N_m"], active)
-    names = [p.name for p in parameters.varying]
-    assert active["seal_friction"]["breakaway_force_N"] == 0.0 and "stribeck_speed_m_s" in names
-
-    def objective():
-        return Objective(prepared, parameters, DAMPER, parameters.vector(), context=EffectContext.of(NOMINAL),
-                         control_peak=3.0)
-
-    counted = []
-    original = preparation.PreparedRecording.simulate_forces
-
-    def counting(self, models, **options):
-        counted.append(len(models))
-        return original(self, models, **options)
-
-    monkeypatch.setattr(preparation.PreparedRecording, "simulate_forces", counting)
-    skipping = objective().jacobian(parameters.vector())
-    skipped_models = counted[-1]  # the last recording's batch: the point and the shifted points
-    counted.clear()
-    monkeypatch.setattr(Objective, "_inert_columns", lambda self, vector: set())
-    full = objective().jacobian(parameters.vector())
-    assert counted[-1] == skipped_models + 1
-    assert np.array_equal(skipping, full)
-    assert not np.any(full[:, names.index("stribeck_speed_m_s")])
-    assert np.any(full[:, names.index("breakaway_force_N")])  # its partner is felt at zero (a one-sided step)

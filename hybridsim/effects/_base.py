@@ -44,10 +44,6 @@ class Parameter:
     typical_size : float
         A typical non-zero size in the parameter's units, which sets a fit's finite-difference
         step where ``start`` is zero (0: the step scales with ``start``).
-    inert_while_zero : str
-        The name of another parameter of the effect whose value zero leaves this one without any
-        effect on the force (a Stribeck speed with no breakaway excess): a fit then skips its
-        finite difference, which would be exactly zero.  Empty for none.
     """
 
     name: str
@@ -59,7 +55,6 @@ class Parameter:
     fit: bool = True
     scan: tuple = ()
     typical_size: float = 0.0
-    inert_while_zero: str = ""
 
 
 @dataclass(frozen=True)

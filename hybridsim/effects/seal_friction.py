@@ -23,8 +23,7 @@ EFFECT = Effect(
         # zero by default, so a config that gives the Coulomb force alone keeps its meaning
         Parameter("breakaway_force_N", "N", 0.0, 5000.0, 0.0, "excess of the breakaway (static) friction over the sliding friction",
                   typical_size=10.0),
-        Parameter("stribeck_speed_m_s", "m/s", 1e-3, 1e-1, 1e-2, "sliding speed over which the breakaway excess fades (1/e)",
-                  inert_while_zero="breakaway_force_N"),
+        Parameter("stribeck_speed_m_s", "m/s", 1e-3, 1e-1, 1e-2, "sliding speed over which the breakaway excess fades (1/e)"),
     ),
     route="kernel",
     slots={"parallel.coulomb_force_N": "friction_force_N", "parallel.coulomb_speed_m_s": "regularising_speed_m_s",

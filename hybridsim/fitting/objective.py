@@ -135,15 +135,11 @@ class Objective:
         known = self._point_forces if key == self._last[0] else None
         models = [] if known is not None else [self.model(vector)]
         signs = []
-        simulated = []  # the columns whose shifted point is simulated; the others are inert there (zero)
         if with_jacobian:
-            inert = self._inert_columns(vector)
             for j in range(vector.size):
                 sign, shifted = self._difference_point(vector, j)
                 signs.append(sign)
-                if j not in inert:
-                    simulated.append(j)
-                    models.append(self.model(shifted))
+                models.append(self.model(shifted))
         residual_parts, jacobian_parts, point_forces = [], [], []
         for index, (p, weight) in enumerate(zip(self.fit_set, self.weights)):
             forces = list(p.simulate_forces(models, threads=self.threads, context=self.context))
@@ -153,9 +149,8 @@ class Objective:
             part = (forces[0][p.mask] - p.measured_N) * weight
             residual_parts.append(centred(part, self.force_offsets))
             if with_jacobian:
-                columns = np.zeros((int(np.count_nonzero(p.mask)), vector.size))
-                for position, j in enumerate(simulated, start=1):
-                    columns[:, j] = (forces[position][p.mask] - forces[0][p.mask]) * weight / (signs[j] * self.steps[j] or 1.0)
+                columns = np.column_stack([(forces[j + 1][p.mask] - forces[0][p.mask]) * weight / (signs[j] * self.steps[j] or 1.0)
+                                           for j in range(vector.size)])
                 jacobian_parts.append(centred(columns, self.force_offsets))
         self.nfev += 1
         residual = np.concatenate(residual_parts)
@@ -170,20 +165,6 @@ class Objective:
         elif self.progress:
             print(f"\rfit: evaluation {self.nfev}, cost {0.5 * residual @ residual:.6g}   ", end="", file=sys.stderr, flush=True)
         return residual, jacobian
-
-    def _inert_columns(self, vector):
-        """Columns whose parameter has no effect at all at ``vector``: its partner is exactly zero.
-
-        A Stribeck speed with no breakaway excess (:attr:`hybridsim.effects.Parameter.inert_while_zero`)
-        changes no force by a single bit, so its finite difference is zero without a simulation.
-        """
-        inert = set()
-        _, effects = self.model(vector)
-        for j, parameter in enumerate(self.parameters.varying):
-            partner = parameter.inert_while_zero
-            if partner and effects.get(parameter.effect, {}).get(partner, 1.0) == 0.0:
-                inert.add(j)
-        return inert
 
     def _difference_point(self, vector, j):
         """``(sign, point)`` of column ``j``'s difference: forward, else backward, else none (sign 0).

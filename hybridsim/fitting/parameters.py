@@ -70,9 +70,6 @@ class Parameter:
     relative_step : float
     scan : tuple of float
         Start values tried before the fit (optimiser units; see :mod:`hybridsim.fitting.scan`).
-    inert_while_zero : str
-        A parameter of the same effect whose value zero leaves this one without any effect (its
-        Jacobian column is then zero without a simulation); empty for none.
     """
 
     name: str
@@ -85,7 +82,6 @@ class Parameter:
     step_floor: float = 1.0
     relative_step: float = RELATIVE_FD_STEP
     scan: tuple = ()
-    inert_while_zero: str = ""
 
     def __post_init__(self):
         if self.transform not in TRANSFORMS:
@@ -203,8 +199,7 @@ def effect_parameters(effect, values):
     """
     return [Parameter(p.name, values[p.name], p.lower, p.upper, vary=p.fit and (not effect.sparse or values[p.name] != 0.0),
                       effect=effect.name,
-                      step_floor=abs(p.start) or p.typical_size, relative_step=EFFECT_RELATIVE_FD_STEP, scan=tuple(p.scan),
-                      inert_while_zero=p.inert_while_zero)
+                      step_floor=abs(p.start) or p.typical_size, relative_step=EFFECT_RELATIVE_FD_STEP, scan=tuple(p.scan))
             for p in effect.parameters]
 
 

@@ -6,7 +6,8 @@ import pytest
 
 from hybridsim import effects
 from hybridsim.app.cli import main
-from hybridsim.model.config import load_config
+from hybridsim.errors import InputError
+from hybridsim.model.config import load_config, nominal_config
 from hybridsim.diagnosis import diagnose
 from hybridsim.fitting.recordings import read_recording_set
 from hybridsim.synthetic.generator import write_set
@@ -56,7 +57,8 @@ def test_diagnose_command_writes_the_contract(friction_set, friction_diagnosis, 
     assert all(name in effects.names() for name in data["missing_physics"])
     assert data["final_structure"]["rms_to_white_floor"] == pytest.approx(
         friction_diagnosis.final_location["structure"]["rms_to_white_floor"])
-    assert isinstance(data["final_mismatch"], list)
+    assert [m["regime"] for m in data["final_mismatch"]] == [m["regime"] for m in friction_diagnosis.final_location["mismatch"]]
+    assert data["search"] == {"rounds": 2, "shortlist": 3}
     report = (out / "report.md").read_text()
     assert "Verdict" in report and "hold-out" in report
     worst = max(friction_diagnosis.final.nrmse, key=friction_diagnosis.final.nrmse.get)
@@ -80,8 +82,10 @@ def test_concealed_seal_friction_is_named_and_the_holdout_improves(friction_set,
     assert structure_ratio(result.final, result.prepared) < 0.8 * result.location["structure"]["rms_to_white_floor"]
     # what remains is located on the diagnosed model itself (the white-floor ratio above, computed again here)
     assert result.final_location["structure"]["rms_to_white_floor"] == pytest.approx(structure_ratio(result.final, result.prepared))
-    assert result.final_location["structure"]["synchronous_to_coloured_floor"] == \
-        result.cross_validation["final_synchronous_to_coloured_floor"]
+    from hybridsim.diagnosis.noise import coloured_structure_ratio
+
+    assert result.final_location["structure"]["synchronous_to_coloured_floor"] == pytest.approx(
+        coloured_structure_ratio(result.final, result.prepared), rel=1e-12)
 
 
 def test_nothing_concealed_nothing_named(tmp_path):
@@ -174,3 +178,10 @@ def test_unknown_peer_names_are_refused_before_any_work():
     assert check_peer_names(["bouc_wen", "spencer", "bouc_wen"]) == ("bouc_wen", "spencer")
     with pytest.raises(InputError, match="unknown peer model 'spencr'"):
         diagnose([], None, peers=("spencr",))
+
+
+@pytest.mark.parametrize("option, value", [("rounds", 0), ("shortlist", 0), ("rounds", 1.5)])
+def test_the_search_limits_are_refused_below_one_before_any_work(option, value):
+    with pytest.raises(InputError) as caught:
+        diagnose([], nominal_config(), **{option: value})
+    assert caught.value.key == option

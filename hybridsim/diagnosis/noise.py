@@ -130,8 +130,9 @@ class NoiseModel:
             corrected = observed + gamma[: order + 1] - expected
             following = _yule_walker(corrected, stationary_only=True) if corrected[0] > 0.0 else None
             if following is None:
-                # the corrected lags are no autocovariance (their Yule-Walker roots reach the unit circle):
-                # the iteration has left what a noise model can be, so it stops at the last model that was one.
+                # the corrected lags are no autocovariance, or one at the stationarity margin (their
+                # Yule-Walker roots reach MAX_POLE_RADIUS), or the solve failed: the iteration has left what
+                # a noise model can be, so it stops, unconverged, at the last model that was one.
                 # (Carried on, with the roots shrunk, it ended in a near-integrated model whose innovation
                 # fell to 1e-14 of the variance, and chance levels 1e4 times too small, on a smooth residual.)
                 break
@@ -184,21 +185,23 @@ class NoiseModel:
 def _yule_walker(autocovariance, *, stationary_only=False):
     """The AR(``len(autocovariance) - 1``) model whose Yule-Walker equations ``autocovariance`` (lags 0 .. p) solves.
 
-    A root beyond :data:`MAX_POLE_RADIUS` is shrunk onto it; with ``stationary_only`` such a
-    solution (the lags were no positive-definite autocovariance) gives None instead.
+    A root beyond :data:`MAX_POLE_RADIUS` is shrunk onto it.  With ``stationary_only`` such a
+    solution gives None instead (the lags were no autocovariance, or one at the stationarity
+    margin, where ``c_0 - a^T c`` of the shrunk coefficients is no innovation variance), and so does
+    a solve that fails.
     """
     from scipy.linalg import solve_toeplitz
 
     variance = float(autocovariance[0])
     order = autocovariance.size - 1
     if variance <= 0.0 or order == 0:
-        return NoiseModel(np.zeros(0), max(variance, 0.0))
+        return None if stationary_only else NoiseModel(np.zeros(0), max(variance, 0.0))
     try:
         coefficients = solve_toeplitz(autocovariance[:order], autocovariance[1:])
     except np.linalg.LinAlgError:
-        return NoiseModel(np.zeros(0), variance)
+        return None if stationary_only else NoiseModel(np.zeros(0), variance)
     if not np.all(np.isfinite(coefficients)):
-        return NoiseModel(np.zeros(0), variance)
+        return None if stationary_only else NoiseModel(np.zeros(0), variance)
     shrunk = _shrunk_inside(coefficients)
     if stationary_only and shrunk is not coefficients:
         return None

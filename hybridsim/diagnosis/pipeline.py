@@ -128,6 +128,9 @@ def diagnose(recordings, config, *, progress=False, quiet=False, shortlist=SHORT
     """
     started = time.perf_counter()
     peers = check_peer_names(peers)
+    for name, value in (("rounds", rounds), ("shortlist", shortlist)):
+        if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+            raise InputError(f"must be a whole number of at least 1, got {value!r}", key=name)
     if progress:
         with Progress(_steps(shortlist, rounds, peers), description="diagnose", unit="steps", quiet=quiet,
                       count_lines=False) as bar:
@@ -190,7 +193,7 @@ def _diagnose(recordings, config, progress, shortlist, rounds, peers, discovery)
                      discovered=discovered, discovery=discovery_summary,
                      cross_validation={"baseline": selection.baseline_cv, "final": selection.current_cv.summary(),
                                        "folds": selection.folds, "final_synchronous_to_coloured_floor": final_ratio},
-                     final_location=final_location)
+                     final_location=final_location, search={"rounds": rounds, "shortlist": shortlist})
 
 
 __all__ = ["Diagnosis", "diagnose", "structured_residual_remains", "verdict_of", "write_report"]

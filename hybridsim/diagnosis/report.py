@@ -52,6 +52,9 @@ class Diagnosis:
     final_location : dict
         :func:`hybridsim.diagnosis.locate.locate`'s answer for the diagnosed model: what remains,
         and where (empty when not computed).
+    search : dict
+        The search's limits: ``rounds`` (the most catalogue effects added) and ``shortlist``
+        (refits per round).
     """
 
     baseline: object
@@ -69,6 +72,7 @@ class Diagnosis:
     discovery: dict = field(default_factory=dict)
     cross_validation: dict = field(default_factory=dict)
     final_location: dict = field(default_factory=dict)
+    search: dict = field(default_factory=dict)
 
     def to_json(self):
         """The ``diagnosis.json`` mapping."""
@@ -92,6 +96,7 @@ class Diagnosis:
             # what the diagnosed model still leaves, located as the baseline's mismatch is
             "final_mismatch": self.final_location.get("mismatch", []),
             "final_structure": self.final_location.get("structure", {}),
+            "search": self.search,
         }
 
 
@@ -131,6 +136,9 @@ def _remaining_lines(diagnosis):
     location, final = diagnosis.final_location, diagnosis.final
     if not location:
         return []
+    if not diagnosis.missing_physics:
+        return ["## What remains", "", "No effect was accepted: what remains is the recalibrated seed model's residual, "
+                "located above.", ""]
     structure = location["structure"]
     worst = sorted(final.nrmse, key=final.nrmse.get, reverse=True)[:3]
     held = set(diagnosis.baseline.holdout)
@@ -220,7 +228,8 @@ def _discovered_lines(diagnosis):
         lines += [f"A sparse regression of the residual (base directions projected out; sparsity by leave-one-recording-out "
                   f"cross-validation, gain {entry['cv_gain']:.1%}) proposed {', '.join(entry['terms'])}; built into the "
                   f"simulator as the `discovered` force and refitted with everything else, it was accepted "
-                  f"(effective-sample dBIC {entry['delta_bic']:.1f}, hold-out {entry['holdout_gain']:+.1%}).", ""]
+                  f"(effective-sample dBIC {entry['delta_bic']:.1f}, hold-out "
+                  + (f"{entry['holdout_gain']:+.1%}" if math.isfinite(entry["holdout_gain"]) else "none held out") + ").", ""]
         for r in entry["readings"]:
             also = _resemblance(r["resembles"], diagnosis.missing_physics)
             lines.append(f"- {r['reading']}.{also}")
@@ -326,6 +335,9 @@ def write_report(diagnosis: Diagnosis, out):
     lines = ["# hybridsim diagnosis", "", f"**Verdict: {diagnosis.verdict}.**", ""]
     lines += _location_lines(diagnosis.location)
     lines += [""] + _candidate_lines(diagnosis.candidates)
+    if diagnosis.search:
+        lines += ["", f"The search adds at most {diagnosis.search['rounds']} catalogue effects, refitting "
+                      f"{diagnosis.search['shortlist']} candidates per round (`--rounds` sets the first)."]
     lines += [""] + _missing_lines(diagnosis.missing_physics, final)
     cv = diagnosis.cross_validation
     cv_cells = [f" {cv[key]['nrmse_cv']:.4f} |" if key in cv else " |" for key in ("baseline", "final")]

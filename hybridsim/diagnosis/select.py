@@ -84,7 +84,10 @@ def effective_bic(fit, prepared, *, n_eff=None):
 
 
 def holdout_gain(fit, reference):
-    """Relative fall of the hold-out NRMSE from ``reference`` to ``fit`` (0 when the reference's is 0)."""
+    """Relative fall of the hold-out NRMSE from ``reference`` to ``fit`` (0 when the reference's is 0; NaN,
+    ``null`` in JSON, when nothing is held out).  Reported only: the acceptance rule does not read it."""
+    if not math.isfinite(reference.nrmse_holdout):
+        return math.nan
     return 1.0 - fit.nrmse_holdout / reference.nrmse_holdout if reference.nrmse_holdout > 0 else 0.0
 
 

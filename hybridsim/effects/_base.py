@@ -153,7 +153,15 @@ class Effect:
         return {p.name: p.start for p in self.parameters}
 
     def complete(self, values):
-        """``values`` with missing parameters at their start values (unknown names raise KeyError).
+        """``values`` with missing parameters at their start values (unknown names raise KeyError)."""
+        known = {p.name for p in self.parameters}
+        unknown = set(values) - known
+        if unknown:
+            raise KeyError(f"{self.name} has no parameter {sorted(unknown)[0]!r} (known: {', '.join(sorted(known))})")
+        return {**self.defaults(), **values}
+
+    def check_values(self, values):
+        """Refuse user-given ``values`` the physics rules out, by key; where user values come in only.
 
         A value that is not a finite number, or negative where the parameter cannot be (its fit
         bound is 0 or above), or zero where it must be positive (a speed, a length, a heat
@@ -161,13 +169,12 @@ class Effect:
         switches the effect off), raises :class:`hybridsim.errors.InputError` naming
         ``effects.NAME.PARAMETER``: the kernels would otherwise run on it and return NaN or a force
         of 1e5 N with a clean status.  Values beyond the upper fit bound are the user's to choose.
+        (Not in :meth:`complete`, which every fit point passes: a NaN the optimiser makes is a
+        numerical failure, exit 1, not the user's input.)
         """
         from hybridsim.errors import InputError
 
-        known = {p.name for p in self.parameters}
-        unknown = set(values) - known
-        if unknown:
-            raise KeyError(f"{self.name} has no parameter {sorted(unknown)[0]!r} (known: {', '.join(sorted(known))})")
+        self.complete(values)  # unknown names first
         for parameter in self.parameters:
             if parameter.name not in values:
                 continue
@@ -182,7 +189,6 @@ class Effect:
                 raise InputError(f"must be positive ({parameter.description}), got {value:g} {parameter.unit}", key=key)
             if parameter.lower >= 0.0 and value < 0.0:
                 raise InputError(f"must not be negative ({parameter.description}), got {value:g} {parameter.unit}", key=key)
-        return {**self.defaults(), **values}
 
     def slot_values(self, values, context, damper=None):
         """``{slot index: value}`` for complete parameter ``values`` (``damper``: the base model)."""

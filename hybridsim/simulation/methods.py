@@ -171,11 +171,12 @@ def _assembly(effects, model, method, effect_context):
         return None
     if method != "lock":
         raise InputError("the candidate physics are built into technique 1 only (method 'lock')", key="method")
-    for name in effects:
+    for name, values in effects.items():
         try:
-            get(name)
+            effect = get(name)
         except KeyError as error:
             raise InputError(str(error.args[0]), key="effects") from None
+        effect.check_values(values)
     return assemble(effects, damper_of(model), effect_context)
 
 

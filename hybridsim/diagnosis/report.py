@@ -143,9 +143,11 @@ def _remaining_lines(diagnosis):
     worst = sorted(final.nrmse, key=final.nrmse.get, reverse=True)[:3]
     held = set(diagnosis.baseline.holdout)
     lines = ["## What remains", "",
-             f"The diagnosed model's residual is {structure['rms_to_white_floor']:.2f} times the white-noise floor; its part "
-             f"that repeats with the motion cycle is {structure.get('synchronous_to_coloured_floor', float('nan')):.2f} times "
-             "its coloured-noise chance level. Worst recordings (NRMSE): "
+             # (not the rms over the white floor: that floor comes from the residual's own successive differences,
+             # which a smoother model lowers, so the ratio can rise as the fit improves)
+             f"The diagnosed model's residual, in its part that repeats with the motion cycle, is "
+             f"{structure.get('synchronous_to_coloured_floor', float('nan')):.2f} times its coloured-noise chance level. "
+             "Worst recordings (NRMSE): "
              + ", ".join(f"{name} {final.nrmse[name]:.3f}{' (held out)' if name in held else ''}" for name in worst) + "."]
     if location["mismatch"]:
         lines += ["", "| regime | share of residual energy | share of time | recordings where it concentrates |",

@@ -180,8 +180,8 @@ def test_unknown_peer_names_are_refused_before_any_work():
         diagnose([], None, peers=("spencr",))
 
 
-@pytest.mark.parametrize("option, value", [("rounds", 0), ("shortlist", 0), ("rounds", 1.5)])
-def test_the_search_limits_are_refused_below_one_before_any_work(option, value):
+@pytest.mark.parametrize("option, value", [("rounds", -1), ("shortlist", 0), ("rounds", 1.5)])
+def test_the_search_limits_are_refused_before_any_work(option, value):
     with pytest.raises(InputError) as caught:
         diagnose([], nominal_config(), **{option: value})
     assert caught.value.key == option

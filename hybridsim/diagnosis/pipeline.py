@@ -113,7 +113,7 @@ def diagnose(recordings, config, *, progress=False, quiet=False, shortlist=SHORT
     shortlist : int
         Candidates refitted per round.
     rounds : int
-        Most effects added.
+        Most effects added (0: the baseline and where it differs only, no search).
     peers : sequence of str
         Phenomenological models to fit beside, with the same split
         (:data:`hybridsim.peers.PEERS`: ``"bouc_wen"``, ``"spencer"``); none by default.
@@ -128,9 +128,9 @@ def diagnose(recordings, config, *, progress=False, quiet=False, shortlist=SHORT
     """
     started = time.perf_counter()
     peers = check_peer_names(peers)
-    for name, value in (("rounds", rounds), ("shortlist", shortlist)):
-        if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-            raise InputError(f"must be a whole number of at least 1, got {value!r}", key=name)
+    for name, value, least in (("rounds", rounds, 0), ("shortlist", shortlist, 1)):
+        if not isinstance(value, int) or isinstance(value, bool) or value < least:
+            raise InputError(f"must be a whole number of at least {least}, got {value!r}", key=name)
     if progress:
         with Progress(_steps(shortlist, rounds, peers), description="diagnose", unit="steps", quiet=quiet,
                       count_lines=False) as bar:

@@ -337,3 +337,20 @@ def test_a_parameter_the_model_does_not_feel_leaves_its_effect_judged_by_the_oth
         jacobian[:, 1] *= 1e-20  # now no column of the effect is felt
     fitter.information = sum(np.sum((j - j.mean(axis=0)) ** 2, axis=0) for _, j, _ in rows.values())
     assert fitter._step({"a.csv": np.arange(50)})[1]["seal_friction"] == 0.0
+
+
+@pytest.mark.parametrize("delta_bic, cv_passed, enters, stays", [
+    (-2.8, True, False, True),     # pre-yield flow beside the discovered terms, measured MR set: +28 % CV at 13.7 sigma
+    (-14.6, True, True, True),     # the same effect entering in round 3
+    (1.7, True, False, False),     # channel skew beside the discovered term, split fluid mass (BIC prefers without)
+    (18.2, True, False, False),    # seal friction beside the discovered term, stroke-end friction
+    (-264.9, False, False, False),  # entrained air beside the hysteresis and the term, free play seed 2 (CV +1.0 %)
+])
+def test_stricter_to_enter_than_to_stay(delta_bic, cv_passed, enters, stays):
+    """The forward rule asks a decisive BIC gain, the backward step only that the BIC is still lower with the effect;
+    both ask the CV test.  The cases are drops and entries read off the round-23 runs (docs/notes.md)."""
+    from hybridsim.diagnosis.select import decisive, still_earns_its_place
+
+    test = {"cv_passed": cv_passed}
+    assert decisive(delta_bic, test) is enters
+    assert still_earns_its_place(delta_bic, test) is stays

@@ -16,7 +16,8 @@ RULE = (f"An effect is accepted when it lowers the effective-sample BIC decisive
         f"recording forecast by a fit of the rest -- by more than {CV_SIGMAS:g} standard deviations of the change "
         f"that chance would give under an AR noise model of each recording's own residual, and by at least "
         f"{CV_GAIN:.0%}. A second effect is judged the same way with the first already in the model, and an "
-        "accepted effect is dropped again if it no longer passes once another has joined.")
+        "accepted effect is dropped again once another has joined if the BIC then prefers the model without it "
+        "or its cross-validated gain is no longer beyond chance.")
 
 
 @dataclass

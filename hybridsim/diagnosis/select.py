@@ -99,6 +99,19 @@ def decisive(delta_bic, cv_test):
     return bool(delta_bic < -DECISIVE_DELTA_BIC and cv_test["cv_passed"])
 
 
+def still_earns_its_place(delta_bic, cv_test):
+    """The backward step's rule: an accepted effect stays while the BIC still prefers it and its CV gain is beyond chance.
+
+    Stricter to enter than to stay, as stepwise selection's p-to-enter below p-to-remove: entry asks a
+    decisive BIC gain (:func:`decisive`), staying only that the BIC is lower with the effect
+    (``delta_bic < 0``).  Asked to be decisive again, a pre-yield flow on the measured MR set was
+    dropped beside three discovered terms at dBIC -2.8 while its CV gain was +28 % at 13.7 sigma and
+    the hold-out 0.100 against 0.122 without it.  Every drop in the proof runs of rounds 22-23 had
+    a BIC that preferred the model without the effect, or a CV gain that failed: unchanged.
+    """
+    return bool(delta_bic < 0.0 and cv_test["cv_passed"])
+
+
 def linear_least_cost(residual, jacobian, step_bounds):
     """The least cost ``|r + J s|^2`` of the Gauss-Newton model over steps ``s`` the bounds allow.
 
@@ -381,8 +394,8 @@ class Selection:
         A first effect can be accepted as a proxy for the true one (a thermal drift's
         falling damping also looks like a loss of yield at speed); once the true one
         has joined, the proxy no longer earns its place.  Each effect, first accepted
-        first, must still pass the acceptance test -- the BIC and the CV rule -- against
-        the model without it.
+        first, must still earn it against the model without it (:func:`still_earns_its_place`:
+        the BIC lower with it, and its CV gain beyond chance).
         """
         for name in list(self.accepted):
             if len(self.accepted) < 2:
@@ -397,7 +410,7 @@ class Selection:
             gain = holdout_gain(self.current, reduced)
             reduced_cv = self.cross_validate(reduced)
             test = compare(reduced_cv, self.current_cv, name)
-            keep = decisive(delta, test)
+            keep = still_earns_its_place(delta, test)
             say(self.progress, f"  with {name} against without: dBIC {delta:.1f}, hold-out {gain:+.1%}, "
                                f"{_cv_text(test)} -> {'kept' if keep else 'dropped'}")
             if not keep:

@@ -6,8 +6,9 @@ data are correlated -- **and** the cross-validated error that every recording
 feeds falls beyond chance under a coloured-noise model of the residual
 (:mod:`hybridsim.diagnosis.crossval`: blocked K-fold over recordings and a
 forecast in time).  Greedy forward rounds, each candidate judged with the
-effects already accepted in the model, then a backward step (docs/design.md,
-diagnosis, step 4).  An effect that passed a round but lost it to another is
+effects already accepted in the model, then a backward step that drops an effect once
+the BIC prefers the model without it or its CV gain is no longer beyond chance (stricter
+to enter than to stay: :func:`still_earns_its_place`; docs/design.md, diagnosis, step 4).  An effect that passed a round but lost it to another is
 tested again in the next round, with the winner in the model, and must then keep
 a share of its gain: a proxy for the winner loses nearly all of it.  The hold-out error is still computed and reported; it no
 longer decides.

@@ -123,12 +123,16 @@ def _location_lines(location):
              "estimated from successive differences; its part that repeats with the motion cycle is "
              f"{structure.get('synchronous_to_coloured_floor', float('nan')):.2f} times what the residual's own "
              f"coloured (AR) noise would put there by chance ({'structured' if structure['structured'] else 'noise-like'})."]
-    if location["mismatch"]:
-        lines += ["", "| regime | share of residual energy | share of time | recordings where it concentrates |", "|---|---|---|---|"]
-        for m in location["mismatch"]:
-            lines.append(f"| {m['regime']} | {m['share']:.0%} | {m['time_share']:.0%} | {', '.join(m['recordings'][:4])} |")
-    else:
-        lines.append("The residual is spread over the regimes in proportion to their duration.")
+    return lines + _mismatch_lines(location["mismatch"])
+
+
+def _mismatch_lines(mismatch):
+    """The regimes where a residual concentrates, as a table (or the sentence that it is spread evenly)."""
+    if not mismatch:
+        return ["", "The residual is spread over the regimes in proportion to their duration."]
+    lines = ["", "| regime | share of residual energy | share of time | recordings where it concentrates |", "|---|---|---|---|"]
+    for m in mismatch:
+        lines.append(f"| {m['regime']} | {m['share']:.0%} | {m['time_share']:.0%} | {', '.join(m['recordings'][:4])} |")
     return lines
 
 
@@ -150,14 +154,7 @@ def _remaining_lines(diagnosis):
              f"{structure.get('synchronous_to_coloured_floor', float('nan')):.2f} times its coloured-noise chance level. "
              "Worst recordings (NRMSE): "
              + ", ".join(f"{name} {final.nrmse[name]:.3f}{' (held out)' if name in held else ''}" for name in worst) + "."]
-    if location["mismatch"]:
-        lines += ["", "| regime | share of residual energy | share of time | recordings where it concentrates |",
-                  "|---|---|---|---|"]
-        for m in location["mismatch"]:
-            lines.append(f"| {m['regime']} | {m['share']:.0%} | {m['time_share']:.0%} | {', '.join(m['recordings'][:4])} |")
-    else:
-        lines += ["", "The residual is spread over the regimes in proportion to their duration."]
-    return lines + [""]
+    return lines + _mismatch_lines(location["mismatch"]) + [""]
 
 
 def _rejection(candidate):

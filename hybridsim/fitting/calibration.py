@@ -136,9 +136,11 @@ def _fit(recordings, config, free, holdout, start, updating, threads, progress, 
     if updating and start is None:
         damper, steps = updating_procedure(fit_set, damper, force_offsets=force_offsets, say=say)
     context = EffectContext.of(config)
+    active = {}
     for name, values in (effects or {}).items():
-        registry.get(name).check_values(values)  # the caller's starts; the fit's own points are not checked
-    active = {name: registry.get(name).complete(values) for name, values in (effects or {}).items()}
+        effect = registry.get(name)
+        effect.check_values(values)  # the caller's starts; the fit's own points are not checked
+        active[name] = effect.complete(values)
     parameters = model_parameters(damper, free, active)
     lower, upper = parameters.bounds()
     margin = BOUND_MARGIN * (upper - lower)

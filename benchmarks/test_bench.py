@@ -205,6 +205,28 @@ def test_ns_per_step_with_each_extension(benchmark, name):
     print(f"\n{name}: {ns:.0f} ns per step")
 
 
+@pytest.mark.parametrize("motion_kind", ["sine", "recorded"])
+def test_ns_per_step_on_recorded_motion(benchmark, motion_kind):
+    """Technique 1 as a fit runs it: a 10 s recording at 1 kHz, dt 2.5e-4 s, the force at every sample.
+
+    ``recorded`` is the same 2 Hz sine given as samples (a :class:`SampledMotion`, interpolated each
+    step); ``sine`` the analytic motion beside it, in the same run: their ratio is what reading the
+    motion from a table costs.
+    """
+    from hybridsim.model.inputs import SampledMotion
+
+    t = np.arange(10001) / 1000.0
+    x, v, a = MOTION.evaluate(t)
+    motion = MOTION if motion_kind == "sine" else SampledMotion.exact(t, x, v, a)
+    run = lambda: simulate(CONFIG, motion, 2.0, duration_s=10.0, dt_s=2.5e-4, sample_hz=1000.0)  # noqa: E731
+    run()
+    result, _ = _pedantic(benchmark, run, rounds=3)
+    ns = result.elapsed_s / result.steps * 1e9
+    benchmark.extra_info["ns_per_step"] = ns
+    FIGURES[f"technique 1 on {motion_kind} motion, 1 kHz samples, dt 2.5e-4: ns/step"] = ns
+    print(f"\n{motion_kind} motion at a fit's step: {ns:.0f} ns per step")
+
+
 def test_end_to_end_fit_of_the_shipped_mr_set(benchmark):
     """`hybridsim fit` work on the nine shipped MR recordings (lumped defaults): wall time."""
     from pathlib import Path

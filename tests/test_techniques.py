@@ -269,6 +269,31 @@ def test_lookup_table_error_measured_and_small():
     assert np.max(np.abs(result_table.force - result_exact.force)) < 2e-3 * np.max(np.abs(result_exact.force))
 
 
+@pytest.mark.parametrize("table", ["even", "rounded", "jittered", "uneven", "two samples"])
+def test_interval_search_matches_bisection(table):
+    """The guessed-index search returns numpy's ``searchsorted(..., 'right') - 1``, clamped, on any table."""
+    from hybridsim.kernels.motion import _find_interval
+
+    rng = np.random.default_rng(7)
+    times = {
+        "even": np.arange(2001) / 1000.0,
+        "rounded": np.round(np.arange(3001) / 1024.0, 4),  # 1024 Hz written with 4 decimals: uneven steps
+        "jittered": np.arange(1500) * 2e-3 + rng.uniform(-4e-4, 4e-4, 1500),
+        "uneven": np.cumsum(rng.exponential(1e-3, 800) + 1e-6),  # the guess is far off: bisection takes over
+        "two samples": np.array([0.0, 1e-3]),
+    }[table]
+    assert np.all(np.diff(times) > 0.0)
+    span = times[-1] - times[0]
+    queries = np.concatenate([
+        times, times[:-1] + 0.5 * np.diff(times),  # every sample time and every midpoint
+        rng.uniform(times[0] - 0.1 * span, times[-1] + 0.1 * span, 5000),  # beyond both ends too
+        [times[0] - 1.0, times[-1] + 1.0, np.nextafter(times[-1], -np.inf), np.nextafter(times[0], np.inf)],
+    ])
+    expected = np.clip(np.searchsorted(times, queries, side="right") - 1, 0, times.size - 2)
+    found = np.array([_find_interval(times, q) for q in queries])
+    np.testing.assert_array_equal(found, expected)
+
+
 def test_sampled_motion_reproduces_sine():
     t = np.arange(0, 1.0 + 1e-12, 1e-3)
     sine = SineMotion(X, 2.0)

@@ -12,15 +12,37 @@ MOTION_SINE = 0
 MOTION_SAMPLED = 1
 
 
+#: Table entries the interval search walks from its guess before it bisects instead.
+GUESS_WALK_LIMIT = 4
+
+
 @inline_kernel
 def _find_interval(table_t, t):
-    """Index ``i`` with ``table_t[i] <= t < table_t[i + 1]`` (clamped to the table)."""
+    """Index ``i`` with ``table_t[i] <= t < table_t[i + 1]`` (clamped to the table).
+
+    A recording's sample times are evenly spaced but for their rounding, so the index is
+    first guessed from the mean spacing and checked against its neighbours: one or two
+    comparisons per call where a bisection of a 10^4-sample table takes 14 unpredictable
+    branches (most of the step's cost on recorded motion).  An uneven table falls back to
+    the bisection, narrowed by what the walk has seen; the index is the same either way.
+    """
     n = table_t.shape[0]
     if t <= table_t[0]:
         return 0
     if t >= table_t[n - 1]:
         return n - 2
+    guess = int((t - table_t[0]) / (table_t[n - 1] - table_t[0]) * (n - 1))
+    guess = min(max(guess, 0), n - 2)
     low, high = 0, n - 1
+    for _ in range(GUESS_WALK_LIMIT):
+        if table_t[guess] > t:
+            high = guess
+            guess -= 1
+        elif table_t[guess + 1] <= t:
+            low = guess + 1
+            guess += 1
+        else:
+            return guess
     while high - low > 1:
         mid = (low + high) >> 1
         if table_t[mid] <= t:

@@ -16,23 +16,15 @@ MOTION_SAMPLED = 1
 GUESS_WALK_LIMIT = 4
 
 
-@inline_kernel
-def _find_interval(table_t, t):
-    """Index ``i`` with ``table_t[i] <= t < table_t[i + 1]`` (clamped to the table).
+@kernel
+def _search_from(table_t, t, guess):
+    """:func:`_find_interval` where its guess missed: walk from it, then bisect what is left.
 
-    A recording's sample times are evenly spaced but for their rounding, so the index is
-    first guessed from the mean spacing and checked against its neighbours: one or two
-    comparisons per call where a bisection of a 10^4-sample table takes 14 unpredictable
-    branches (most of the step's cost on recorded motion).  An uneven table falls back to
-    the bisection, narrowed by what the walk has seen; the index is the same either way.
+    Compiled once and called, not inlined: misses are rare (a rounded or uneven time stamp), and
+    the step loop's own code stays as small as the seed's sinusoid path needs it (inlined, this
+    walk and bisection made the seed path's step 10 % slower).
     """
     n = table_t.shape[0]
-    if t <= table_t[0]:
-        return 0
-    if t >= table_t[n - 1]:
-        return n - 2
-    guess = int((t - table_t[0]) / (table_t[n - 1] - table_t[0]) * (n - 1))
-    guess = min(max(guess, 0), n - 2)
     low, high = 0, n - 1
     for _ in range(GUESS_WALK_LIMIT):
         if table_t[guess] > t:
@@ -50,6 +42,28 @@ def _find_interval(table_t, t):
         else:
             high = mid
     return low
+
+
+@inline_kernel
+def _find_interval(table_t, t):
+    """Index ``i`` with ``table_t[i] <= t < table_t[i + 1]`` (clamped to the table).
+
+    A recording's sample times are evenly spaced but for their rounding, so the index is
+    first guessed from the mean spacing and checked: one comparison pair per call where a
+    bisection of a 10^4-sample table takes 14 unpredictable branches (most of the step's cost
+    on recorded motion).  A miss walks from the guess and an uneven table falls back to the
+    bisection (:func:`_search_from`); the index is the same either way.
+    """
+    n = table_t.shape[0]
+    if t <= table_t[0]:
+        return 0
+    if t >= table_t[n - 1]:
+        return n - 2
+    guess = int((t - table_t[0]) / (table_t[n - 1] - table_t[0]) * (n - 1))
+    guess = min(max(guess, 0), n - 2)
+    if table_t[guess] <= t < table_t[guess + 1]:
+        return guess
+    return _search_from(table_t, t, guess)
 
 
 @inline_kernel

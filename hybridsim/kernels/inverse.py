@@ -28,7 +28,7 @@ from hybridsim.kernels.jit import inline_kernel, kernel
 
 from hybridsim.kernels import layout, roots
 from hybridsim.kernels.layout import EVENT_LOCATION_FAILED, NONFINITE, SUCCESS
-from hybridsim.kernels.motion import MOTION_SINE, RESYNC_STEPS, motion_state, motion_state_called, sine_state
+from hybridsim.kernels.motion import MOTION_SINE, RESYNC_STEPS, motion_state_called, sampled_state, sine_state
 from hybridsim.kernels.steps import log_event, next_step_end, record_sample, record_window, stop_cursor
 from hybridsim.kernels.valve import damper_velocity_exact, damper_velocity_newton, spring_force
 
@@ -215,8 +215,8 @@ def run_inverse(
             x_m, v_m, a_m = sine_state(sin_mid, cos_mid, params)
             x_e, v_e, a_e = sine_state(sin_end, cos_end, params)
         else:
-            x_m, v_m, a_m = motion_state(t + 0.5 * h, motion_code, params, tt, xx, vv, aa)
-            x_e, v_e, a_e = motion_state(t_end, motion_code, params, tt, xx, vv, aa)
+            x_m, v_m, a_m = sampled_state(t + 0.5 * h, tt, xx, vv, aa)
+            x_e, v_e, a_e = sampled_state(t_end, tt, xx, vv, aa)
         r1, w1, d1, e1 = _rates(x_s, v_s, a_s, x1, fy, control, damping, k, mass, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table)
         r2, w2, d2, e2 = _rates(x_m, v_m, a_m, x1 + 0.5 * h * r1, fy, control, damping, k, mass, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table)
         r3, w3, d3, e3 = _rates(x_m, v_m, a_m, x1 + 0.5 * h * r2, fy, control, damping, k, mass, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table)

@@ -68,7 +68,7 @@ from hybridsim.kernels.hooks import (
 )
 from hybridsim.kernels.jit import inline_kernel, kernel
 from hybridsim.kernels.layout import CHATTERING, EVENT_LOCATION_FAILED, LOCKED, NONFINITE, SOLVE_FAILED, SUCCESS
-from hybridsim.kernels.motion import MOTION_SINE, motion_state, motion_state_called, sine_advance, sine_state
+from hybridsim.kernels.motion import MOTION_SINE, motion_state_called, sampled_state, sine_advance, sine_state
 from hybridsim.kernels.steps import log_event, next_step_end, record_sample, record_window, stop_cursor
 from hybridsim.kernels.valve import damper_force, damper_speed_newton, damper_velocity_exact
 
@@ -873,7 +873,7 @@ def _step_loop(
             )
             x_b, v_b, a_b = sine_state(sin_phase, cos_phase, params)
         else:
-            x_b, v_b, a_b = motion_state(t_end, motion_code, params, tt, xx, vv, aa)
+            x_b, v_b, a_b = sampled_state(t_end, tt, xx, vv, aa)
         if general:
             fy, c, spring_a, force_a, v1 = general_step_start(
                 t_end - t, lag_decay if full_step else -1.0, fy, fy_command, damping, theta, mode, x_a, a_a, x1, v1,

@@ -12,29 +12,37 @@ MOTION_SINE = 0
 MOTION_SAMPLED = 1
 
 
-#: Table entries the interval search walks from its guess before it bisects instead.
-GUESS_WALK_LIMIT = 4
-
-
 @kernel
-def _search_from(table_t, t, guess):
-    """:func:`_find_interval` where its guess missed: walk from it, then bisect what is left.
+def _find_interval(table_t, t):
+    """Index ``i`` with ``table_t[i] <= t < table_t[i + 1]`` (clamped to the table).
 
-    Compiled once and called, not inlined: misses are rare (a rounded or uneven time stamp), and
-    the step loop's own code stays as small as the seed's sinusoid path needs it (inlined, this
-    walk and bisection made the seed path's step 10 % slower).
+    A recording's sample times are evenly spaced but for their rounding, so the bisection's
+    bracket is first narrowed to the interval guessed from the mean spacing and its
+    neighbours: where the guess is right or one off, no bisection step is left, where a
+    bisection of a 10^4-sample table took 14 unpredictable branches (most of the step's cost on
+    recorded motion).  An uneven table bisects what is left; the index is the same either way.
+    Compiled once and called, not inlined: inlined in the step loops, this search made the
+    seed's sinusoid path beside it 5-10 % slower per step (measured with ``kernel_ab.py``);
+    called, 2-3 %, for a recorded-motion step 35-40 % faster at a fit's step (docs/notes.md).
     """
     n = table_t.shape[0]
+    if t <= table_t[0]:
+        return 0
+    if t >= table_t[n - 1]:
+        return n - 2
+    guess = int((t - table_t[0]) / (table_t[n - 1] - table_t[0]) * (n - 1))
+    guess = min(max(guess, 1), n - 3) if n > 3 else min(max(guess, 0), n - 2)
     low, high = 0, n - 1
-    for _ in range(GUESS_WALK_LIMIT):
-        if table_t[guess] > t:
-            high = guess
-            guess -= 1
-        elif table_t[guess + 1] <= t:
-            low = guess + 1
-            guess += 1
-        else:
+    if table_t[guess] <= t:
+        low = guess
+        if table_t[guess + 1] > t:
             return guess
+        if table_t[guess + 2] > t:
+            return guess + 1
+    else:
+        high = guess
+        if table_t[guess - 1] <= t:
+            return guess - 1
     while high - low > 1:
         mid = (low + high) >> 1
         if table_t[mid] <= t:
@@ -45,42 +53,13 @@ def _search_from(table_t, t, guess):
 
 
 @inline_kernel
-def _find_interval(table_t, t):
-    """Index ``i`` with ``table_t[i] <= t < table_t[i + 1]`` (clamped to the table).
+def sampled_state(t, table_t, table_x, table_v, table_a):
+    """Recorded motion at ``t``: cubic Hermite through ``(table_x, table_v)``, acceleration linear in ``table_a``.
 
-    A recording's sample times are evenly spaced but for their rounding, so the index is
-    first guessed from the mean spacing and checked: one comparison pair per call where a
-    bisection of a 10^4-sample table takes 14 unpredictable branches (most of the step's cost
-    on recorded motion).  A miss walks from the guess and an uneven table falls back to the
-    bisection (:func:`_search_from`); the index is the same either way.
+    Displacement (m), velocity (m/s), acceleration (m/s^2).  The step loops inline this, not
+    :func:`motion_state`, where the sinusoid has its own rotation path: the sinusoid's branch is
+    then not compiled into them a second time (smaller loops, for the seed path's step).
     """
-    n = table_t.shape[0]
-    if t <= table_t[0]:
-        return 0
-    if t >= table_t[n - 1]:
-        return n - 2
-    guess = int((t - table_t[0]) / (table_t[n - 1] - table_t[0]) * (n - 1))
-    guess = min(max(guess, 0), n - 2)
-    if table_t[guess] <= t < table_t[guess + 1]:
-        return guess
-    return _search_from(table_t, t, guess)
-
-
-@inline_kernel
-def motion_state(t, code, params, table_t, table_x, table_v, table_a):
-    """Piston displacement (m), velocity (m/s) and acceleration (m/s^2) at time ``t``.
-
-    ``code`` MOTION_SINE: ``params = [X, omega, phase, offset]``.
-    ``code`` MOTION_SAMPLED: cubic Hermite through ``(table_x, table_v)``,
-    acceleration linear in ``table_a``.
-    """
-    if code == MOTION_SINE:
-        amplitude = params[0]
-        omega = params[1]
-        phase = omega * t + params[2]
-        s = math.sin(phase)
-        c = math.cos(phase)
-        return params[3] + amplitude * s, amplitude * omega * c, -amplitude * omega * omega * s
     i = _find_interval(table_t, t)
     t0 = table_t[i]
     h = table_t[i + 1] - t0
@@ -95,6 +74,23 @@ def motion_state(t, code, params, table_t, table_x, table_v, table_a):
     v = ((6 * u2 - 6 * u) * x0 + (3 * u2 - 4 * u + 1) * m0 + (-6 * u2 + 6 * u) * x1 + (3 * u2 - 2 * u) * m1) / h
     a = table_a[i] + u * (table_a[i + 1] - table_a[i])
     return x, v, a
+
+
+@inline_kernel
+def motion_state(t, code, params, table_t, table_x, table_v, table_a):
+    """Piston displacement (m), velocity (m/s) and acceleration (m/s^2) at time ``t``.
+
+    ``code`` MOTION_SINE: ``params = [X, omega, phase, offset]``.
+    ``code`` MOTION_SAMPLED: :func:`sampled_state`.
+    """
+    if code == MOTION_SINE:
+        amplitude = params[0]
+        omega = params[1]
+        phase = omega * t + params[2]
+        s = math.sin(phase)
+        c = math.cos(phase)
+        return params[3] + amplitude * s, amplitude * omega * c, -amplitude * omega * omega * s
+    return sampled_state(t, table_t, table_x, table_v, table_a)
 
 
 @kernel

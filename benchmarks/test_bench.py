@@ -196,13 +196,19 @@ def test_ns_per_step_with_each_extension(benchmark, name):
     from hybridsim import effects as catalogue
 
     effects = None if name == "none" else {name: catalogue.get(name).generator}
-    run = lambda: simulate(CONFIG, MOTION, 2.0, duration_s=1.0, dt_s=1e-5, sample_hz=1000.0, effects=effects)  # noqa: E731
+    ns = _ns_per_step(benchmark, lambda: simulate(CONFIG, MOTION, 2.0, duration_s=1.0, dt_s=1e-5, sample_hz=1000.0,
+                                                  effects=effects))
+    FIGURES[f"technique 1 with {name}: ns/step"] = ns
+    print(f"\n{name}: {ns:.0f} ns per step")
+
+
+def _ns_per_step(benchmark, run):
+    """The kernel's ns per step of ``run`` (a ``simulate`` call), compiled first, best of 3 rounds."""
     run()
     result, _ = _pedantic(benchmark, run, rounds=3)
     ns = result.elapsed_s / result.steps * 1e9
     benchmark.extra_info["ns_per_step"] = ns
-    FIGURES[f"technique 1 with {name}: ns/step"] = ns
-    print(f"\n{name}: {ns:.0f} ns per step")
+    return ns
 
 
 @pytest.mark.parametrize("motion_kind", ["sine", "recorded"])
@@ -218,11 +224,7 @@ def test_ns_per_step_on_recorded_motion(benchmark, motion_kind):
     t = np.arange(10001) / 1000.0
     x, v, a = MOTION.evaluate(t)
     motion = MOTION if motion_kind == "sine" else SampledMotion.exact(t, x, v, a)
-    run = lambda: simulate(CONFIG, motion, 2.0, duration_s=10.0, dt_s=2.5e-4, sample_hz=1000.0)  # noqa: E731
-    run()
-    result, _ = _pedantic(benchmark, run, rounds=3)
-    ns = result.elapsed_s / result.steps * 1e9
-    benchmark.extra_info["ns_per_step"] = ns
+    ns = _ns_per_step(benchmark, lambda: simulate(CONFIG, motion, 2.0, duration_s=10.0, dt_s=2.5e-4, sample_hz=1000.0))
     FIGURES[f"technique 1 on {motion_kind} motion, 1 kHz samples, dt 2.5e-4: ns/step"] = ns
     print(f"\n{motion_kind} motion at a fit's step: {ns:.0f} ns per step")
 

@@ -203,10 +203,18 @@ def test_ns_per_step_with_each_extension(benchmark, name):
 
 
 def _ns_per_step(benchmark, run):
-    """The kernel's ns per step of ``run`` (a ``simulate`` call), compiled first, best of 3 rounds."""
+    """The kernel's ns per step of ``run`` (a ``simulate`` call; its ``elapsed_s`` is the wall time around
+    the kernel call), compiled first: the least over 3 rounds (one under ``--benchmark-disable``)."""
     run()
-    result, _ = _pedantic(benchmark, run, rounds=3)
-    ns = result.elapsed_s / result.steps * 1e9
+    per_step = []
+
+    def timed():
+        result = run()
+        per_step.append(result.elapsed_s / result.steps)
+        return result
+
+    _pedantic(benchmark, timed, rounds=3)
+    ns = min(per_step) * 1e9
     benchmark.extra_info["ns_per_step"] = ns
     return ns
 
@@ -216,8 +224,9 @@ def test_ns_per_step_on_recorded_motion(benchmark, motion_kind):
     """Technique 1 as a fit runs it: a 10 s recording at 1 kHz, dt 2.5e-4 s, the force at every sample.
 
     ``recorded`` is the same 2 Hz sine given as samples (a :class:`SampledMotion`, interpolated each
-    step); ``sine`` the analytic motion beside it, in the same run: their ratio is what reading the
-    motion from a table costs.
+    step, evenly spaced: the search's guess is always right); ``sine`` the analytic motion beside
+    it, in the same run, so that the two figures' ratio is what reading the motion from a table
+    costs.
     """
     from hybridsim.model.inputs import SampledMotion
 

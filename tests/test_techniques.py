@@ -269,9 +269,11 @@ def test_lookup_table_error_measured_and_small():
     assert np.max(np.abs(result_table.force - result_exact.force)) < 2e-3 * np.max(np.abs(result_exact.force))
 
 
-@pytest.mark.parametrize("table", ["even", "rounded", "jittered", "uneven", "two samples"])
+@pytest.mark.parametrize("table", ["even", "rounded", "jittered", "uneven", "two samples", "three samples",
+                                   "four samples"])
 def test_interval_search_matches_bisection(table):
-    """The guessed-index search returns numpy's ``searchsorted(..., 'right') - 1``, clamped, on any table."""
+    """The guessed-index search gives the plain bisection's index on any table: numpy's
+    ``searchsorted(..., 'right') - 1``, clamped, for a number, and 0 for a NaN time."""
     from hybridsim.kernels.motion import _find_interval
 
     rng = np.random.default_rng(7)
@@ -281,17 +283,23 @@ def test_interval_search_matches_bisection(table):
         "jittered": np.arange(1500) * 2e-3 + rng.uniform(-4e-4, 4e-4, 1500),
         "uneven": np.cumsum(rng.exponential(1e-3, 800) + 1e-6),  # the guess is far off: bisection takes over
         "two samples": np.array([0.0, 1e-3]),
+        "three samples": np.array([0.0, 1e-3, 5e-3]),
+        "four samples": np.array([0.0, 1e-3, 1.5e-3, 5e-3]),  # the edge of the guess's clamp
     }[table]
     assert np.all(np.diff(times) > 0.0)
     span = times[-1] - times[0]
     queries = np.concatenate([
         times, times[:-1] + 0.5 * np.diff(times),  # every sample time and every midpoint
         rng.uniform(times[0] - 0.1 * span, times[-1] + 0.1 * span, 5000),  # beyond both ends too
-        [times[0] - 1.0, times[-1] + 1.0, np.nextafter(times[-1], -np.inf), np.nextafter(times[0], np.inf)],
+        [times[0] - 1.0, times[-1] + 1.0, np.nextafter(times[-1], -np.inf), np.nextafter(times[0], np.inf),
+         -np.inf, np.inf],
     ])
     expected = np.clip(np.searchsorted(times, queries, side="right") - 1, 0, times.size - 2)
     found = np.array([_find_interval(times, q) for q in queries])
     np.testing.assert_array_equal(found, expected)
+    # as the plain bisection answered a NaN time; compiled, int(NaN) would not raise, so the Python too
+    for search in (_find_interval, getattr(_find_interval, "py_func", _find_interval)):
+        assert search(times, math.nan) == 0
 
 
 def test_sampled_motion_reproduces_sine():

@@ -19,14 +19,15 @@ def _find_interval(table_t, t):
     A recording's sample times are evenly spaced but for their rounding, so the bisection's
     bracket is first narrowed to the interval guessed from the mean spacing and its
     neighbours: where the guess is right or one off, no bisection step is left, where a
-    bisection of a 10^4-sample table took 14 unpredictable branches (most of the step's cost on
-    recorded motion).  An uneven table bisects what is left; the index is the same either way.
+    bisection of a 10^4-sample table took 14 unpredictable branches (about 40 % of a fit's step
+    on recorded motion).  An uneven table bisects what is left; the index is the same either way.
     Compiled once and called, not inlined: inlined in the step loops, this search made the
     seed's sinusoid path beside it 5-10 % slower per step (measured with ``kernel_ab.py``);
-    called, 2-3 %, for a recorded-motion step 35-40 % faster at a fit's step (docs/notes.md).
+    called, 2-3 % (technique 2's 5-7 %), for a recorded-motion step 0.61x at a fit's step
+    (docs/notes.md, round 24).
     """
     n = table_t.shape[0]
-    if t <= table_t[0]:
+    if not t > table_t[0]:  # a NaN time too, as the bisection alone gave it (and int(NaN) is undefined)
         return 0
     if t >= table_t[n - 1]:
         return n - 2

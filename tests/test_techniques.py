@@ -284,7 +284,7 @@ def test_interval_search_matches_bisection(table):
         "uneven": np.cumsum(rng.exponential(1e-3, 800) + 1e-6),  # the guess is far off: bisection takes over
         "two samples": np.array([0.0, 1e-3]),
         "three samples": np.array([0.0, 1e-3, 5e-3]),
-        "four samples": np.array([0.0, 1e-3, 1.5e-3, 5e-3]),  # the edge of the guess's clamp
+        "four samples": np.array([0.0, 1e-3, 1.5e-3, 5e-3]),
     }[table]
     assert np.all(np.diff(times) > 0.0)
     span = times[-1] - times[0]

@@ -32,7 +32,9 @@ def _find_interval(table_t, t):
     if t >= table_t[n - 1]:
         return n - 2
     guess = int((t - table_t[0]) / (table_t[n - 1] - table_t[0]) * (n - 1))
-    guess = min(max(guess, 1), n - 3) if n > 3 else min(max(guess, 0), n - 2)
+    # in [0, n - 2] is enough: guess + 2 is read only once t >= table_t[guess + 1] (so guess + 1 < n - 1),
+    # guess - 1 only once t < table_t[guess] (so guess > 0)
+    guess = min(max(guess, 0), n - 2)
     low, high = 0, n - 1
     if table_t[guess] <= t:
         low = guess

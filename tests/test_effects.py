@@ -231,6 +231,102 @@ def test_a_field_lag_with_a_driver_slew_follows_the_saturated_lag_at_first_order
     np.testing.assert_array_equal(plain.force, no_slew.force)  # no slew time: the plain lag, exactly
 
 
+def _lagged_seed_reference(damper, motion, switch_times, fields, lag_s, x1_start, yield_start, times):
+    """The seed model with a first-order yield-force lag, by SciPy's DOP853 at rtol 1e-11 between field switches.
+
+    State (x1, F_y): ``x1' = chi^-1(kappa(x - x1; F_y); F_y)`` (the ideal Bingham valve's inverse,
+    Buckingham-Reiner, 0 within the yield: the lock is the inverse's flat part),
+    ``tau F_y' = F_y,cmd - F_y``; the force is ``kappa + m a`` (seed eqs. 5-7, written here).
+    """
+    from scipy.integrate import solve_ivp
+
+    k, c, m = damper.stiffness_N_m, damper.damping_N_s_m, damper.mass_kg
+    omega = 2.0 * math.pi * motion.frequency_Hz
+
+    def spring(d, yield_force):
+        corner = 0.5 * yield_force / k
+        return 2.0 * k * d if abs(d) <= corner else k * d + math.copysign(0.5 * yield_force, d)
+
+    def inverse(force, yield_force):
+        magnitude = abs(force)
+        if magnitude <= yield_force:
+            return 0.0
+        return math.copysign((magnitude - yield_force) ** 2 * (magnitude + 0.5 * yield_force) / (c * magnitude**2), force)
+
+    def rhs(t, y, command):
+        d = motion.amplitude_m * math.sin(omega * t) - y[0]
+        return [inverse(spring(d, y[1]), y[1]), (command - y[1]) / lag_s]
+
+    edges = sorted({*[t for t in switch_times if 0.0 < t < times[-1]], 0.0, float(times[-1])})
+    state = [x1_start, yield_start]
+    force = np.empty(times.size)
+    for a, b in zip(edges[:-1], edges[1:]):
+        command = float(damper.yield_force(fields[np.searchsorted(switch_times, a, side="right") - 1]))
+        solution = solve_ivp(rhs, (a, b), state, method="DOP853", rtol=1e-11, atol=[1e-15, 1e-9], dense_output=True,
+                             args=(command,), max_step=2e-4)
+        inside = (times >= a) & ((times < b) | (b == edges[-1]))
+        for i in np.flatnonzero(inside):
+            x1, yield_force = solution.sol(times[i])
+            x = motion.amplitude_m * math.sin(omega * times[i])
+            force[i] = spring(x - x1, yield_force) - m * omega**2 * x
+        state = list(solution.y[:, -1])
+    return force
+
+
+def test_a_field_lag_converges_at_second_order_against_an_independent_solver():
+    """Reference: :func:`_lagged_seed_reference` (SciPy at rtol 1e-11).  A 4 ms lag, the field
+    switched 0 <-> 3 kV/mm every 0.125 s under a 2 Hz, 8 mm sine: the force error falls as the
+    square of the step.  (Caught: the step held the lagged yield force at its end value at both
+    ends of the trapezoid, a half-step shift of the lag and a first-order error, 0.2 of the force
+    noise at one step per 3 kHz sample; fits absorbed half a step into tau.)"""
+    lag = 4e-3
+    motion = SineMotion(X, 2.0)
+    schedule = FieldSchedule.square_wave(3.0, 0.0, 4.0, 0.5)
+    steps = (1e-4, 5e-5, 2.5e-5)
+    errors = []
+    for dt in steps:
+        result = simulate(TRUTH, motion, schedule, duration_s=0.5, dt_s=dt, sample_hz=2000.0,
+                          effects={"field_lag": {"time_constant_s": lag}})
+        reference = _lagged_seed_reference(TRUTH, motion, np.asarray(schedule.times_s), np.asarray(schedule.values),
+                                           lag, float(result.x1[0]), float(result.yield_force[0]), result.t)
+        errors.append(np.max(np.abs(result.force - reference)))
+    order = np.polyfit(np.log(steps), np.log(errors), 1)[0]
+    assert 1.8 < order < 2.4
+    assert errors[0] < 1e-4 * np.max(np.abs(reference))  # 6e-6 measured (the end value at both ends: 3e-3)
+
+
+@pytest.mark.parametrize("name", ["none"] + [n for n in effects.catalogue_names() if effects.get(n).generator])
+def test_the_fit_step_keeps_every_effect_within_a_tenth_of_a_percent_noise_floor(name, tmp_path_factory):
+    """The step a fit takes on 1 kHz recordings (three per sample, ``preparation.MAX_STEP_S``): each
+    catalogue effect at its generator size, on three tests of the generator's set (a slow and a fast
+    sine and the 4 Hz field-switching test), against the same kernel at 1/16 of that step (second
+    order: the reference's own error is 1/256 of the tested one's).  The force error stays under a
+    tenth of a 1 % force-noise floor (measured: 0.015-0.06 of it, fluid inertia the largest)."""
+    from hybridsim.fitting.preparation import MAX_STEP_S
+    from hybridsim.fitting.recordings import read_recording
+    from hybridsim.synthetic.generator import write_set
+
+    root = tmp_path_factory.getbasetemp() / "fit_step_set"
+    if not root.exists():
+        write_set("none", 0, root)
+    config = nominal_config()
+    prepared = [prepare_recording(read_recording(root / f, config=config))
+                for f in ("1Hz_4kVmm.csv", "3Hz_2kVmm.csv", "field_steps_4Hz.csv")]
+    model = [(config.damper(), {} if name == "none" else {name: dict(effects.get(name).generator)})]
+    for p in prepared:
+        assert p.dt_s == pytest.approx(p.recording.sample_interval_s / 3) and p.dt_s <= MAX_STEP_S * (1 + 1e-9)
+        chosen = p.simulate_forces(model)[0]
+        fine = _forces_at(p, model, p.dt_s / 16)
+        assert np.sqrt(np.mean((chosen - fine) ** 2)) < 0.1 * 0.01 * np.sqrt(np.mean(fine**2)), p.name
+
+
+def _forces_at(prepared, models, dt_s):
+    """A prepared recording's forces at a step other than its own."""
+    import dataclasses
+
+    return dataclasses.replace(prepared, dt_s=dt_s).simulate_forces(models)[0]
+
+
 def test_signature_flow_yield_loss_high_velocity_high_field():
     losses = {}
     for field in (0.0, 2.0, 4.0):

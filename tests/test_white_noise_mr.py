@@ -56,20 +56,19 @@ def test_noisy_command_set_is_accepted_field_lag_named_and_beats_spencer():
 
 
 def test_step_choice_accuracy_on_a_3kHz_recording():
-    """What limits the step at 3 kHz: technique 1's force error against 1/8 of the step, over the force noise.
+    """The step chosen at 3 kHz (one per sample): technique 1's force error against 1/8 of it, over the force noise.
 
-    The seed model meets a tenth of the noise at half a sample (today's step) and at one step per
-    sample.  With a field lag on, the kernel holds the lagged yield force at its step-end value over
-    each step (first order): the error is proportional to the step and already 0.1-0.35 of the
-    noise at half a sample, so no coarser step meets the bound and the step is not coarsened
-    (docs/notes.md, 2026-12-16 third session).  A second-order lag update would change the third
-    assertion's ratio to about 4 and let the step be re-chosen.
+    Reference: the same kernel at an eighth of the step (second order, so its own error is 1/64 of
+    the tested one's).  The seed model and the field-lagged model are both within a tenth of the
+    noise at one step per sample, and the lag's error falls as the square of the step.  Before the
+    lag's trapezoid start (``hooks.lag_start_weight``) the lag's error was first order, 0.1-0.35 of
+    the noise at half a sample, and the step could not be coarsened (docs/notes.md, round 25).
     """
     plan = dataclasses.replace(SHORT_PLAN, recordings=1, duration_s=1.5)
     recordings, truth = white_noise_recordings(2, plan)
     prepared = prepare_recording(recordings[0])
     interval = recordings[0].sample_interval_s
-    assert prepared.dt_s == pytest.approx(interval / 2.0) and prepared.dt_s <= MAX_STEP_S
+    assert prepared.dt_s == pytest.approx(interval) and prepared.dt_s <= MAX_STEP_S * (1 + 1e-9)
     config = nominal_white_noise_config()
     damper = config.damper().replace(damping_N_s_m=plan.damping_N_s_m, yield_force_coeff_N=plan.yield_force_coeff_N,
                                      stiffness_N_m=plan.stiffness_N_m)
@@ -86,10 +85,9 @@ def test_step_choice_accuracy_on_a_3kHz_recording():
     def error_over_noise(dt_s):
         return np.sqrt(np.mean((forces(dt_s) - reference) ** 2, axis=1)) / noise_rms
 
-    chosen, one_per_sample = error_over_noise(prepared.dt_s), error_over_noise(interval)
-    assert chosen[0] < 0.1 and one_per_sample[0] < 0.1  # the seed model: the bound holds at either step
-    assert chosen[1] < 0.5  # with the lag: a fraction of the noise at the chosen step ...
-    assert 1.6 < one_per_sample[1] / chosen[1] < 2.6  # ... growing in proportion to the step (first order)
+    chosen, half_sample = error_over_noise(prepared.dt_s), error_over_noise(interval / 2.0)
+    assert chosen[0] < 0.1 and chosen[1] < 0.1  # the seed model and the lagged one: the bound holds at the chosen step
+    assert 2.5 < chosen[1] / half_sample[1] < 6.0  # the lag's error as the square of the step (4 at second order)
 
 
 def test_synth_writes_the_white_noise_set(tmp_path):

@@ -22,8 +22,14 @@ import numpy as np
 
 from hybridsim.errors import InputError, NumericalError
 
-#: Largest simulation step used for recordings, s (an integer fraction of the sample interval).
-MAX_STEP_S = 2.5e-4
+#: Largest simulation step used for recordings, s (an integer fraction of the sample interval):
+#: one step per sample at 3 kHz, three at 1 kHz.  Chosen from accuracy, not from the sample
+#: interval: every catalogue effect at its generator size is simulated within 0.06 of a 1 %
+#: force-noise floor of a 16 times finer step at this bound, on a 1 kHz ER set and a 3 kHz MR
+#: white-noise set (the trapezoid is second order, the field lag's included;
+#: ``tests/test_fit_step.py``).  A step a third longer than the 2.5e-4 s it replaced is a
+#: quarter fewer steps at 1 kHz and half at 3 kHz, on every fit and diagnosis.
+MAX_STEP_S = 1.0 / 3000.0
 
 
 @dataclass(frozen=True)

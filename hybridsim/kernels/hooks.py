@@ -148,6 +148,27 @@ def slow_states_at_step_start(h, lag_decay, yield_force, yield_command, damping_
 
 
 @inline_kernel
+def lag_start_weight(h, slots):
+    """Weight ``w`` of the step-start yield force in the trapezoidal step of a lagged yield force.
+
+    Over a step of ``h`` s the lag moves F_y from ``F_a`` to ``F_b``; the trapezoid integrates the
+    flow with the algebraic state at ``F_b + w (F_a - F_b)`` at the start and at ``F_b`` at the end.
+    ``w`` makes the two ends' mean the exponential's exact mean over the step,
+    ``w = 2 tau / h - 2 / (exp(h / tau) - 1)``: 1 - h / (6 tau) for a slow lag (the trapezoid's own
+    start, second order), 0 for a lag much shorter than the step (F_y has jumped: the end value,
+    as without a lag).  Holding the end value at both ends (w = 0 always) shifted the lag by half a
+    step, a first-order error the fit absorbed into tau.
+    """
+    lag = slots[layout.SLOW_FIELD_LAG]
+    if not (lag > 0.0 and h > 0.0):
+        return 0.0
+    ratio = h / lag
+    if ratio < 1e-4:
+        return 1.0 - ratio / 6.0
+    return 2.0 / ratio - 2.0 / math.expm1(ratio)
+
+
+@inline_kernel
 def temperature_after_step(theta, heat, h, slots):
     """Temperature rise (K) after a step of ``h`` s that dissipated ``heat`` J into the fluid."""
     if slots[layout.SLOW_THERMAL_COEFF] <= 0.0:

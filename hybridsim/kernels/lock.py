@@ -56,6 +56,7 @@ from hybridsim.kernels.hooks import (
     discovered_step_end,
     hook_flags,
     inertia_residual,
+    lag_start_weight,
     parallel_force,
     preyield_creep_speed,
     slow_states_at_step_start,
@@ -650,25 +651,32 @@ def general_step_start(h, lag_decay, yield_force, yield_command, damping_referen
 
     The slow states are stepped outside the flow solve: the lag exactly (exponential over the
     step; with a driver's slew, its change saturated at first order), the temperature
-    explicitly from the last step's heat; both time constants are
-    >> dt (ms to minutes against dt <= 1e-4 s), so holding them over one step is an
-    O(dt / tau) error per step, the order the event times already have.  The algebraic
-    velocity follows the new F_y and c (a stale one is an O(dt) error per step, a jump as the
-    lag goes to zero) -- in closed form for the ideal valve, no bracketed solve.  With a gas
-    spring alone nothing moved, so the spring force is the piston force's (no nested solve).
+    explicitly from the last step's heat.  The returned F_y is the step end's, which the flow
+    solve and the lock test use.  A flowing step's start is re-solved algebraically (spring
+    force and velocity, in closed form for the ideal valve, no bracketed solve) at the yield
+    force of :func:`hooks.lag_start_weight`: the step start's own for a slow lag, so the
+    trapezoid sees F_y where it is at each end (second order; the end value at both ends
+    shifted the lag by half a step), the end's for a lag much shorter than the step, where F_y
+    has jumped (as at a switch without a lag).  The damping follows the temperature at once
+    (its time constant is minutes).  With a gas spring alone nothing moved, so the spring force
+    is the piston force's (no nested solve).
     """
+    yield_before = yield_force
     yield_force, damping = slow_states_at_step_start(h, lag_decay, yield_force, yield_command, damping_reference, theta,
                                                      slots)  # fmt: skip
     if gas_on and not slow_on:
         return yield_force, damping, force_a - mass * a_a, force_a, v1
-    spring_a = spring_of(gas_on, x_a - x1, yield_force, stiffness, slots)
     if slow_on and mode != LOCKED and not inertia:
+        yield_start = yield_force + lag_start_weight(h, slots) * (yield_before - yield_force)
+        spring_a = spring_of(gas_on, x_a - x1, yield_start, stiffness, slots)
         magnitude = mode * spring_a
         if hedstrom_loss <= 0.0:
-            speed = damper_velocity_exact(magnitude, yield_force, damping) if magnitude > yield_force else 0.0
-            v1 = mode * (speed + preyield_creep_speed(yield_force, damping, slots) if creep else speed)
+            speed = damper_velocity_exact(magnitude, yield_start, damping) if magnitude > yield_start else 0.0
+            v1 = mode * (speed + preyield_creep_speed(yield_start, damping, slots) if creep else speed)
         else:
-            v1 = mode * flow_speed_of(creep, magnitude, yield_force, damping, hedstrom_loss, transition_speed, slots)
+            v1 = mode * flow_speed_of(creep, magnitude, yield_start, damping, hedstrom_loss, transition_speed, slots)
+    else:
+        spring_a = spring_of(gas_on, x_a - x1, yield_force, stiffness, slots)
     return yield_force, damping, spring_a, spring_a + mass * a_a, v1
 
 

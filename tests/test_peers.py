@@ -187,3 +187,62 @@ def test_the_fit_recovers_a_bouc_wen_damper_from_data_made_by_an_independent_sol
     assert all(offset == pytest.approx(25.0, abs=5.0) for offset in fit.force_offsets_N.values())
     forces = peer_forces("bouc_wen", fit.params, prepared[0])
     assert np.allclose(forces + fit.force_offsets_N[prepared[0].name], fit.forces[prepared[0].name])
+
+
+def test_the_batch_kernel_gives_each_pair_the_serial_kernels_forces_bit_for_bit():
+    """The fits run every (parameter vector, recording) pair in one parallel call: each pair's force
+    must be the serial kernel's exactly, statuses included (a too-stiff vector among good ones)."""
+    from hybridsim.peers.fit import _Batch, _Samples
+
+    recordings = []
+    for index, (frequency, amplitude, rate) in enumerate(((2.0, 5e-3, 1000.0), (4.7, 2e-3, 2000.0), (0.9, 8e-3, 500.0))):
+        t, x, v = _sine(frequency, amplitude, rate, duration=1.0)
+        command = np.where(np.sin(2 * math.pi * 1.5 * t) > 0, 1.0, 0.0)
+        recordings.append(_Samples(f"r{index}", t, x, v, command, np.zeros(t.size), np.ones(t.size, bool)))
+    batch = _Batch(recordings)
+    stiff = {**SPENCER_1997, kernel.P_GAMMA: 1e16, kernel.P_BETA: 1e16}
+    vectors = np.array([_vector(SPENCER_1997), _vector({**SPENCER_1997, kernel.P_ETA: 0.0}), _vector(stiff)])
+    for model in (kernel.PEER_BOUC_WEN, kernel.PEER_SPENCER):
+        code = type("Model", (), {"code": model})
+        force, status = batch.forces(code, vectors)
+        for row, vector in enumerate(vectors):
+            for index, s in enumerate(recordings):
+                serial = np.empty(s.t.size)
+                serial_status, _ = kernel.run_peer(model, s.t, s.x, s.v, s.command, vector, serial)
+                assert status[row, index] == serial_status
+                if serial_status == kernel.PEER_SUCCESS:
+                    np.testing.assert_array_equal(batch.part(force[row], index), serial)
+        assert np.all(status[:2] == kernel.PEER_SUCCESS) and np.all(status[2] == kernel.PEER_TOO_STIFF)
+
+
+def test_forward_difference_steps_are_scipys_inside_the_bounds():
+    """The batched Jacobian takes SciPy's own two-point steps (its private ``approx_derivative`` is
+    the reference): at zero, at both bounds, where a step must turn back, and where the box is
+    narrower than the step."""
+    from scipy.optimize._numdiff import approx_derivative
+
+    from hybridsim.peers.fit import forward_difference_steps
+
+    def fun(theta):
+        return np.array([np.sin(theta[0]) * theta[1], np.exp(theta[2]) - theta[3] ** 3, theta.sum(), theta[4] ** 2])
+
+    x0 = np.array([0.0, 1.0 - 1e-9, -2.5, 3.0, 0.0])
+    lower = np.array([-1.0, -1.0, -2.5, 3.0 - 2e-7, 0.0])
+    upper = np.array([1.0, 1.0, 0.0, 3.0 + 1e-7, 1e-9])
+    f0 = fun(x0)
+    expected = approx_derivative(fun, x0, method="2-point", rel_step=1e-6, f0=f0, bounds=(lower, upper))
+    steps = forward_difference_steps(x0, lower, upper, 1e-6)
+    ours = np.empty((x0.size, f0.size))
+    for i in range(x0.size):
+        moved = np.copy(x0)
+        moved[i] = x0[i] + steps[i]
+        assert lower[i] <= moved[i] <= upper[i]
+        ours[i] = (fun(moved) - f0) / ((x0[i] + steps[i]) - x0[i])
+    np.testing.assert_array_equal(ours.T, expected)
+    unbounded = approx_derivative(fun, x0, method="2-point", rel_step=1e-6, f0=f0)
+    steps = forward_difference_steps(x0, np.full(5, -np.inf), np.full(5, np.inf), 1e-6)
+    assert np.all(steps != 0.0)
+    for i in range(x0.size):
+        moved = np.copy(x0)
+        moved[i] = x0[i] + steps[i]
+        np.testing.assert_array_equal((fun(moved) - f0) / ((x0[i] + steps[i]) - x0[i]), unbounded[:, i])

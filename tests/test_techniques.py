@@ -315,6 +315,28 @@ def test_sampled_motion_reproduces_sine():
         assert np.max(np.abs(result.force - reference.force)) < 2 * tolerance * np.max(np.abs(reference.force))
 
 
+@pytest.mark.parametrize("change, key, message", [
+    (lambda t, x: (t[:1], x[:1]), "t_s", "at least 2 samples"),
+    (lambda t, x: (np.where(np.arange(t.size) == 7, np.nan, t), x), "t_s", "not finite at index 7"),
+    (lambda t, x: (t, np.where(np.arange(x.size) == 3, np.inf, x)), "x_m", "not finite at index 3"),
+    (lambda t, x: (np.where(np.arange(t.size) == 5, t[4], t), x), "t_s", r"strictly increasing: t_s\[5\]"),
+    (lambda t, x: (t[::-1].copy(), x), "t_s", "strictly increasing"),
+    (lambda t, x: (t, x[:-1]), "t_s", "one length"),
+    (lambda t, x: (t.reshape(2, -1), x.reshape(2, -1)), "t_s", "1-D"),
+])
+def test_a_sampled_motion_table_is_checked(change, key, message):
+    """The kernels read the table unchecked (interval search, Hermite): a bad table is refused at
+    construction, naming the array and the index, for ``exact`` as for ``from_samples``."""
+    t = np.arange(0.0, 0.02, 1e-3)
+    t_bad, x_bad = change(t, np.sin(t))
+    for build in (lambda: SampledMotion.exact(t_bad, x_bad, np.zeros(x_bad.shape), np.zeros(x_bad.shape)),
+                  lambda: SampledMotion(np.asarray(t_bad, float), np.asarray(x_bad, float), np.zeros(x_bad.shape),
+                                        np.zeros(x_bad.shape))):
+        with pytest.raises(InputError, match=message) as caught:
+            build()
+        assert caught.value.key == key
+
+
 # --- trouble is reported, never hung on ----------------------------------------------------------
 
 

@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import math
 
+from numba import njit, prange
+
 from hybridsim.kernels import layout
 from hybridsim.kernels.jit import inline_kernel, kernel
 
@@ -191,3 +193,34 @@ def run_peer(model, t, x, v, command, parameters, force_out):
             return PEER_NONFINITE, substeps
         force_out[k + 1] = force
     return PEER_SUCCESS, substeps
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def run_peer_batch(model, t, x, v, command, starts, vectors, force_out, status):
+    """:func:`run_peer` for every pair of a parameter vector and a recording, parallel over the pairs.
+
+    A fit's finite-difference Jacobian is one vector per free parameter on every recording: in one
+    call those runs share the cores (the serial fit ran them one after another on one).  Each pair
+    is the serial kernel on its own slice, so every force is bit-identical to a single run.
+
+    Parameters
+    ----------
+    model : int
+    t, x, v, command : float64[n_total]
+        The recordings' samples, concatenated.
+    starts : int64[n_recordings + 1]
+        Recording ``r`` is ``[starts[r], starts[r + 1])``.
+    vectors : float64[n_vectors, N_PEER_PARAMETERS]
+    force_out : float64[n_vectors, n_total]
+        Filled with each vector's forces.
+    status : int64[n_vectors, n_recordings]
+        Each run's status.
+    """
+    n_recordings = starts.shape[0] - 1
+    for task in prange(vectors.shape[0] * n_recordings):
+        vector = task // n_recordings
+        recording = task % n_recordings
+        first, last = starts[recording], starts[recording + 1]
+        code, _ = run_peer(model, t[first:last], x[first:last], v[first:last], command[first:last], vectors[vector],
+                           force_out[vector, first:last])
+        status[vector, recording] = code

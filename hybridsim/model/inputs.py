@@ -290,6 +290,29 @@ class SampledMotion:
 
     code = MOTION_SAMPLED
 
+    def __post_init__(self):
+        # the kernels' interval search and Hermite read the table unchecked: a NaN, a repeated or
+        # falling time, or arrays of different lengths would give wrong motion, not an error
+        names = ("t_s", "x_m", "v_m_s", "a_m_s2")
+        arrays = [np.asarray(getattr(self, name)) for name in names]
+        for name, array in zip(names, arrays):
+            if array.ndim != 1:
+                raise InputError(f"a sampled motion's {name} must be 1-D, got shape {array.shape}", key=name)
+        if len({array.size for array in arrays}) != 1:
+            raise InputError("a sampled motion's t_s, x_m, v_m_s and a_m_s2 must have one length, got "
+                             + ", ".join(str(array.size) for array in arrays), key="t_s")
+        if arrays[0].size < 2:
+            raise InputError(f"a sampled motion needs at least 2 samples, got {arrays[0].size}", key="t_s")
+        for name, array in zip(names, arrays):
+            bad = np.flatnonzero(~np.isfinite(array))
+            if bad.size:
+                raise InputError(f"a sampled motion's {name} is not finite at index {bad[0]} ({array[bad[0]]!r})", key=name)
+        falling = np.flatnonzero(np.diff(arrays[0]) <= 0.0)
+        if falling.size:
+            i = falling[0]
+            raise InputError(f"a sampled motion's times must be strictly increasing: t_s[{i + 1}] = {arrays[0][i + 1]!r} "
+                             f"after t_s[{i}] = {arrays[0][i]!r}", key="t_s")
+
     @classmethod
     def from_samples(cls, t_s, x_m, *, window=21, polyorder=3, edge_window=None):
         """Differentiate recorded displacement (see :func:`smooth_derivatives`)."""

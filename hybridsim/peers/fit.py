@@ -29,6 +29,8 @@ START_C1_RATIO = (5.0, 30.0)
 START_NFEV = 12
 #: Bounds of each log parameter around its start: a factor of 1e4 either way.
 LOG_SPAN = math.log(1e4)
+#: Relative step of the forward-difference Jacobian (SciPy's ``diff_step``).
+DIFF_STEP = 1e-6
 
 
 @dataclass(frozen=True)
@@ -116,6 +118,54 @@ def _vector(model, parameters):
     # beta is fitted as a multiple of gamma
     vector[kernel.P_BETA] *= vector[kernel.P_GAMMA]
     return vector
+
+
+class _Batch:
+    """Recordings' samples concatenated for :func:`hybridsim.kernels.peers.run_peer_batch`."""
+
+    def __init__(self, samples):
+        self.samples = list(samples)
+        self.starts = np.cumsum([0] + [s.t.size for s in self.samples]).astype(np.int64)
+        joined = lambda name: np.ascontiguousarray(np.concatenate([getattr(s, name) for s in self.samples]))  # noqa: E731
+        self.t, self.x, self.v, self.command = (joined(name) for name in ("t", "x", "v", "command"))
+
+    def forces(self, model, vectors):
+        """Forces (n_vectors, n_total) and statuses (n_vectors, n_recordings) of parameter vectors (rows)."""
+        vectors = np.ascontiguousarray(vectors, dtype=np.float64)
+        force = np.empty((vectors.shape[0], self.t.size))
+        status = np.empty((vectors.shape[0], len(self.samples)), dtype=np.int64)
+        kernel.run_peer_batch(model.code, self.t, self.x, self.v, self.command, self.starts, vectors, force, status)
+        return force, status
+
+    def part(self, force_row, index):
+        """Recording ``index``'s slice of one row of :meth:`forces`."""
+        return force_row[self.starts[index]:self.starts[index + 1]]
+
+
+def forward_difference_steps(x0, lower, upper, rel_step):
+    """Steps of a forward-difference Jacobian inside the bounds, as SciPy's ``least_squares`` takes them.
+
+    ``h = rel_step sign(x) |x|`` (sign 1 at 0; ``sqrt(eps) max(1, |x|)`` where that step
+    vanishes), reversed where it would leave the bounds and the other side has room, else the
+    distance to the farther bound (``scipy.optimize._numdiff``'s two-point scheme; the peer fits'
+    Jacobians are bit-identical to SciPy's own, ``tests/test_peers.py``).
+    """
+    sign = (x0 >= 0).astype(float) * 2 - 1
+    step = rel_step * sign * np.abs(x0)
+    vanished = ((x0 + step) - x0) == 0
+    step = np.where(vanished, np.finfo(np.float64).eps ** 0.5 * sign * np.maximum(1.0, np.abs(x0)), step)
+    if np.all((lower == -np.inf) & (upper == np.inf)):
+        return step
+    lower_room, upper_room = x0 - lower, upper - x0
+    outside = ((x0 + step) < lower) | ((x0 + step) > upper)
+    fits = np.abs(step) <= np.maximum(lower_room, upper_room)
+    adjusted = step.copy()
+    adjusted[outside & fits] *= -1
+    forward = (upper_room >= lower_room) & ~fits
+    adjusted[forward] = upper_room[forward]
+    backward = (upper_room < lower_room) & ~fits
+    adjusted[backward] = -lower_room[backward]
+    return adjusted
 
 
 def _run(model, vector, samples):
@@ -228,17 +278,30 @@ def fit_peer(prepared, name, *, holdout, filter_command=None, max_nfev=150):
     def values_of(theta):
         return {p.name: math.exp(value) if p.positive else float(value) for p, value in zip(free, theta)}
 
+    batch = _Batch(fit_samples)
+
+    def residuals(thetas):
+        """The weighted residual of each parameter row, all rows' runs in one parallel batch."""
+        force, status = batch.forces(model, [vector_of(theta) for theta in thetas])
+        rows = []
+        for row in range(len(thetas)):
+            parts = []
+            for index, (s, weight) in enumerate(zip(fit_samples, weights)):
+                if status[row, index] == kernel.PEER_SUCCESS:
+                    part = (s.force - batch.part(force[row], index))[s.mask]
+                    parts.append(weight * (part - part.mean()))
+                else:
+                    # beyond the model's domain: a large residual the offset projection cannot absorb
+                    parts.append(np.full(np.count_nonzero(s.mask), 1e3 * weight * np.max(np.abs(s.force))))
+            rows.append(np.concatenate(parts))
+        return rows
+
+    last = {}  # the residual at the last point evaluated: the trust region asks the Jacobian there next
+
     def residual(theta):
-        vector = vector_of(theta)
-        parts = []
-        for s, weight in zip(fit_samples, weights):
-            try:
-                part = (s.force - _run(model, vector, s))[s.mask]
-                parts.append(weight * (part - part.mean()))
-            except NumericalError:
-                # beyond the model's domain: a large residual the offset projection cannot absorb
-                parts.append(np.full(np.count_nonzero(s.mask), 1e3 * weight * np.max(np.abs(s.force))))
-        return np.concatenate(parts)
+        value = residuals([theta])[0]
+        last.update(theta=np.array(theta, copy=True), value=value)
+        return value
 
     starts = [{**start, FILTER.name: 1.0 / 0.005} for start in _starts(model, fit_samples)]
     positive = np.array([p.positive for p in free])
@@ -246,8 +309,23 @@ def fit_peer(prepared, name, *, holdout, filter_command=None, max_nfev=150):
     def solve(theta, centre, nfev):
         lower = np.where(positive, centre - LOG_SPAN, BETA_RATIO_BOUNDS[0])
         upper = np.where(positive, centre + LOG_SPAN, BETA_RATIO_BOUNDS[1])
-        return least_squares(residual, theta, bounds=(lower, upper), method="trf",
-                             x_scale="jac", max_nfev=nfev, diff_step=1e-6, ftol=1e-10, xtol=1e-10)
+
+        def jacobian(point):
+            # SciPy's forward differences (diff_step 1e-6), every column's runs in one parallel batch
+            centre_value = last["value"] if "theta" in last and np.array_equal(last["theta"], point) else residual(point)
+            steps = forward_difference_steps(point, lower, upper, DIFF_STEP)
+            shifted = []
+            for i in range(point.size):
+                moved = np.copy(point)
+                moved[i] = point[i] + steps[i]
+                shifted.append(moved)
+            transposed = np.empty((point.size, centre_value.size))
+            for i, value in enumerate(residuals(shifted)):
+                transposed[i] = (value - centre_value) / ((point[i] + steps[i]) - point[i])
+            return transposed.T
+
+        return least_squares(residual, theta, jac=jacobian, bounds=(lower, upper), method="trf",
+                             x_scale="jac", max_nfev=nfev, ftol=1e-10, xtol=1e-10)
 
     def theta_of(start):
         return np.array([math.log(start[p.name]) if p.positive else start[p.name] for p in free])

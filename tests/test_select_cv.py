@@ -354,3 +354,48 @@ def test_stricter_to_enter_than_to_stay(delta_bic, cv_passed, enters, stays):
     test = {"cv_passed": cv_passed}
     assert decisive(delta_bic, test) is enters
     assert still_earns_its_place(delta_bic, test) is stays
+
+
+def test_the_backward_step_takes_the_model_the_last_effect_joined_instead_of_refitting_it(monkeypatch):
+    """Bookkeeping only (the numerics stubbed): without the effect accepted last, the model is the one
+    it joined, with that model's CV, and is not refitted; once an effect is dropped the models differ
+    and every later one is refitted."""
+    from hybridsim.diagnosis import select
+
+    class Model:
+        def __init__(self, label, names):
+            self.label, self.effects, self.damper = label, {name: {} for name in names}, None
+
+    def run(keep):
+        refits, judged = [], []
+
+        def refit(effects, start, **_):
+            refits.append(tuple(sorted(effects)))
+            return Model("refit", effects)
+
+        def compare(reduced_cv, current_cv, name):
+            judged.append((name, reduced_cv))
+            return {"cv_passed": True, "cv_relative_gain": 0.0}
+
+        monkeypatch.setattr(select, "effective_bic", lambda fit, prepared, n_eff=None: (0.0, 100.0, 0.5))
+        monkeypatch.setattr(select, "holdout_gain", lambda full, reduced: 0.0)
+        monkeypatch.setattr(select, "compare", compare)
+        monkeypatch.setattr(select, "_cv_text", lambda test: "")
+        monkeypatch.setattr(select, "still_earns_its_place", lambda delta, test: keep[judged[-1][0]])
+        selection = select.Selection.__new__(select.Selection)
+        selection.refit, selection.progress, selection.prepared, selection.candidates = refit, False, [], []
+        selection.cross_validate = lambda fit: ("cv of", fit.label)
+        selection.current, selection.current_cv, selection.accepted, selection.before_last = (
+            Model("baseline", []), ("cv of", "baseline"), {}, None)
+        for names in (["a"], ["a", "b"], ["a", "b", "c"]):
+            selection.accept(names[-1], Model("+".join(names), names), ("cv of", "+".join(names)))
+        selection.backward()
+        return refits, judged, selection
+
+    refits, judged, selection = run({"a": True, "b": True, "c": True})
+    assert refits == [("b", "c"), ("a", "c")]  # without a, without b: refitted; without c: the model c joined
+    assert judged[-1] == ("c", ("cv of", "a+b"))
+    assert list(selection.accepted) == ["a", "b", "c"] and selection.current.label == "a+b+c"
+    refits, judged, selection = run({"a": False, "b": True, "c": True})
+    assert refits == [("b", "c"), ("c",), ("b",)]  # a dropped: the model c joined is no longer the one without c
+    assert list(selection.accepted) == ["b", "c"] and selection.before_last is None

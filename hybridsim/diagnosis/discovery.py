@@ -470,9 +470,7 @@ def try_discovered(selection, proposal, *, round_number, progress=False):
                   f"({evidence['holdout_gain']:+.1%}), effective-sample dBIC {evidence['delta_bic']:.1f} "
                   f"-> {'accepted' if passed else 'rejected'}")
     if passed:
-        selection.current, selection.current_cv = fit, cross_validation
-        selection.current_bic, selection.n_eff, _ = effective_bic(fit, selection.prepared)
-        selection.accepted["discovered"] = dict(fit.effects["discovered"])
+        selection.accept("discovered", fit, cross_validation)
     return entry, fit
 
 

@@ -275,6 +275,9 @@ class Selection:
         self.baseline_cv = self.current_cv.summary()
         self.accepted = {}
         self.candidates = []
+        #: The model the effect accepted last joined, as it was then: ``(name, the other effects'
+        #: names, fit, cross-validation)``, or None.  The backward step takes it instead of a refit.
+        self.before_last = None
 
     def cross_validate(self, fit):
         """The fit's :class:`hybridsim.diagnosis.crossval.CrossValidation` on this selection's folds."""
@@ -335,12 +338,18 @@ class Selection:
                 best = (name, test["cv_gain"], fit, len(self.candidates) - 1, cv)
         if best is None:
             return False
-        name, _, self.current, index, self.current_cv = best
+        name, _, fit, index, cross_validation = best
         self.candidates[index]["accepted"] = True
-        self.current_bic, self.n_eff, _ = effective_bic(self.current, self.prepared)
-        self.accepted[name] = dict(self.current.effects[name])
+        self.accept(name, fit, cross_validation)
         say(self.progress, f"accepted {name}")
         return True
+
+    def accept(self, name, fit, cross_validation):
+        """Move on to ``fit`` (the current model with ``name`` added), remembering the model it joined."""
+        self.before_last = (name, frozenset(self.accepted), self.current, self.current_cv)
+        self.current, self.current_cv = fit, cross_validation
+        self.current_bic, self.n_eff, _ = effective_bic(fit, self.prepared)
+        self.accepted[name] = dict(fit.effects[name])
 
     def _try(self, name, score, round_number):
         """Fit and judge one candidate, stopping early where :class:`EarlyStop` allows.
@@ -397,19 +406,32 @@ class Selection:
         has joined, the proxy no longer earns its place.  Each effect, first accepted
         first, must still earn it against the model without it (:func:`still_earns_its_place`:
         the BIC lower with it, and its CV gain beyond chance).
+
+        The model without the effect accepted last is the one it joined (:attr:`before_last`)
+        while nothing has been dropped: that model is taken as it was, not refitted.  The
+        comparison is then the one that accepted the effect (the same fits, ``n_eff`` and CV), and
+        the rule to stay is weaker than the rule to enter, so the effect stays; a refit from the
+        current base would only have found that model again (on the measured MR set: dBIC -424.7
+        against -424.8 when accepted, -97.9 against -97.8; 73 s and 126 s of refits).
         """
+        dropped = False
         for name in list(self.accepted):
             if len(self.accepted) < 2:
                 break
             others = {k: v for k, v in self.accepted.items() if k != name}
-            say(self.progress, f"backward step: refitting without {name} ({', '.join(others)} kept)")
-            reduced = self.refit(others, self.current.damper)
+            joined = self.before_last
+            if not dropped and joined is not None and joined[0] == name and joined[1] == frozenset(others):
+                say(self.progress, f"backward step: without {name} ({', '.join(others)} kept): the model it joined")
+                reduced, reduced_cv = joined[2], joined[3]
+            else:
+                say(self.progress, f"backward step: refitting without {name} ({', '.join(others)} kept)")
+                reduced = self.refit(others, self.current.damper)
+                reduced_cv = self.cross_validate(reduced)
             advance(self.progress)
             reduced_bic, n_eff, _ = effective_bic(reduced, self.prepared)
             full_bic, _, _ = effective_bic(self.current, self.prepared, n_eff=n_eff)
             delta = full_bic - reduced_bic
             gain = holdout_gain(self.current, reduced)
-            reduced_cv = self.cross_validate(reduced)
             test = compare(reduced_cv, self.current_cv, name)
             keep = still_earns_its_place(delta, test)
             say(self.progress, f"  with {name} against without: dBIC {delta:.1f}, hold-out {gain:+.1%}, "
@@ -418,7 +440,10 @@ class Selection:
                 self._drop(name, f"redundant once {', '.join(others)} joined (dBIC {delta:.1f}, "
                                  f"CV gain {test['cv_relative_gain']:+.1%}, hold-out {gain:+.1%})")
                 self.current, self.current_cv = reduced, reduced_cv
+                self.current_bic, self.n_eff, _ = effective_bic(reduced, self.prepared)
                 self.accepted = {k: dict(reduced.effects[k]) for k in others}
+                self.before_last = None
+                dropped = True
 
     def _drop(self, name, reason):
         """Mark effect ``name``'s accepted candidate entry as dropped, for ``reason``."""

@@ -76,10 +76,16 @@ def test_summary_slots_have_one_meaning_each():
 def test_newton_per_step_counts_iterations_with_an_effect_on(name):
     """Slot 4 was the Newton count, the table extrapolations and the temperature rise: with an
     effect on, newton_per_step read 0 or a temperature.  It counts the flow-step solver's iterations
-    now (a bracketed solve of several evaluations per flowing step)."""
+    now: with a lag or a temperature on the bilinear spring that is the seed's own flow solve (its
+    predictor and Halley step: the seed path's count), with gas or a fluid mass the general solve's
+    (a few Newton iterations per flowing step)."""
     size = {effects.get(name).size.name: effects.get(name).generator[effects.get(name).size.name]}
     result = simulate(CONFIG, MOTION, 2.0, duration_s=0.5, dt_s=1e-5, effects={name: size})
-    assert 2.0 <= result.newton_per_step <= 60.0
+    seed = simulate(CONFIG, MOTION, 2.0, duration_s=0.5, dt_s=1e-5)
+    if name in ("thermal_drift", "field_lag"):
+        assert result.newton_per_step == pytest.approx(seed.newton_per_step, rel=0.05)
+    else:
+        assert 2.0 <= result.newton_per_step <= 60.0
 
 
 def test_temperature_rise_has_its_own_slot_and_equals_heat_over_capacity():
@@ -100,7 +106,7 @@ def test_temperature_rise_has_its_own_slot_and_equals_heat_over_capacity():
     dissipated = out[-1, layout.OUT_DISSIPATION]
     assert dissipated > 10.0
     assert summary[layout.SUM_TEMPERATURE_RISE] == pytest.approx(dissipated / capacity, rel=1e-12)
-    assert summary[layout.SUM_NEWTON_ITERATIONS] / n_steps > 1.0
+    assert 0.5 < summary[layout.SUM_NEWTON_ITERATIONS] / n_steps < 2.0  # the flow solve's count, not a temperature
 
 
 def test_skewed_times_are_valid_stops_for_every_rate_rounding_and_delay():

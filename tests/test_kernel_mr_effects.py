@@ -130,14 +130,16 @@ def test_recovered_from_concealed_data_with_the_base_parameters_free(name, size,
 
 
 def test_preyield_flow_on_the_general_path_agrees_with_the_seed_solver():
-    """A vanishing heating (1e-12 /K) puts the flow step on the general path's bracketed solve: the creep
-    and the shifted Bingham flow there must give the seed solver's answer (the same discretisation)."""
+    """A vanishing gas (a volume fraction of 1e-12) puts the flow step on the general path's flow solve
+    (the gas spring's; a lag or a temperature alone keeps the seed's flow solve on the bilinear spring):
+    the creep and the shifted Bingham flow there must give the seed solver's answer (the same
+    discretisation)."""
     motion = SineMotion(X, 2.0)
     schedule = FieldSchedule.square_wave(4.0, 2.0, 2.0, 1.0)
     options = dict(duration_s=1.0, dt_s=1e-5)
     creep = {"preyield_flow": {"viscosity_ratio": 0.02}}
     seed_solver = simulate(TRUTH, motion, schedule, effects=creep, **options)
-    general = simulate(TRUTH, motion, schedule, effects={**creep, "thermal_drift": {"viscosity_temperature_coeff_per_K": 1e-12}},
+    general = simulate(TRUTH, motion, schedule, effects={**creep, "entrained_air": {"gas_fraction": 1e-12}},
                        **options)
     assert general.newton_per_step != seed_solver.newton_per_step  # not the same solver
     peak = np.max(np.abs(seed_solver.force))

@@ -642,12 +642,13 @@ def state_at_field_switch(mode, v1, spring_now, yield_command, damping, hedstrom
 
 
 @inline_kernel
-def general_step_start(h, lag_decay, yield_force, yield_command, damping_reference, theta, mode, x_a, a_a, x1, v1,
-                       force_a, stiffness, mass, hedstrom_loss, transition_speed, slow_on, gas_on, inertia, creep,
-                       slots):  # fmt: skip
+def general_step_start(h, lag_decay, lag_weight, yield_force, yield_command, damping_reference, theta, mode, x_a, a_a,
+                       x1, v1, force_a, stiffness, mass, hedstrom_loss, transition_speed, slow_on, gas_on, inertia,
+                       creep, slots):  # fmt: skip
     """(F_y, c, spring force, piston force, v1) at a general step's start, after the slow states' step.
 
-    ``lag_decay``: the lag's ``exp(-h / tau)`` where the caller knows it (a full step's), else negative.
+    ``lag_decay``, ``lag_weight``: the lag's ``exp(-h / tau)`` and :func:`hooks.lag_start_weight`
+    where the caller knows them (a full step's), else negative.
 
     The slow states are stepped outside the flow solve: the lag exactly (exponential over the
     step; with a driver's slew, its change saturated at first order), the temperature
@@ -667,7 +668,8 @@ def general_step_start(h, lag_decay, yield_force, yield_command, damping_referen
     if gas_on and not slow_on:
         return yield_force, damping, force_a - mass * a_a, force_a, v1
     if slow_on and mode != LOCKED and not inertia:
-        yield_start = yield_force + lag_start_weight(h, slots) * (yield_before - yield_force)
+        weight = lag_weight if lag_weight >= 0.0 else lag_start_weight(h, slots)
+        yield_start = yield_force + weight * (yield_before - yield_force)
         spring_a = spring_of(gas_on, x_a - x1, yield_start, stiffness, slots)
         magnitude = mode * spring_a
         if hedstrom_loss <= 0.0:
@@ -827,6 +829,7 @@ def _step_loop(
         discovered, t, x, v, mode, fy_command, slots)
     k1_full = 0.5 * k * dt
     lag_decay = math.exp(-dt / slots[layout.SLOW_FIELD_LAG]) if slow_on else 1.0  # a full step's (0 without a lag)
+    lag_weight = lag_start_weight(dt, slots) if slow_on else 0.0  # a full step's (an expm1: not every step)
     inverse_k1_full = 1.0 / k1_full
     beta_full = damping * inverse_k1_full
     inverse_fy = 1.0 / fy if fy > 0.0 else 0.0
@@ -884,8 +887,9 @@ def _step_loop(
             x_b, v_b, a_b = sampled_state(t_end, tt, xx, vv, aa)
         if general:
             fy, c, spring_a, force_a, v1 = general_step_start(
-                t_end - t, lag_decay if full_step else -1.0, fy, fy_command, damping, theta, mode, x_a, a_a, x1, v1,
-                force_a, k, mass, hedstrom_loss, transition_speed, slow_on, gas_on, inertia, creep, slots)  # fmt: skip
+                t_end - t, lag_decay if full_step else -1.0, lag_weight if full_step else -1.0, fy, fy_command, damping,
+                theta, mode, x_a, a_a, x1, v1, force_a, k, mass, hedstrom_loss, transition_speed, slow_on, gas_on,
+                inertia, creep, slots)  # fmt: skip
         dissipation_before = dissipation
         v_step = v_a
 
@@ -971,8 +975,9 @@ def _step_loop(
                 magnitude = speed = 0.0
                 iterations = 0
                 creep_speed = preyield_creep_speed(fy, c, slots) if creep else 0.0
-                if general:
-                    # with pre-yield flow the Bingham part u = v1 - s v_y: x1 also moves s v_y h
+                if gas_on:
+                    # the gas spring's extension is not linear in the force: the general flow solve
+                    # (with pre-yield flow the Bingham part u = v1 - s v_y: x1 also moves s v_y h)
                     magnitude, speed, iterations = solve_flow_general(
                         mode, x_b, x1 + mode * creep_speed * h, v1 - mode * creep_speed, h, fy, c, k, hedstrom_loss,
                         transition_speed, mode * spring_a, slots)  # fmt: skip
@@ -980,15 +985,21 @@ def _step_loop(
                         return SOLVE_FAILED, n_events, n_steps, t_piece
                     flowing = iterations > 0
                 else:
+                    # the bilinear spring: the seed's flow solve, with the step's F_y and c where a lag or
+                    # the temperature moves them every step (the same trapezoid as the general solve)
                     regular = full_step and t_piece == t
                     # a whole step, possibly stretched onto a stop: it continues the predictor's sequence
                     sequential = t_piece == t and abs(h - dt) <= snap
-                    if regular:
+                    damping_now = c if general else damping  # equal on the seed path; c follows the temperature
+                    if regular and not slow_on:
                         k1, inverse_k1, beta = k1_full, inverse_k1_full, beta_full
+                    elif regular:
+                        k1, inverse_k1, beta = k1_full, inverse_k1_full, damping_now * inverse_k1_full
                     else:
                         k1 = 0.5 * k * h
                         inverse_k1 = 1.0 / k1
-                        beta = damping * inverse_k1
+                        beta = damping_now * inverse_k1
+                    inverse_yield = (1.0 / fy if fy > 0.0 else 0.0) if slow_on else inverse_fy
                     driving = mode * (k * (x_b - x1 - 0.5 * h * (v1 + mode * creep_speed if creep else v1))) + 0.5 * fy
                     flowing = driving > fy
                     if flowing:
@@ -997,8 +1008,8 @@ def _step_loop(
                         elif sequential and history == 2:
                             excess_guess = 2.0 * y_1 - y_2
                         magnitude, speed, excess_guess, iterations = solve_flow_step(
-                            driving, k1, inverse_k1, beta, fy, inverse_fy, damping, hedstrom_loss, transition_speed,
-                            excess_guess)  # fmt: skip
+                            driving, k1, inverse_k1, beta, fy, inverse_yield, damping_now, hedstrom_loss,
+                            transition_speed, excess_guess)  # fmt: skip
                         if sequential:
                             y_3, y_2, y_1 = y_2, y_1, excess_guess
                             history += 1
@@ -1025,8 +1036,8 @@ def _step_loop(
                     # ---- flow reversal inside this piece: the damper locks there
                     t_event = t_end
                     if locate_events != 0:
-                        kind = roots.ROOT_BAND if general else roots.ROOT_REVERSAL
-                        if general:
+                        kind = roots.ROOT_BAND if gas_on else roots.ROOT_REVERSAL
+                        if gas_on:
                             args = roots.pack(mode, t_piece, x1, v1 + mode * creep_speed, spring_extension(fy, fy, k, slots))
                         else:
                             args = roots.pack(mode, t_piece, x1, v1 + mode * creep_speed if creep else v1, k, fy)
@@ -1034,7 +1045,7 @@ def _step_loop(
                         if f_low <= 0.0:
                             t_event = t_piece
                         else:
-                            f_high = roots.position_residual(kind, x_b, t_end, args) if general else driving - fy
+                            f_high = roots.position_residual(kind, x_b, t_end, args) if gas_on else driving - fy
                             t_event = roots.locate_time(kind, t_piece, t_end, f_low, f_high, args, motion_code, params,
                                                         tt, xx, vv, aa, slots)
                             if not (t_event == t_event):

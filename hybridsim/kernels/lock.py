@@ -594,6 +594,25 @@ def creep_piece(t_piece, t_end, x1, x_a, v_a, a_a, spring_a, force_a, parallel_a
 
 
 @inline_kernel
+def flow_step_constants(regular, slow_on, h, stiffness, damping, yield_force, k1_full, inverse_k1_full, beta_full,
+                        inverse_yield_full):
+    """``(K1, 1 / K1, beta, 1 / F_y)`` of a bilinear flow step of ``h`` s (:func:`solve_flow_step`'s constants).
+
+    A regular step takes the run's full-step values; where a lag or the temperature moves F_y or
+    c every step (``slow_on``) the step's own beta and 1 / F_y (a division each, not a solve).
+    """
+    if regular:
+        k1, inverse_k1 = k1_full, inverse_k1_full
+        beta = damping * inverse_k1_full if slow_on else beta_full
+    else:
+        k1 = 0.5 * stiffness * h
+        inverse_k1 = 1.0 / k1
+        beta = damping * inverse_k1
+    inverse_yield = (1.0 / yield_force if yield_force > 0.0 else 0.0) if slow_on else inverse_yield_full
+    return k1, inverse_k1, beta, inverse_yield
+
+
+@inline_kernel
 def power(force, parallel, velocity, parallel_on):
     """Power of the piston force (W): ``(F + F_p) v``, or ``F v`` where the parallel hook is off."""
     if parallel_on:
@@ -976,8 +995,7 @@ def _step_loop(
                 iterations = 0
                 creep_speed = preyield_creep_speed(fy, c, slots) if creep else 0.0
                 if gas_on:
-                    # the gas spring's extension is not linear in the force: the general flow solve
-                    # (with pre-yield flow the Bingham part u = v1 - s v_y: x1 also moves s v_y h)
+                    # the gas spring's general flow solve (with creep the Bingham part u = v1 - s v_y; x1 moves s v_y h)
                     magnitude, speed, iterations = solve_flow_general(
                         mode, x_b, x1 + mode * creep_speed * h, v1 - mode * creep_speed, h, fy, c, k, hedstrom_loss,
                         transition_speed, mode * spring_a, slots)  # fmt: skip
@@ -985,21 +1003,13 @@ def _step_loop(
                         return SOLVE_FAILED, n_events, n_steps, t_piece
                     flowing = iterations > 0
                 else:
-                    # the bilinear spring: the seed's flow solve, with the step's F_y and c where a lag or
-                    # the temperature moves them every step (the same trapezoid as the general solve)
+                    # the bilinear spring: the seed's flow solve, with the step's F_y and c (a lag, a temperature)
                     regular = full_step and t_piece == t
                     # a whole step, possibly stretched onto a stop: it continues the predictor's sequence
                     sequential = t_piece == t and abs(h - dt) <= snap
                     damping_now = c if general else damping  # equal on the seed path; c follows the temperature
-                    if regular and not slow_on:
-                        k1, inverse_k1, beta = k1_full, inverse_k1_full, beta_full
-                    elif regular:
-                        k1, inverse_k1, beta = k1_full, inverse_k1_full, damping_now * inverse_k1_full
-                    else:
-                        k1 = 0.5 * k * h
-                        inverse_k1 = 1.0 / k1
-                        beta = damping_now * inverse_k1
-                    inverse_yield = (1.0 / fy if fy > 0.0 else 0.0) if slow_on else inverse_fy
+                    k1, inverse_k1, beta, inverse_yield = flow_step_constants(
+                        regular, slow_on, h, k, damping_now, fy, k1_full, inverse_k1_full, beta_full, inverse_fy)
                     driving = mode * (k * (x_b - x1 - 0.5 * h * (v1 + mode * creep_speed if creep else v1))) + 0.5 * fy
                     flowing = driving > fy
                     if flowing:

@@ -81,8 +81,8 @@ def test_newton_per_step_counts_iterations_with_an_effect_on(name):
     (a few Newton iterations per flowing step)."""
     size = {effects.get(name).size.name: effects.get(name).generator[effects.get(name).size.name]}
     result = simulate(CONFIG, MOTION, 2.0, duration_s=0.5, dt_s=1e-5, effects={name: size})
-    seed = simulate(CONFIG, MOTION, 2.0, duration_s=0.5, dt_s=1e-5)
     if name in ("thermal_drift", "field_lag"):
+        seed = simulate(CONFIG, MOTION, 2.0, duration_s=0.5, dt_s=1e-5)
         assert result.newton_per_step == pytest.approx(seed.newton_per_step, rel=0.05)
     else:
         assert 2.0 <= result.newton_per_step <= 60.0

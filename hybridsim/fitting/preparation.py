@@ -24,11 +24,14 @@ from hybridsim.errors import InputError, NumericalError
 
 #: Largest simulation step used for recordings, s (an integer fraction of the sample interval):
 #: one step per sample at 3 kHz, three at 1 kHz.  Chosen from accuracy, not from the sample
-#: interval: every catalogue effect at its generator size is simulated within 0.06 of a 1 %
-#: force-noise floor of a 16 times finer step at this bound, on a 1 kHz ER set and a 3 kHz MR
-#: white-noise set (the trapezoid is second order, the field lag's included;
-#: ``tests/test_fit_step.py``).  A step a third longer than the 2.5e-4 s it replaced is a
-#: quarter fewer steps at 1 kHz and half at 3 kHz, on every fit and diagnosis.
+#: interval: on a 1 kHz ER set every catalogue effect at its generator size is simulated within
+#: 0.06 of a 1 % force-noise floor of a 16 times finer step at this bound (the test's bound: 0.1,
+#: ``tests/test_effects.py``), and on a 3 kHz MR white-noise set the seed model, a lag, a
+#: temperature, a fluid mass, air and seal friction within 0.03 (``tests/test_white_noise_mr.py``
+#: tests the seed model and the lag).  The trapezoid is second order, the plain lag's included;
+#: a slew-limited lag and a lag beside a fluid mass are still first order in the lag
+#: (docs/notes.md, round 25).  A step a third longer than the 2.5e-4 s it replaced is a quarter
+#: fewer steps at 1 kHz and half at 3 kHz, on every fit and diagnosis.
 MAX_STEP_S = 1.0 / 3000.0
 
 

@@ -40,8 +40,8 @@ SUM_WORK_START = 0
 SUM_WORK_END = 1
 SUM_DISSIPATION_START = 2
 SUM_DISSIPATION_END = 3
-#: Iterations of the flow-step solves (technique 1: Newton/Halley on the cubic, or the bracketed
-#: solve of the general path), summed over the run.
+#: Iterations of the flow-step solves (technique 1: Newton/Halley on the cubic, or the general
+#: path's Newton with its bracketed fallback where gas or a fluid mass is on), summed over the run.
 SUM_NEWTON_ITERATIONS = 4
 SUM_FLOW_SOLVES = 5
 SUM_PEAK_FORCE = 6

@@ -29,12 +29,13 @@ rule, the same order as the integrator, and stored at the loop-area window.
 The candidate physics enter this one loop through the hooks of
 :mod:`hybridsim.kernels.hooks` (``docs/design.md``, "Kernel hooks"): parallel
 piston forces add to the force and the work of every piece; the slow states
-(lagged yield force, fluid temperature) are stepped at step start; a gas-laden
-spring, a changing yield force or damping, or a fluid mass switch the flow step
-to the *general path* -- a warm-started Newton in the force magnitude (or, with a
-fluid mass, in the fluid velocity, with stick and slip located inside the step),
-the valve's inverse in closed form, no nested solve, a bracketed solve the fallback --
-events on the extension, the sinusoid advanced by the seed's rotation -- while the stops, lock
+(lagged yield force, fluid temperature) are stepped at step start and, on the
+bilinear spring, keep the seed's own flow solve with the step's yield force and
+damping (:func:`flow_step_constants`); a gas-laden spring or a fluid mass switch
+the flow step to the *general path* -- a warm-started Newton in the force magnitude
+(or, with a fluid mass, in the fluid velocity, with stick and slip located inside
+the step), the valve's inverse in closed form, no nested solve, a bracketed solve the
+fallback -- events on the extension; the sinusoid is advanced by the seed's rotation on both, while the stops, lock
 and unlock, flow reversal, event log and work stay the same code.  With every
 slot zero the loop is the seed model to the last bit.  Pre-yield flow replaces
 the rigid lock by a creeping one (:func:`creep_piece`) and runs either flow
@@ -769,8 +770,9 @@ def run_lock_logic(
         Time reached (the end, or where the status arose), s.
     """
     parallel_on, slow_on, gas_on, fluid_mass = hook_flags(slots)
-    # the general path: a state-dependent spring, damping or yield force, or a fluid mass -- the flow
-    # step is solved in the force (or the velocity), events on the extension, motion evaluated directly.
+    # the general path: a state-dependent spring, damping or yield force, or a fluid mass -- the step
+    # start's slow states; with gas or a fluid mass the flow step solved in the force (or the velocity),
+    # events on the extension; on the bilinear spring the seed's flow solve with the step's F_y and c.
     # The loop is instantiated twice: once for any hook (the path decided at run time), once for the
     # seed model with every hook a constant zero, so the seed path carries none of the hooks' code.
     # The two are numba specialisations of one cached kernel: a constant argument reaches it as a

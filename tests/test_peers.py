@@ -221,28 +221,22 @@ def test_forward_difference_steps_are_scipys_inside_the_bounds():
     narrower than the step."""
     from scipy.optimize._numdiff import approx_derivative
 
-    from hybridsim.peers.fit import forward_difference_steps
+    from hybridsim.peers.fit import forward_difference_jacobian, forward_difference_steps
 
     def fun(theta):
         return np.array([np.sin(theta[0]) * theta[1], np.exp(theta[2]) - theta[3] ** 3, theta.sum(), theta[4] ** 2])
+
+    def batched(points):
+        assert all(lower[i] <= p[i] <= upper[i] for p in points for i in range(p.size))  # every step inside the box
+        return [fun(p) for p in points]
 
     x0 = np.array([0.0, 1.0 - 1e-9, -2.5, 3.0, 0.0])
     lower = np.array([-1.0, -1.0, -2.5, 3.0 - 2e-7, 0.0])
     upper = np.array([1.0, 1.0, 0.0, 3.0 + 1e-7, 1e-9])
     f0 = fun(x0)
     expected = approx_derivative(fun, x0, method="2-point", rel_step=1e-6, f0=f0, bounds=(lower, upper))
-    steps = forward_difference_steps(x0, lower, upper, 1e-6)
-    ours = np.empty((x0.size, f0.size))
-    for i in range(x0.size):
-        moved = np.copy(x0)
-        moved[i] = x0[i] + steps[i]
-        assert lower[i] <= moved[i] <= upper[i]
-        ours[i] = (fun(moved) - f0) / ((x0[i] + steps[i]) - x0[i])
-    np.testing.assert_array_equal(ours.T, expected)
+    np.testing.assert_array_equal(forward_difference_jacobian(batched, x0, f0, lower, upper, 1e-6), expected)
     unbounded = approx_derivative(fun, x0, method="2-point", rel_step=1e-6, f0=f0)
-    steps = forward_difference_steps(x0, np.full(5, -np.inf), np.full(5, np.inf), 1e-6)
-    assert np.all(steps != 0.0)
-    for i in range(x0.size):
-        moved = np.copy(x0)
-        moved[i] = x0[i] + steps[i]
-        np.testing.assert_array_equal((fun(moved) - f0) / ((x0[i] + steps[i]) - x0[i]), unbounded[:, i])
+    lower, upper = np.full(5, -np.inf), np.full(5, np.inf)
+    assert np.all(forward_difference_steps(x0, lower, upper, 1e-6) != 0.0)
+    np.testing.assert_array_equal(forward_difference_jacobian(batched, x0, f0, lower, upper, 1e-6), unbounded)

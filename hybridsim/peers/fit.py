@@ -168,6 +168,24 @@ def forward_difference_steps(x0, lower, upper, rel_step):
     return adjusted
 
 
+def forward_difference_jacobian(residuals, point, centre_value, lower, upper, rel_step):
+    """SciPy's two-point Jacobian (its steps, :func:`forward_difference_steps`) with every column's
+    residual from one call of ``residuals(points)`` (a list of parameter vectors -> a list of residuals).
+
+    Returns the Jacobian, shape ``(centre_value.size, point.size)``, laid out as SciPy lays out its own.
+    """
+    steps = forward_difference_steps(point, lower, upper, rel_step)
+    shifted = []
+    for i in range(point.size):
+        moved = np.copy(point)
+        moved[i] = point[i] + steps[i]
+        shifted.append(moved)
+    transposed = np.empty((point.size, centre_value.size))
+    for i, value in enumerate(residuals(shifted)):
+        transposed[i] = (value - centre_value) / ((point[i] + steps[i]) - point[i])
+    return transposed.T
+
+
 def _run(model, vector, samples):
     force = np.empty(samples.t.size)
     status, _ = kernel.run_peer(model.code, samples.t, samples.x, samples.v, samples.command, vector, force)
@@ -311,18 +329,9 @@ def fit_peer(prepared, name, *, holdout, filter_command=None, max_nfev=150):
         upper = np.where(positive, centre + LOG_SPAN, BETA_RATIO_BOUNDS[1])
 
         def jacobian(point):
-            # SciPy's forward differences (diff_step 1e-6), every column's runs in one parallel batch
+            # every column's runs in one parallel batch
             centre_value = last["value"] if "theta" in last and np.array_equal(last["theta"], point) else residual(point)
-            steps = forward_difference_steps(point, lower, upper, DIFF_STEP)
-            shifted = []
-            for i in range(point.size):
-                moved = np.copy(point)
-                moved[i] = point[i] + steps[i]
-                shifted.append(moved)
-            transposed = np.empty((point.size, centre_value.size))
-            for i, value in enumerate(residuals(shifted)):
-                transposed[i] = (value - centre_value) / ((point[i] + steps[i]) - point[i])
-            return transposed.T
+            return forward_difference_jacobian(residuals, point, centre_value, lower, upper, DIFF_STEP)
 
         return least_squares(residual, theta, jac=jacobian, bounds=(lower, upper), method="trf",
                              x_scale="jac", max_nfev=nfev, ftol=1e-10, xtol=1e-10)

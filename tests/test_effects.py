@@ -295,6 +295,158 @@ def test_a_field_lag_converges_at_second_order_against_an_independent_solver():
     assert errors[0] < 1e-4 * np.max(np.abs(reference))  # 6e-6 measured (the end value at both ends: 3e-3)
 
 
+def _gas_laden_seed_reference(damper, motion, yield_force, gas_fraction, context, times):
+    """The seed model with entrained gas in the columns, by SciPy's DOP853 at rtol 1e-12, in the spring force.
+
+    One column carrying ``f`` extends ``f (1 - phi) / k + phi V_c / (n A) ln(1 + f / (A p0))`` (the
+    liquid's compliance plus the gas's, ``phi V_c / (n p)`` integrated over ``p = p0 + f / A``,
+    n = 1.4); within the corner both columns carry ``|F| / 2``, beyond it one carries ``|F| - F_y / 2``
+    (seed eq. 6's bilinear structure).  With ``D(F)`` that extension, ``F' = (v - u(F)) / D'(F)``,
+    ``u`` the Buckingham-Reiner inverse, 0 within the yield (the lock is its flat part); the force is
+    ``F + m a``.  Written here from the physics, not from the kernel.
+    """
+    from scipy.integrate import solve_ivp
+
+    k, c, m = damper.stiffness_N_m, damper.damping_N_s_m, damper.mass_kg
+    omega = 2.0 * math.pi * motion.frequency_Hz
+    gas = gas_fraction * context.column_m3 / (1.4 * context.area_m2)
+    pressure_force = context.area_m2 * context.bladder_pressure_Pa
+
+    def compliance(force):  # dD/d|F|, m/N
+        magnitude = abs(force)
+        if magnitude <= yield_force:
+            return 0.5 * ((1.0 - gas_fraction) / k + gas / (pressure_force + 0.5 * magnitude))
+        return (1.0 - gas_fraction) / k + gas / (pressure_force + magnitude - 0.5 * yield_force)
+
+    def inverse(force):
+        magnitude = abs(force)
+        if magnitude <= yield_force:
+            return 0.0
+        return math.copysign((magnitude - yield_force) ** 2 * (magnitude + 0.5 * yield_force) / (c * magnitude**2), force)
+
+    def rhs(t, y):
+        return [(motion.amplitude_m * omega * math.cos(omega * t) - inverse(y[0])) / compliance(y[0])]
+
+    solution = solve_ivp(rhs, (0.0, float(times[-1])), [0.0], method="DOP853", rtol=1e-12, atol=1e-9, dense_output=True,
+                         max_step=1e-4)
+    return solution.sol(times)[0] - m * omega**2 * motion.amplitude_m * np.sin(omega * times)
+
+
+def test_entrained_air_converges_at_second_order_against_an_independent_solver():
+    """Reference: :func:`_gas_laden_seed_reference` (SciPy at rtol 1e-12).  A clear gas fraction
+    (1e-3, five times the generator's) under a 2 Hz, 8 mm sine at 2 kV/mm: the force error falls as
+    the square of the step, and the flow solve needs about one Newton iteration per step (it starts
+    from a predictor of the last three steps' forces and stops on the error the step leaves, as the
+    seed's solve does; it took three before, from the step start's force)."""
+    motion = SineMotion(X, 2.0)
+    context = EffectContext()
+    gas_fraction = 1e-3
+    steps = (1e-4, 5e-5, 2.5e-5)
+    errors = []
+    reference = None
+    for dt in steps:
+        result = simulate(TRUTH, motion, 2.0, duration_s=0.75, dt_s=dt, sample_hz=2000.0,
+                          effects={"entrained_air": {"gas_fraction": gas_fraction}}, effect_context=context)
+        if reference is None:  # the same sample times at every step
+            reference = _gas_laden_seed_reference(TRUTH, motion, float(TRUTH.yield_force(2.0)), gas_fraction, context,
+                                                  result.t)
+        errors.append(np.max(np.abs(result.force - reference)))
+        assert 0.5 < result.newton_per_step < 1.3
+    order = np.polyfit(np.log(steps), np.log(errors), 1)[0]
+    assert 1.8 < order < 2.4  # 1.99 measured (0.0073, 0.0018, 0.00046 N)
+    assert errors[0] < 2e-5 * np.max(np.abs(reference))  # 5e-6 measured
+
+
+def _fluid_mass_reference(damper, motion, yield_force, fluid_mass, times):
+    """The seed model with a fluid mass between spring and valve, by SciPy's DOP853 at rtol 1e-11.
+
+    Slipping in direction ``s``: ``m_f v1' = kappa(x - x1) - chi(v1)``, ``x1' = v1``, with ``chi`` the
+    ideal Bingham valve (the largest root of ``G^3 - (c |v| + 1.5 F_y) G^2 + F_y^3 / 2``, by Newton
+    from ``c |v| + 1.5 F_y``, where the cubic is convex); the slip ends where ``v1`` returns to 0
+    (a terminal event), and the fluid sticks there if ``|kappa| <= F_y``.  Stuck, ``x1`` holds until
+    ``|kappa| = F_y`` (a terminal event).  The force is ``kappa + m a``.  Written here, not from the kernel.
+    """
+    from scipy.integrate import solve_ivp
+
+    k, c, m = damper.stiffness_N_m, damper.damping_N_s_m, damper.mass_kg
+    omega = 2.0 * math.pi * motion.frequency_Hz
+
+    def piston(t):
+        return motion.amplitude_m * math.sin(omega * t)
+
+    def spring(d):
+        corner = 0.5 * yield_force / k
+        return 2.0 * k * d if abs(d) <= corner else k * d + math.copysign(0.5 * yield_force, d)
+
+    def valve(v, direction):
+        if v * direction <= 0.0:
+            return direction * yield_force  # the slip's own limit at rest
+        top = c * abs(v) + 1.5 * yield_force
+        g = top
+        for _ in range(100):
+            step = (g * g * (g - top) + 0.5 * yield_force**3) / (g * (3.0 * g - 2.0 * top))
+            g -= step
+            if abs(step) <= 1e-15 * g:
+                break
+        return math.copysign(g, v)
+
+    def slip(t, y, direction):
+        return [y[1], (spring(piston(t) - y[0]) - valve(y[1], direction)) / fluid_mass]
+
+    def slip_ends(t, y, direction):
+        # the speed back at rest; 1e-15 m/s off zero so that a slip from rest does not end where it starts
+        return direction * y[1] - 1e-15
+
+    def unlocks(t, y, direction):
+        return abs(spring(piston(t) - y[0])) - yield_force
+
+    slip_ends.terminal = unlocks.terminal = True
+    slip_ends.direction, unlocks.direction = -1.0, 1.0
+    x1, v1, direction, t = 0.0, 0.0, 0, 0.0  # at rest, the spring unloaded: stuck
+    force = np.full(times.size, np.nan)
+    while t < times[-1]:
+        if direction == 0:
+            solution = solve_ivp(lambda t, y, s: [0.0, 0.0], (t, times[-1]), [x1, 0.0], args=(0,), events=unlocks,
+                                 max_step=1e-4, dense_output=True, rtol=1e-11, atol=1e-14)
+        else:
+            solution = solve_ivp(slip, (t, times[-1]), [x1, v1], args=(direction,), method="DOP853", events=slip_ends,
+                                 max_step=1e-4, dense_output=True, rtol=1e-11, atol=[1e-14, 1e-11])
+        end = solution.t[-1]
+        inside = (times >= t) & ((times < end) | (end >= times[-1]))
+        for i in np.flatnonzero(inside):
+            force[i] = spring(piston(times[i]) - solution.sol(times[i])[0]) - m * omega**2 * piston(times[i])
+        x1, v1, t = float(solution.y[0, -1]), 0.0, float(end)
+        load = spring(piston(t) - x1)
+        if direction == 0:  # unlocked: slip the way the spring pushes
+            direction = 1 if load > 0.0 else -1
+        else:  # the slip came to rest: the other way if the spring pushes past the yield force, else stuck
+            direction = -direction if -direction * load > yield_force else 0
+    return force
+
+
+def test_fluid_inertia_converges_at_second_order_against_an_independent_solver():
+    """Reference: :func:`_fluid_mass_reference` (SciPy at rtol 1e-11, sticks and unlocks as events).
+    A 2 kg fluid mass under a 2 Hz, 8 mm sine at 2 kV/mm, true stick-slip: the force error falls as
+    the square of the step, and the slip solve needs about one Newton iteration per step (from a
+    predictor of the last steps' valve forces, stopping on the error the step leaves, the step
+    start's valve force carried from the last step instead of a cubic solve; 2.4 iterations and a
+    cubic per step before)."""
+    motion = SineMotion(X, 2.0)
+    steps = (1e-4, 5e-5, 2.5e-5)
+    errors = []
+    reference = None
+    for dt in steps:
+        result = simulate(TRUTH, motion, 2.0, duration_s=0.5, dt_s=dt, sample_hz=2000.0,
+                          effects={"fluid_inertia": {"fluid_mass_kg": 2.0}})
+        if reference is None:  # the same sample times at every step
+            reference = _fluid_mass_reference(TRUTH, motion, float(TRUTH.yield_force(2.0)), 2.0, result.t)
+        errors.append(np.max(np.abs(result.force - reference)))
+        assert 0.5 < result.newton_per_step < 1.3
+    order = np.polyfit(np.log(steps), np.log(errors), 1)[0]
+    assert 1.8 < order < 2.4  # 2.10 measured (0.0133, 0.0031, 0.00072 N)
+    assert errors[0] < 2e-5 * np.max(np.abs(reference))  # 6e-6 measured
+
+
 @pytest.mark.parametrize("name", ["none"] + [n for n in effects.catalogue_names() if effects.get(n).generator])
 def test_the_fit_step_keeps_every_effect_within_a_tenth_of_a_percent_noise_floor(name, tmp_path_factory):
     """The step a fit takes on 1 kHz recordings (three per sample, ``preparation.MAX_STEP_S``): each

@@ -77,15 +77,17 @@ def test_newton_per_step_counts_iterations_with_an_effect_on(name):
     """Slot 4 was the Newton count, the table extrapolations and the temperature rise: with an
     effect on, newton_per_step read 0 or a temperature.  It counts the flow-step solver's iterations
     now: with a lag or a temperature on the bilinear spring that is the seed's own flow solve (its
-    predictor and Halley step: the seed path's count), with gas or a fluid mass the general solve's
-    (a few Newton iterations per flowing step)."""
+    predictor and Halley step: the seed path's count), with gas or a fluid mass the general solve's,
+    which starts from the same kind of predictor (of the force) and stops on the error its step
+    leaves: about the seed's count too (it was 2.8 and 2.4 per step, from the step start's force
+    and with a second evaluation to confirm the first)."""
     size = {effects.get(name).size.name: effects.get(name).generator[effects.get(name).size.name]}
     result = simulate(CONFIG, MOTION, 2.0, duration_s=0.5, dt_s=1e-5, effects={name: size})
+    seed = simulate(CONFIG, MOTION, 2.0, duration_s=0.5, dt_s=1e-5)
     if name in ("thermal_drift", "field_lag"):
-        seed = simulate(CONFIG, MOTION, 2.0, duration_s=0.5, dt_s=1e-5)
         assert result.newton_per_step == pytest.approx(seed.newton_per_step, rel=0.05)
     else:
-        assert 2.0 <= result.newton_per_step <= 60.0
+        assert 0.5 * seed.newton_per_step <= result.newton_per_step <= 1.3 * seed.newton_per_step
 
 
 def test_temperature_rise_has_its_own_slot_and_equals_heat_over_capacity():

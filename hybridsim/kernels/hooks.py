@@ -220,6 +220,26 @@ def spring_compliance(magnitude, yield_force, stiffness, slots):
 
 
 @inline_kernel
+def spring_compliance_fall(magnitude, yield_force, stiffness, slots):
+    """-d^2|d| / d|F|^2 (m/N^2) at spring force magnitude ``magnitude``: >= 0, 0 without gas.
+
+    The gas column stiffens as it is compressed (``d_col'' = -gas / (A p0 + f)^2``); a flow
+    solve in the force bounds its Newton error after a step with it.
+    """
+    phi = slots[layout.SPRING_GAS_FRACTION]
+    if phi <= 0.0:
+        return 0.0
+    gas = phi * slots[layout.SPRING_COLUMN] / (slots[layout.SPRING_POLYTROPIC] * slots[layout.SPRING_AREA])
+    pressure_force = slots[layout.SPRING_AREA] * slots[layout.SPRING_GAS_PRESSURE]
+    if magnitude <= yield_force:
+        # within the corner both columns carry |F| / 2: the chain rule's two halves
+        column_force = pressure_force + 0.5 * magnitude
+        return 0.25 * gas / (column_force * column_force)
+    column_force = pressure_force + magnitude - 0.5 * yield_force
+    return gas / (column_force * column_force)
+
+
+@inline_kernel
 def spring_tangent(extension, force, yield_force, stiffness, slots):
     """d kappa / d d (N/m) at extension ``extension`` (m) where the spring carries ``force`` (N)."""
     if slots[layout.SPRING_GAS_FRACTION] > 0.0:

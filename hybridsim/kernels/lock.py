@@ -63,6 +63,7 @@ from hybridsim.kernels.hooks import (
     slow_states_at_step_start,
     spring,
     spring_compliance,
+    spring_compliance_fall,
     spring_extension,
     spring_of,
     spring_tangent,
@@ -238,7 +239,8 @@ def flow_speed_of(creep, magnitude, yield_force, damping, hedstrom_loss, transit
 
 
 @kernel
-def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffness, loss, speed_c, guess, slots):
+def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffness, loss, speed_c, guess,
+                       yield_extension, slots):  # fmt: skip
     """Force magnitude ``G`` and end speed of a trapezoidal flow step with a general spring (the spring hook).
 
     The extension ``d(G)`` is explicit, so ``x1`` and the end speed ``u(G)`` follow from
@@ -247,10 +249,11 @@ def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffn
     when the step has no flowing solution (``u(F_y) <= 0``: flow reversal inside the
     step), or iterations -2 when the solve failed.  ``guess`` (N): a force near the root (the
     step start's), from which :func:`flow_force_newton` starts; the bracketed solve is the fallback.
+    ``yield_extension``: the spring's ``d(F_y)``, m (0 without field).
     """
     if loss <= 0.0:
         g, u, iterations = flow_force_newton(direction * (2.0 * (x_end - x1) / h - v1), h, yield_force, damping,
-                                             stiffness, guess, slots)  # fmt: skip
+                                             stiffness, guess, yield_extension, slots)  # fmt: skip
         if iterations != -2:
             return g, u, iterations
     u_low = roots.flow_speed(yield_force, direction, x_end, x1, v1, h, yield_force, stiffness, slots)
@@ -275,8 +278,32 @@ def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffn
     return g, max(u, 0.0), iterations
 
 
+@inline_kernel
+def spring_speed_at_yield(gas_on, reach, h, yield_extension, linear_rate):
+    """The spring's end speed (m/s) of :func:`flow_force_newton` at ``y = 0``, where the valve's is 0.
+
+    The step flows only where it is positive; asked once, and only where the guess does not
+    already show it.
+    """
+    if gas_on:
+        return reach - 2.0 * yield_extension / h
+    return reach - 0.5 * linear_rate
+
+
+@inline_kernel
+def gas_corner(yield_force, corner_yield_force, corner, stiffness, slots):
+    """(|d| of the gas-laden spring at F_y, m; the F_y it belongs to): ``corner`` kept while F_y is.
+
+    A log per evaluation, asked at every locked step and by every flow solve: solved again only
+    when F_y has moved (a field switch, a lag).
+    """
+    if yield_force == corner_yield_force:
+        return corner, corner_yield_force
+    return spring_extension(yield_force, yield_force, stiffness, slots), yield_force
+
+
 @kernel
-def flow_force_newton(reach, h, yield_force, damping, stiffness, guess, slots):
+def flow_force_newton(reach, h, yield_force, damping, stiffness, guess, yield_extension, slots):
     """Force magnitude ``G`` (N) of a general flow step by Newton with the valve's inverse in closed form.
 
     The step's end speed from the spring, ``reach - 2 d(G) / h`` (``reach = s (2 (x_end - x1)
@@ -284,7 +311,13 @@ def flow_force_newton(reach, h, yield_force, damping, stiffness, guess, slots):
     ``(F_y / c) y^2 (y + 1.5) / (1 + y)^2`` (without field, ``y = G`` and ``G / c``).  The
     difference decreases in ``y``: one simple root, no nested solve (neither the cubic nor, on
     the bilinear spring, ``d = (G - F_y / 2) / k``, any spring inverse).  Newton from ``guess``
-    (the step start's force), kept inside the bracket it learns (``y = 0`` is below the root).
+    (a predictor from the last steps' forces, or the step start's), kept inside the bracket it
+    learns (``y = 0`` is below the root).  As in the seed's solve, a step ends the iteration when
+    the error it leaves, bounded from the residual's curvature (``|R''| step^2 / (2 |R'|)``), is
+    below rounding: from a good guess that is one evaluation, not a second to confirm it.  Whether
+    the step flows at all (the spring's speed at ``y = 0`` positive) is asked only when the root
+    lies below the guess: above it, the decreasing residual is positive at 0 too.
+    ``yield_extension``: ``d(F_y)`` (m; 0 without field), the caller's (see :func:`gas_corner`).
     Returns (G, the end speed m/s, iterations) as :func:`solve_flow_general` does; iterations
     -2 when it did not converge in 40 (the caller then takes the bracketed solve).
     """
@@ -298,42 +331,54 @@ def flow_force_newton(reach, h, yield_force, damping, stiffness, guess, slots):
     valve_ratio = yield_force / damping if field else 1.0 / damping
     spring_rate = 2.0 * scale / h
     linear_rate = spring_rate / stiffness  # d(spring speed)/dy on the bilinear spring beyond yield
-    # at y = 0 the valve's speed is 0: the step flows where the spring's is positive there
-    if (reach - 2.0 * spring_extension(offset, yield_force, stiffness, slots) / h if gas_on
-            else reach - 0.5 * linear_rate) <= 0.0:
-        return math.nan, math.nan, -1
     low = 0.0
     high = 1e300  # no upper bound yet (finite: the width test below must not read inf <= inf)
+    flows = False  # the spring's speed at y = 0 is known positive
     y = (guess - offset) / scale
     if not (y > 0.0):
+        if spring_speed_at_yield(gas_on, reach, h, yield_extension, linear_rate) <= 0.0:
+            return math.nan, math.nan, -1
+        flows = True
         y = 1e-3 if field else 0.5 * damping * reach
     for it in range(40):
         force = offset + scale * y
         if gas_on:
             spring_speed = reach - 2.0 * spring_extension(force, yield_force, stiffness, slots) / h
             spring_slope = spring_rate * spring_compliance(force, yield_force, stiffness, slots)
+            spring_curvature = spring_rate * scale * spring_compliance_fall(force, yield_force, stiffness, slots)
         else:
             spring_speed = reach - linear_rate * (y + 0.5)
             spring_slope = linear_rate
+            spring_curvature = 0.0
         if field:
             inverse_w = 1.0 / (1.0 + y)
             valve_speed = valve_ratio * y * y * (y + 1.5) * inverse_w * inverse_w
             valve_slope = valve_ratio * y * (y * y + 3.0 * y + 3.0) * inverse_w * inverse_w * inverse_w
+            valve_curvature = 3.0 * valve_ratio * inverse_w * inverse_w * inverse_w * inverse_w
         else:
             valve_speed = valve_ratio * y
             valve_slope = valve_ratio
+            valve_curvature = 0.0
         residual = spring_speed - valve_speed
         if residual > 0.0:
             low = y
+            flows = True
         else:
             high = y
+            if not flows:
+                if spring_speed_at_yield(gas_on, reach, h, yield_extension, linear_rate) <= 0.0:
+                    return math.nan, math.nan, -1
+                flows = True
         slope = spring_slope + valve_slope  # -dR/dy > 0
         step = residual / slope
-        # Newton's error after a step this small is ~ step^2 / y: below rounding
-        if abs(step) <= 1e-15 * (y + offset / scale) + 4e-16 * abs(reach) / slope or high - low <= 4e-16 * (y + 1.0):
-            # the spring's speed at the root, from this evaluation (exact on the bilinear spring)
-            return offset + scale * (y + step), max(spring_speed - spring_slope * step, 0.0), it + 1
         y_next = y + step
+        # Newton's error after this step, |R''| step^2 / (2 |R'|) (R'' = spring'' - valve'', both >= 0:
+        # their sum bounds it), against rounding of y and of the residual's largest term
+        error_after = 0.5 * (spring_curvature + valve_curvature) * step * step / slope
+        tolerance = 1e-15 * (y + offset / scale) + 4e-16 * abs(reach) / slope
+        if (error_after <= tolerance and low <= y_next <= high) or high - low <= 4e-16 * (y + 1.0):
+            # the spring's speed at the root, from this evaluation (exact on the bilinear spring)
+            return offset + scale * y_next, max(spring_speed - spring_slope * step, 0.0), it + 1
         if not (low < y_next < high):
             y_next = 0.5 * (low + high)
         y = y_next
@@ -379,15 +424,20 @@ def solve_inertia_step(v1, force_a, chi_a, x_end, x1, h, fluid_mass, yield_force
 
 @kernel
 def inertia_slip_newton(direction, v1, spring_a, chi_a, x_end, x1, h, fluid_mass, yield_force, damping, stiffness,
-                        slots):  # fmt: skip
+                        valve_guess, slots):  # fmt: skip
     """End velocity and valve force of a step slipping in ``direction``, ideal valve: Newton, no nested solve.
 
     In ``y = G / F_y - 1`` (``G`` the valve force's magnitude at the step end) the speed is
     Buckingham-Reiner's ``u = F_y y^2 (y + 1.5) / (c (1 + y)^2)`` (without field ``y = u``,
     ``G = c u``), so ``s R`` of :func:`inertia_residual` is explicit in ``y`` and increases
     (slope ``u' (m_f + h^2 kappa' / 4) + h G' / 2 > 0``); ``s R(0) < 0`` where the step slips
-    (the caller's test).  Newton from the step start's valve force ``chi_a``, inside the
-    bracket it learns.  Returns (v m/s, chi(v) N, iterations); iterations -1 when it did not
+    (the caller's test).  Newton from ``valve_guess`` (the magnitude of the valve force, N: the
+    caller's predictor from the last steps) or, where that is not positive, the step start's
+    valve force ``chi_a``, inside the bracket it learns.  On the bilinear spring a step ends the
+    iteration when the error it leaves, ``|R''| step^2 / (2 R')`` with ``R'' = u'' (m_f + h^2
+    kappa' / 4)`` (the valve force is linear in ``y``), is below rounding and the step stays on
+    one side of the spring's corner; with gas, when the step itself is below rounding.
+    Returns (v m/s, chi(v) N, iterations); iterations -1 when it did not
     converge in 40 (the caller then takes the bracketed solve).
     """
     field = yield_force > 0.0
@@ -396,15 +446,19 @@ def inertia_slip_newton(direction, v1, spring_a, chi_a, x_end, x1, h, fluid_mass
     corner = 0.5 * yield_force / stiffness  # of the bilinear spring (seed eq. 6), written out below
     low = 0.0
     high = 1e300  # no upper bound yet (finite: the width test below must not read inf <= inf)
-    y = max(direction * chi_a / yield_force - 1.0, 1e-6) if field else max(direction * v1, 1e-9)
+    if valve_guess > 0.0:
+        y = max(valve_guess / yield_force - 1.0, 1e-6) if field else max(valve_guess / damping, 1e-9)
+    else:
+        y = max(direction * chi_a / yield_force - 1.0, 1e-6) if field else max(direction * v1, 1e-9)
     for it in range(40):
         if field:
             inverse_w = 1.0 / (1.0 + y)
             speed = valve_ratio * y * y * (y + 1.5) * inverse_w * inverse_w
             speed_slope = valve_ratio * y * (y * y + 3.0 * y + 3.0) * inverse_w * inverse_w * inverse_w
+            speed_curvature = 3.0 * valve_ratio * inverse_w * inverse_w * inverse_w * inverse_w
             valve, valve_slope = yield_force * (1.0 + y), yield_force
         else:
-            speed, speed_slope, valve, valve_slope = y, 1.0, damping * y, damping
+            speed, speed_slope, speed_curvature, valve, valve_slope = y, 1.0, 0.0, damping * y, damping
         extension = x_end - x1 - 0.5 * h * (v1 + direction * speed)
         if gas_on:
             spring_end = spring(extension, yield_force, stiffness, slots)
@@ -424,7 +478,15 @@ def inertia_slip_newton(direction, v1, spring_a, chi_a, x_end, x1, h, fluid_mass
         step = residual * inverse_slope
         # rounding of the residual (~eps of its largest term) sets the floor of the step
         floor = 4e-16 * (fluid_mass * (speed + abs(v1)) + h * (abs(spring_a) + abs(chi_a) + abs(spring_end))) * inverse_slope
-        if abs(step) <= 4e-16 * y + floor or high - low <= 4e-16 * high:
+        if gas_on:
+            converged = abs(step) <= 4e-16 * y + floor
+        else:
+            # the end extension after the step, linearised: a step across the corner changes kappa'
+            extension_next = extension + 0.5 * h * direction * speed_slope * step
+            error_after = 0.5 * speed_curvature * (fluid_mass + 0.25 * h * h * tangent) * step * step * inverse_slope
+            converged = (error_after <= 4e-16 * y + floor and low <= y - step <= high
+                         and (abs(extension_next) <= corner) == (abs(extension) <= corner))  # fmt: skip
+        if converged or high - low <= 4e-16 * high:
             if high - low > 4e-16 * high:
                 y -= step
             if field:
@@ -440,8 +502,8 @@ def inertia_slip_newton(direction, v1, spring_a, chi_a, x_end, x1, h, fluid_mass
 
 @inline_kernel
 def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, v_b, a_b,
-                  yield_force, damping, stiffness, mass, loss, speed_c, fluid_mass, locate_events, parallel_on,
-                  slots, motion_code, params, tt, xx, vv, aa):  # fmt: skip
+                  yield_force, damping, stiffness, mass, loss, speed_c, fluid_mass, locate_events, chi_start,
+                  valve_guess, slots, motion_code, params, tt, xx, vv, aa):  # fmt: skip
     """One piece of a step with fluid inertia (the inertia hook): slip to the step end, or to a stick.
 
     The trapezoidal residual R(v) increases with v, so the piece can end still
@@ -450,29 +512,40 @@ def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x
     itself, which touches zero tangentially as it follows chi^-1).  The slip, every
     step's case, is :func:`inertia_slip_piece`, which takes no motion arrays (passing
     them cost every step more than its solve); only a stick, located on the motion,
-    calls :func:`inertia_stick_piece` with them.
+    calls :func:`inertia_stick_piece` with them.  ``chi_start``: chi(v1) (N) where the caller
+    knows it (the last slipping piece's end, with the same F_y and c), else NaN (then it is
+    solved from v1); ``valve_guess``: :func:`inertia_slip_newton`'s.  A fluid mass runs on the hooks'
+    instantiation only, so the parallel hook is the literal True here (30 arguments: one more and
+    Python 3.11 packs the call into ``*args``, which numba cannot inline).
 
     Returns
     -------
     (iterations, t_piece, x1, v1, new mode, spring_a, force_a, parallel_a, x_a, v_a, a_a,
-    work increment, dissipation increment, stuck) -- iterations < 0 when the solve failed;
-    ``stuck`` 1 when the piece ended at a stick (an event, logged by the caller).
+    work increment, dissipation increment, stuck, chi(v1) at the piece end N) -- iterations < 0
+    when the solve failed; ``stuck`` 1 when the piece ended at a stick (an event, logged by the
+    caller), and the valve force then NaN (set-valued at rest).
     """
     piece = inertia_slip_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, v_b, a_b,
-                               yield_force, damping, stiffness, mass, loss, speed_c, fluid_mass, parallel_on, slots)
+                               yield_force, damping, stiffness, mass, loss, speed_c, fluid_mass, True, chi_start,
+                               valve_guess, slots)  # fmt: skip
     if piece[13] >= 0:
         return piece
     return inertia_stick_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, yield_force,
-                               damping, stiffness, mass, loss, speed_c, fluid_mass, locate_events, parallel_on, slots,
-                               motion_code, params, tt, xx, vv, aa)  # fmt: skip
+                               damping, stiffness, mass, loss, speed_c, fluid_mass, locate_events, True, chi_start,
+                               slots, motion_code, params, tt, xx, vv, aa)  # fmt: skip
 
 
 @inline_kernel
 def inertia_slip_test(mode, t_piece, t_end, x1, v1, spring_a, x_b, yield_force, damping, stiffness, loss, speed_c,
-                      fluid_mass, slots):  # fmt: skip
+                      fluid_mass, chi_start, slots):  # fmt: skip
     """(chi at the piece start N, s R(s 0+) N s) of :func:`inertia_piece`: the piece slips to its end where < 0."""
     h = t_end - t_piece
-    chi_a = damper_force(v1, yield_force, damping, loss, speed_c) if v1 != 0.0 else mode * yield_force
+    if v1 == 0.0:
+        chi_a = mode * yield_force
+    elif chi_start == chi_start:
+        chi_a = chi_start  # the last piece's end: no cubic solve for what it already solved
+    else:
+        chi_a = damper_force(v1, yield_force, damping, loss, speed_c)
     # s R(s 0+) of inertia_residual, with chi(s 0+) = s F_y written out (no cubic solve at 1e-300)
     spring_slip = spring(x_b - x1 - 0.5 * h * (v1 + mode * 1e-300), yield_force, stiffness, slots)
     return chi_a, mode * (fluid_mass * (mode * 1e-300 - v1) - 0.5 * h * (spring_a - chi_a + spring_slip - mode * yield_force))
@@ -480,11 +553,12 @@ def inertia_slip_test(mode, t_piece, t_end, x1, v1, spring_a, x_b, yield_force, 
 
 @kernel
 def inertia_slip_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, v_b, a_b,
-                       yield_force, damping, stiffness, mass, loss, speed_c, fluid_mass, parallel_on, slots):  # fmt: skip
+                       yield_force, damping, stiffness, mass, loss, speed_c, fluid_mass, parallel_on, chi_start,
+                       valve_guess, slots):  # fmt: skip
     """:func:`inertia_piece` where the piece slips to its end; ``stuck`` -1 (the rest dummies) where it does not."""
     h = t_end - t_piece
     chi_a, q_end = inertia_slip_test(mode, t_piece, t_end, x1, v1, spring_a, x_b, yield_force, damping, stiffness, loss,
-                                     speed_c, fluid_mass, slots)  # fmt: skip
+                                     speed_c, fluid_mass, chi_start, slots)  # fmt: skip
     # from rest with the spring still above yield at the piece end, the fluid keeps slipping
     # (a rounding-level q_end >= 0 on a sliver of a step after an unlock is no stop)
     resting_push = v1 == 0.0 and mode * spring(x_b - x1, yield_force, stiffness, slots) > yield_force
@@ -492,7 +566,7 @@ def inertia_slip_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel
         iterations = -1
         if q_end < 0.0 and loss <= 0.0:
             v_end, chi_b, iterations = inertia_slip_newton(mode, v1, spring_a, chi_a, x_b, x1, h, fluid_mass,
-                                                           yield_force, damping, stiffness, slots)  # fmt: skip
+                                                           yield_force, damping, stiffness, valve_guess, slots)  # fmt: skip
         if iterations < 0:
             v_end, iterations = solve_inertia_step(v1, spring_a, chi_a, x_b, x1, h, fluid_mass, yield_force, damping,
                                                    stiffness, loss, speed_c, slots)  # fmt: skip
@@ -505,17 +579,17 @@ def inertia_slip_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel
         parallel_b = parallel_force(x_b, v_b, slots) if parallel_on else 0.0
         work = 0.5 * ((force_a + parallel_a) * v_a + (force_b + parallel_b) * v_b) * h
         dissipation = 0.5 * (chi_a * v1 + chi_b * v_end) * h
-        return iterations, t_end, x1_b, v_end, mode, spring_b, force_b, parallel_b, x_b, v_b, a_b, work, dissipation, 0
-    return 0, t_piece, x1, v1, mode, spring_a, force_a, parallel_a, x_a, v_a, 0.0, 0.0, 0.0, -1
+        return iterations, t_end, x1_b, v_end, mode, spring_b, force_b, parallel_b, x_b, v_b, a_b, work, dissipation, 0, chi_b
+    return 0, t_piece, x1, v1, mode, spring_a, force_a, parallel_a, x_a, v_a, 0.0, 0.0, 0.0, -1, math.nan
 
 
 @kernel
 def inertia_stick_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, yield_force,
-                        damping, stiffness, mass, loss, speed_c, fluid_mass, locate_events, parallel_on, slots,
+                        damping, stiffness, mass, loss, speed_c, fluid_mass, locate_events, parallel_on, chi_start, slots,
                         motion_code, params, tt, xx, vv, aa):  # fmt: skip
     """:func:`inertia_piece` where the fluid sticks inside the piece: the stick located on the motion."""
     chi_a, q_end = inertia_slip_test(mode, t_piece, t_end, x1, v1, spring_a, x_b, yield_force, damping, stiffness, loss,
-                                     speed_c, fluid_mass, slots)  # fmt: skip
+                                     speed_c, fluid_mass, chi_start, slots)  # fmt: skip
     t_event = t_end
     if locate_events != 0:
         # s R at the piece start with end velocity s 0+; from rest it starts at 0- (the spring force
@@ -535,7 +609,7 @@ def inertia_stick_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, paralle
     new_mode = LOCKED
     if abs(spring_e) > yield_force:
         new_mode = 1 if spring_e > 0.0 else -1
-    return 0, t_event, x1, 0.0, new_mode, spring_e, force_e, parallel_e, x_e, v_e, a_e, work, dissipation, 1
+    return 0, t_event, x1, 0.0, new_mode, spring_e, force_e, parallel_e, x_e, v_e, a_e, work, dissipation, 1, math.nan
 
 
 @kernel
@@ -659,6 +733,53 @@ def state_at_field_switch(mode, v1, spring_now, yield_command, damping, hedstrom
         return mode, mode * flow_speed_of(creep, mode * spring_now, yield_command, damping, hedstrom_loss,
                                           transition_speed, slots), True  # fmt: skip
     return LOCKED, 0.0, False
+
+
+@inline_kernel
+def predicted(sequential, history, latest, previous, earlier, fallback):
+    """A full step's flow solution extrapolated from the last three (quadratic), else ``fallback``.
+
+    ``sequential``: the step continues the sequence (whole, on the grid); ``history``: how many
+    solutions the sequence holds.  A guess only: each solve converges from wherever it starts.
+    """
+    if sequential and history >= 3:
+        return 3.0 * (latest - previous) + earlier
+    if sequential and history == 2:
+        return 2.0 * latest - previous
+    return fallback
+
+
+@inline_kernel
+def remembered(sequential, history, latest, previous, earlier, value):
+    """(history, latest, previous, earlier) after a step solved to ``value``: kept in sequence, or restarted."""
+    if sequential:
+        return history + 1, value, latest, previous
+    return 0, latest, previous, earlier
+
+
+@inline_kernel
+def unlock_time(general, direction, t_piece, t_end, x1, x_b, corner, stiffness, yield_force, locate_events,
+                motion_code, params, tt, xx, vv, aa, slots):  # fmt: skip
+    """Time (s) a locked piece unlocks at, its spring pushing in ``direction`` past the corner by ``t_end``.
+
+    Without field the damper is never held (the piece start); without event location the whole
+    step is taken locked (the piece end); else the band's edge is located on the motion (the
+    general path's extension band, the seed's closed-form corner).  NaN where the location failed.
+    """
+    if not yield_force > 0.0:
+        return t_piece
+    if locate_events == 0:
+        return t_end
+    if general:
+        args = roots.pack(direction, t_piece, x1, 0.0, corner)
+    else:
+        args = roots.pack(direction, x1, stiffness, yield_force)
+    kind = roots.ROOT_BAND if general else roots.ROOT_UNLOCK
+    f_low = roots.event_residual(kind, t_piece, args, motion_code, params, tt, xx, vv, aa)
+    if f_low >= 0.0:
+        return t_piece
+    f_high = roots.position_residual(kind, x_b, t_end, args)
+    return roots.locate_time(kind, t_piece, t_end, f_low, f_high, args, motion_code, params, tt, xx, vv, aa, slots)
 
 
 @inline_kernel
@@ -832,11 +953,14 @@ def _step_loop(
         if not inertia:  # the algebraic velocity starts consistent with the force
             v1 = mode * flow_speed_of(creep, abs(spring_a), fy, c, hedstrom_loss, transition_speed, slots)
     excess_guess = 0.0
-    # the last three flow solutions (y = |F| / F_y - 1) of full steps: a quadratic predictor
+    # the last three flow solutions of full steps: a quadratic predictor (y = |F| / F_y - 1 on the
+    # seed's solve, |F| in N on the gas spring's and on a fluid mass's valve)
     history = 0
-    y_1 = 0.0
-    y_2 = 0.0
-    y_3 = 0.0
+    y_1 = y_2 = y_3 = 0.0
+    # a fluid mass: the valve force at the last slipping piece's end, and the v1, F_y, c it was solved with;
+    # gas: the spring's extension at F_y (gas_corner), and that F_y
+    chi_end = chi_velocity = chi_yield_force = chi_damping = math.nan
+    corner_gas, corner_yield_force = 0.0, math.nan
     rotate = motion_code == MOTION_SINE
     cos_step = math.cos(params[1] * dt) if rotate else 1.0
     sin_step = math.sin(params[1] * dt) if rotate else 0.0
@@ -931,7 +1055,9 @@ def _step_loop(
                         return EVENT_LOCATION_FAILED, n_events, n_steps, t_end
                     if t_piece >= t_end:
                         continue
-                corner = spring_extension(fy, fy, k, slots) if gas_on else 0.5 * fy / k
+                if gas_on:
+                    corner_gas, corner_yield_force = gas_corner(fy, corner_yield_force, corner_gas, k, slots)
+                corner = corner_gas if gas_on else 0.5 * fy / k
                 d_end = x_b - x1
                 if (fy > 0.0 and abs(d_end) <= corner) or (fy <= 0.0 and d_end == 0.0):
                     # locked through the rest of the step (x1 frozen): the common case
@@ -943,21 +1069,10 @@ def _step_loop(
                     x_a, v_a, a_a, force_a, parallel_a = x_b, v_b, a_b, force_b, parallel_b
                     continue
                 direction = 1 if d_end > 0.0 else -1
-                t_event = t_piece
-                if fy > 0.0:
-                    t_event = t_end  # without event location the whole step is taken locked
-                    if locate_events != 0:
-                        args = roots.pack(direction, t_piece, x1, 0.0, corner) if general else roots.pack(direction, x1, k, fy)
-                        kind = roots.ROOT_BAND if general else roots.ROOT_UNLOCK
-                        f_low = roots.event_residual(kind, t_piece, args, motion_code, params, tt, xx, vv, aa)
-                        if f_low >= 0.0:
-                            t_event = t_piece
-                        else:
-                            f_high = roots.position_residual(kind, x_b, t_end, args)
-                            t_event = roots.locate_time(kind, t_piece, t_end, f_low, f_high, args, motion_code, params,
-                                                        tt, xx, vv, aa, slots)
-                            if not (t_event == t_event):
-                                return EVENT_LOCATION_FAILED, n_events, n_steps, t_piece
+                t_event = unlock_time(general, direction, t_piece, t_end, x1, x_b, corner, k, fy, locate_events,
+                                      motion_code, params, tt, xx, vv, aa, slots)  # fmt: skip
+                if not (t_event == t_event):
+                    return EVENT_LOCATION_FAILED, n_events, n_steps, t_piece
                 if t_event > t_piece:
                     # locked up to the unlock
                     if t_event == t_end:
@@ -976,15 +1091,22 @@ def _step_loop(
                 excess_guess, history = 0.0, 0
                 switches += 1
             elif inertia:
+                # chi(v1) from the last piece where nothing it depends on changed since; the end valve force
+                # from the quadratic predictor of the last full steps' (N), as on the gas spring's flow path
+                chi_start = chi_end if (v1 == chi_velocity and fy == chi_yield_force and c == chi_damping) else math.nan
+                sequential = t_piece == t and abs(t_end - t_piece - dt) <= snap
+                valve_guess = predicted(sequential, history, y_1, y_2, y_3, 0.0)
                 (iterations, t_piece, x1, v1, new_mode, spring_a, force_a, parallel_a, x_a, v_a, a_a, work_piece,
-                 dissipation_piece, stuck) = inertia_piece(
+                 dissipation_piece, stuck, chi_end) = inertia_piece(
                     mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, v_b, a_b, fy, c, k,
-                    mass, hedstrom_loss, transition_speed, fluid_mass, locate_events, True, slots,
-                    motion_code, params, tt, xx, vv, aa)  # fmt: skip
+                    mass, hedstrom_loss, transition_speed, fluid_mass, locate_events, chi_start, valve_guess,
+                    slots, motion_code, params, tt, xx, vv, aa)  # fmt: skip
+                chi_velocity, chi_yield_force, chi_damping = v1, fy, c
                 work += work_piece
                 dissipation += dissipation_piece
                 newton_total += iterations
                 flow_solves += 1 - stuck
+                history, y_1, y_2, y_3 = remembered(sequential and not stuck, history, y_1, y_2, y_3, abs(chi_end))
                 if stuck:
                     if new_mode != mode:
                         n_events = log_event(n_events, t_piece, x1, mode, new_mode, layout.CAUSE_FLOW_REVERSAL, events)
@@ -996,37 +1118,34 @@ def _step_loop(
                 magnitude = speed = 0.0
                 iterations = 0
                 creep_speed = preyield_creep_speed(fy, c, slots) if creep else 0.0
+                # a whole step, possibly stretched onto a stop: it continues the predictor's sequence
+                sequential = t_piece == t and abs(h - dt) <= snap
                 if gas_on:
-                    # the gas spring's general flow solve (with creep the Bingham part u = v1 - s v_y; x1 moves s v_y h)
+                    # the gas spring's general flow solve (with creep the Bingham part u = v1 - s v_y; x1 moves s v_y h),
+                    # from the predictor of the last full steps' forces (N on this path), else the step start's
+                    corner_gas, corner_yield_force = gas_corner(fy, corner_yield_force, corner_gas, k, slots)
                     magnitude, speed, iterations = solve_flow_general(
                         mode, x_b, x1 + mode * creep_speed * h, v1 - mode * creep_speed, h, fy, c, k, hedstrom_loss,
-                        transition_speed, mode * spring_a, slots)  # fmt: skip
+                        transition_speed, predicted(sequential, history, y_1, y_2, y_3, mode * spring_a),
+                        corner_gas if fy > 0.0 else 0.0, slots)  # fmt: skip
                     if iterations == -2:
                         return SOLVE_FAILED, n_events, n_steps, t_piece
                     flowing = iterations > 0
+                    history, y_1, y_2, y_3 = remembered(sequential and flowing, history, y_1, y_2, y_3, magnitude)
                 else:
                     # the bilinear spring: the seed's flow solve, with the step's F_y and c (a lag, a temperature)
                     regular = full_step and t_piece == t
-                    # a whole step, possibly stretched onto a stop: it continues the predictor's sequence
-                    sequential = t_piece == t and abs(h - dt) <= snap
                     damping_now = c if general else damping  # equal on the seed path; c follows the temperature
                     k1, inverse_k1, beta, inverse_yield = flow_step_constants(
                         regular, slow_on, h, k, damping_now, fy, k1_full, inverse_k1_full, beta_full, inverse_fy)
                     driving = mode * (k * (x_b - x1 - 0.5 * h * (v1 + mode * creep_speed if creep else v1))) + 0.5 * fy
                     flowing = driving > fy
                     if flowing:
-                        if sequential and history >= 3:
-                            excess_guess = 3.0 * (y_1 - y_2) + y_3
-                        elif sequential and history == 2:
-                            excess_guess = 2.0 * y_1 - y_2
+                        excess_guess = predicted(sequential, history, y_1, y_2, y_3, excess_guess)
                         magnitude, speed, excess_guess, iterations = solve_flow_step(
                             driving, k1, inverse_k1, beta, fy, inverse_yield, damping_now, hedstrom_loss,
                             transition_speed, excess_guess)  # fmt: skip
-                        if sequential:
-                            y_3, y_2, y_1 = y_2, y_1, excess_guess
-                            history += 1
-                        else:
-                            history = 0
+                        history, y_1, y_2, y_3 = remembered(sequential, history, y_1, y_2, y_3, excess_guess)
                         if iterations < 0:
                             return SOLVE_FAILED, n_events, n_steps, t_piece
                 spring_start = spring_a if general else force_a - mass * a_a

@@ -78,6 +78,56 @@ def test_ns_per_step(benchmark, method):
     print(f"\n{method}: {ns:.1f} ns per step (min of 15), {steps} steps")
 
 
+#: The C peer's builds: the plain ``-O3`` of issue 16, and the one that compiles what numba's JIT does
+#: (the host's instruction set; no errno from libm and no trapping floating point, LLVM's defaults).
+C_BUILDS = {"-O3": ["-O3"], "-O3 native": ["-O3", "-march=native", "-fno-math-errno", "-fno-trapping-math"]}
+
+
+def test_seed_path_beside_a_plain_c_build(benchmark, tmp_path):
+    """Technique 1's seed path against ``seed_path.c``, the same step in plain C, on the benchmark job.
+
+    The C program must give the kernel's forces (to 1e-12 of the peak: the same arithmetic, the
+    events located by the same residuals) before its time means anything; then the kernel and
+    each build run in turns, three rounds of 15, and the best of each is kept.
+    """
+    import shutil
+
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    if compiler is None:
+        pytest.skip("no C compiler on this machine")
+    source = os.path.join(os.path.dirname(__file__), "seed_path.c")
+    d = DAMPER
+    job = [8e-3, 2.0 * math.pi * 2.0, d.stiffness_N_m, d.damping_N_s_m, d.mass_kg, float(d.yield_force(2.0)), 1e-5,
+           100000, 100]
+    kernel_forces = simulate(CONFIG, MOTION, 2.0, duration_s=1.0, dt_s=1e-5, sample_hz=1000.0).force
+    binaries = {}
+    for name, flags in C_BUILDS.items():
+        binary = tmp_path / f"seed_path_{len(binaries)}"
+        subprocess.run([compiler, *flags, "-o", str(binary), source, "-lm"], check=True)
+        binaries[name] = binary
+    call = _kernel_call("lock")
+    best = {name: math.inf for name in ["numba", *binaries]}
+
+    def one_round():
+        for name, binary in binaries.items():
+            forces = tmp_path / "forces.txt"
+            line = subprocess.run([str(binary), *map(repr, job), "15", str(forces)], check=True, capture_output=True,
+                                  text=True).stdout
+            best[name] = min(best[name], float(line.split()[0]))
+            c_forces = np.loadtxt(forces)
+            assert np.max(np.abs(c_forces - kernel_forces)) <= 1e-12 * np.max(np.abs(kernel_forces))
+        for _ in range(15):
+            started = time.perf_counter()
+            status, _, steps, _ = call()
+            best["numba"] = min(best["numba"], (time.perf_counter() - started) / steps * 1e9)
+            assert status == 0
+
+    _pedantic(benchmark, one_round, rounds=3)
+    for name in binaries:
+        FIGURES[f"seed path: numba / C {name} (ns/step {best['numba']:.1f} / {best[name]:.1f})"] = best["numba"] / best[name]
+    print("\nseed path ns/step: " + ", ".join(f"{name} {value:.1f}" for name, value in best.items()))
+
+
 def _best_time(function, repeat=5):
     best = math.inf
     for _ in range(repeat):

@@ -13,8 +13,9 @@
    concealed effect and a rival that the acceptance rule rejects.
    ``hybridsim diagnose`` searches further (two rounds of three); on this set
    its second round accepts nothing, so the named physics and the NRMSE before
-   and after are the same, and the demo skips its refits (each with an effect
-   whose kernel is 20-50x slower per step than the seed path) for time.
+   and after are the same, and the demo skips its refits (each a full fit of
+   every parameter with another effect on, 1.5-5x the seed path's cost per
+   step) for time.
 """
 
 from __future__ import annotations

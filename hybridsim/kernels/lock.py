@@ -302,7 +302,7 @@ def gas_corner(yield_force, corner_yield_force, corner, stiffness, slots):
     return spring_extension(yield_force, yield_force, stiffness, slots), yield_force
 
 
-@kernel
+@inline_kernel
 def flow_force_newton(reach, h, yield_force, damping, stiffness, guess, yield_extension, slots):
     """Force magnitude ``G`` (N) of a general flow step by Newton with the valve's inverse in closed form.
 
@@ -422,7 +422,7 @@ def solve_inertia_step(v1, force_a, chi_a, x_end, x1, h, fluid_mass, yield_force
     return v, iterations if iterations >= 0 else 2 * MAX_ITER
 
 
-@kernel
+@inline_kernel
 def inertia_slip_newton(direction, v1, spring_a, chi_a, x_end, x1, h, fluid_mass, yield_force, damping, stiffness,
                         valve_guess, slots):  # fmt: skip
     """End velocity and valve force of a step slipping in ``direction``, ideal valve: Newton, no nested solve.

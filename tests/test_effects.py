@@ -429,7 +429,7 @@ def test_fluid_inertia_converges_at_second_order_against_an_independent_solver()
     A 2 kg fluid mass under a 2 Hz, 8 mm sine at 2 kV/mm, true stick-slip: the force error falls as
     the square of the step, and the slip solve needs about one Newton iteration per step (from a
     predictor of the last steps' valve forces, stopping on the error the step leaves, the step
-    start's valve force carried from the last step instead of a cubic solve; 2.4 iterations and a
+    start's valve force carried from the last step instead of a cubic solve; 2.9 iterations and a
     cubic per step before)."""
     motion = SineMotion(X, 2.0)
     steps = (1e-4, 5e-5, 2.5e-5)

@@ -79,7 +79,7 @@ def test_newton_per_step_counts_iterations_with_an_effect_on(name):
     now: with a lag or a temperature on the bilinear spring that is the seed's own flow solve (its
     predictor and Halley step: the seed path's count), with gas or a fluid mass the general solve's,
     which starts from the same kind of predictor (of the force) and stops on the error its step
-    leaves: about the seed's count too (it was 2.8 and 2.4 per step, from the step start's force
+    leaves: about the seed's count too (it was 2.8 and 2.9 per step, from the step start's force
     and with a second evaluation to confirm the first)."""
     size = {effects.get(name).size.name: effects.get(name).generator[effects.get(name).size.name]}
     result = simulate(CONFIG, MOTION, 2.0, duration_s=0.5, dt_s=1e-5, effects={name: size})

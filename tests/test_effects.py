@@ -685,3 +685,18 @@ def test_fluid_inertia_convergence_with_and_without_event_location(locate):
     else:
         assert 0.8 < order_events < 1.2  # switching at step ends: first-order event times ...
         assert order_force < 1.7  # ... and with fluid inertia the force pays for it too
+
+
+def test_a_fluid_mass_without_field_starting_against_the_motion_runs_to_the_end():
+    """A fluid mass at zero field, the spring 3.5 mN against the motion at the start (a 1 nm offset,
+    as a recorded or mean-removed displacement gives): it slipped that way, stuck at once, and
+    slipped the same way again a denormal time later until the chattering guard stopped the run at
+    t = 2e-315 s.  Now it runs, and its force is the offset-free run's but for the offset's own
+    spring force (2 k x 1 nm at most: the force's difference is bounded by that, which a wrong slip
+    direction over a step would exceed by orders)."""
+    offset = 1e-9
+    fluid = {"fluid_inertia": {"fluid_mass_kg": 2.0}}
+    shifted = simulate(TRUTH, SineMotion(X, 2.0, offset_m=-offset), 0.0, duration_s=0.5, dt_s=1e-5, effects=fluid)
+    plain = simulate(TRUTH, SineMotion(X, 2.0), 0.0, duration_s=0.5, dt_s=1e-5, effects=fluid)
+    assert shifted.status == plain.status == 0
+    assert np.max(np.abs(shifted.force - plain.force)) <= 2.0 * TRUTH.stiffness_N_m * offset * (1 + 1e-6)

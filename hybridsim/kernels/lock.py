@@ -248,8 +248,8 @@ def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffn
     ``[F_y, G_hi]`` with ``u(G_hi) <= 0``.  Returns (G, u, iterations), or (nan, nan, -1)
     when the step has no flowing solution (``u(F_y) <= 0``: flow reversal inside the
     step), or iterations -2 when the solve failed.  ``guess`` (N): a force near the root (the
-    step start's), from which :func:`flow_force_newton` starts; the bracketed solve is the fallback.
-    ``yield_extension``: the spring's ``d(F_y)``, m (0 without field).
+    predictor's, or the step start's), from which :func:`flow_force_newton` starts; the bracketed
+    solve is the fallback.  ``yield_extension``: the spring's ``d(F_y)``, m (0 without field).
     """
     if loss <= 0.0:
         g, u, iterations = flow_force_newton(direction * (2.0 * (x_end - x1) / h - v1), h, yield_force, damping,
@@ -609,6 +609,12 @@ def inertia_stick_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, paralle
     new_mode = LOCKED
     if abs(spring_e) > yield_force:
         new_mode = 1 if spring_e > 0.0 else -1
+        if new_mode == mode and yield_force <= 0.0:
+            # without field nothing holds the fluid, and the way it has just stopped is no way on (a
+            # tiny spring force against the motion at the start slipped, stuck at once and slipped the
+            # same way again, a denormal time on, until the chattering guard): the lock decides,
+            # from the spring at the step's end
+            new_mode = LOCKED
     return 0, t_event, x1, 0.0, new_mode, spring_e, force_e, parallel_e, x_e, v_e, a_e, work, dissipation, 1, math.nan
 
 

@@ -181,11 +181,10 @@ static long run(const Job *j, double *forces, double *work_out) {
                 }
                 mode = direction; v1 = 0.0; excess_guess = 0.0; history = 0; switches++;
             } else {
-                double h = t_end - t_piece, k1, inverse_k1, beta;
+                double h = t_end - t_piece, inverse_k1, beta;
                 int sequential = t_piece == t && fabs(h - dt) <= snap;
-                if (t_piece == t) { k1 = k1_full; inverse_k1 = inverse_k1_full; beta = beta_full; }
-                else { k1 = 0.5 * k * h; inverse_k1 = 1.0 / k1; beta = c * inverse_k1; }
-                (void)k1;
+                if (t_piece == t) { inverse_k1 = inverse_k1_full; beta = beta_full; }
+                else { inverse_k1 = 1.0 / (0.5 * k * h); beta = c * inverse_k1; }
                 double driving = mode * (k * (x_b - x1 - 0.5 * h * v1)) + 0.5 * fy;
                 double spring_start = force_a - m * a_a;
                 if (driving > fy) {

@@ -1133,7 +1133,7 @@ def _step_loop(
                     magnitude, speed, iterations = solve_flow_general(
                         mode, x_b, x1 + mode * creep_speed * h, v1 - mode * creep_speed, h, fy, c, k, hedstrom_loss,
                         transition_speed, predicted(sequential, history, y_1, y_2, y_3, mode * spring_a),
-                        corner_gas if fy > 0.0 else 0.0, slots)  # fmt: skip
+                        corner_gas, slots)  # fmt: skip
                     if iterations == -2:
                         return SOLVE_FAILED, n_events, n_steps, t_piece
                     flowing = iterations > 0

@@ -29,6 +29,22 @@ def test_batch_is_bit_identical_to_single_runs():
     assert np.unique(batch.loop_area_J).size == len(SETS)
 
 
+@pytest.mark.parametrize("threads", [1, 2, 3, 16])
+def test_batch_split_over_threads_is_bit_identical_to_one_range(threads):
+    # each thread runs a contiguous range of the sets (3 of 8: ranges of 3, 2 and 3; 16: one set each)
+    dampers = [apply_overrides(CONFIG, s).damper() for s in SETS]
+    one = simulate_batch(dampers, MOTION, 2.0, traces=True, threads=1, **OPTIONS)
+    split = simulate_batch(dampers, MOTION, 2.0, traces=True, threads=threads, **OPTIONS)
+    assert np.array_equal(one.force, split.force)
+    assert np.array_equal(one.loop_area_J, split.loop_area_J)
+    assert np.array_equal(one.steps, split.steps) and np.all(split.status == 0)
+
+
+def test_batch_refuses_fewer_than_one_thread():
+    with pytest.raises(InputError, match="threads"):
+        simulate_batch([CONFIG.damper()], MOTION, 2.0, threads=0, **OPTIONS)
+
+
 def test_batch_nrmse_against_a_target():
     dampers = [apply_overrides(CONFIG, s).damper() for s in SETS[:3]]
     target = simulate(dampers[1], MOTION, 2.0, **OPTIONS).force

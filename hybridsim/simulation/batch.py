@@ -1,7 +1,8 @@
 """Batch simulation and parameter sweeps (robust-control studies, fit Jacobians).
 
-:func:`simulate_batch` runs many parameter sets of technique 1 in one numba
-call, parallel over cores (``threads``).  :func:`sweep` splits a list of
+:func:`simulate_batch` runs many parameter sets of technique 1, parallel over
+cores (``threads``): one serial numba call per thread on a range of the sets, with the GIL
+released.  :func:`sweep` splits a list of
 parameter sets into chunks for any :class:`concurrent.futures.Executor`, or a
 ``dask.distributed`` client (its workers run the chunks); chunk results are
 bit-identical to the in-process batch because every set runs the same serial
@@ -14,6 +15,7 @@ import itertools
 import math
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -69,7 +71,7 @@ class BatchResult:
 def simulate_batch(dampers, motion, field=0.0, *, duration_s=None, t_start_s=0.0, dt_s=1e-5, sample_hz=1000.0,
                    sample_times_s=None, loop_window_s=None, x1_initial_m=0.0, traces=False, target_force_N=None,
                    threads=None, max_switches_per_step=8, extensions=None):
-    """Technique 1 for many parameter sets in one parallel numba call.
+    """Technique 1 for many parameter sets, parallel over threads.
 
     Parameters
     ----------
@@ -81,7 +83,8 @@ def simulate_batch(dampers, motion, field=0.0, *, duration_s=None, t_start_s=0.0
     target_force_N : ndarray, optional
         A measured force at the sample times: the batch returns each set's NRMSE against it.
     threads : int, optional
-        Numba threads (default: all cores).
+        Threads, each running a contiguous range of the sets (default: numba's thread count,
+        ``NUMBA_NUM_THREADS``, all cores unless set).
     extensions : ndarray, shape (n_sets, layout.N_SLOTS), optional
         Extension slots per set (``Assembly.slots`` of :func:`hybridsim.effects.assemble`); zeros by default.
 
@@ -124,19 +127,27 @@ def simulate_batch(dampers, motion, field=0.0, *, duration_s=None, t_start_s=0.0
     extensions = np.ascontiguousarray(extensions, dtype=np.float64)
     if extensions.shape != (n_sets, layout.N_SLOTS):
         raise InputError(f"extensions must have shape ({n_sets}, {layout.N_SLOTS}), got {extensions.shape}", key="extensions")
-    previous = numba.get_num_threads()
-    if threads is not None:
-        numba.set_num_threads(int(threads))
-    try:
-        started = time.perf_counter()
-        run_lock_batch(job.t_start, job.dt, motion_code, params, tt, xx, vv, aa, job.stop_t, job.stop_code,
-                       stop_yield_force, stop_damping, yield_initial, damping_initial, column("stiffness_N_m"),
-                       column("mass_kg"), column("hedstrom_loss"), column("hedstrom_transition_speed_m_s"),
-                       job.x1_initial, int(max_switches_per_step), n_samples, extensions,
-                       force_out, target, squared, summaries, status, steps)
-        elapsed = time.perf_counter() - started
-    finally:
-        numba.set_num_threads(previous)
+    arguments = (job.t_start, job.dt, motion_code, params, tt, xx, vv, aa, job.stop_t, job.stop_code,
+                 stop_yield_force, stop_damping, yield_initial, damping_initial, column("stiffness_N_m"),
+                 column("mass_kg"), column("hedstrom_loss"), column("hedstrom_transition_speed_m_s"),
+                 job.x1_initial, int(max_switches_per_step), n_samples, extensions,
+                 force_out, target, squared, summaries, status, steps)
+    workers = min(n_sets, int(threads) if threads is not None else numba.get_num_threads())
+    if workers < 1:
+        raise InputError(f"threads must be at least 1, got {threads}", key="threads")
+    started = time.perf_counter()
+    if workers == 1:
+        run_lock_batch(0, n_sets, *arguments)
+    else:
+        # contiguous ranges of sets, one per thread: the kernel releases the GIL and writes only its own rows
+        edges = np.linspace(0, n_sets, workers + 1).round().astype(int)
+        # the calling thread takes the first range itself (a handoff less)
+        pending = [_pool(workers - 1).submit(run_lock_batch, int(first), int(end), *arguments)
+                   for first, end in zip(edges[1:-1], edges[2:])]
+        run_lock_batch(0, int(edges[1]), *arguments)
+        for future in pending:
+            future.result()
+    elapsed = time.perf_counter() - started
     nrmse = None
     if target.size:
         nrmse = np.sqrt(squared / n_samples) / np.sqrt(np.mean(target**2))
@@ -214,6 +225,16 @@ def forces_at_sample_times(models, motion, schedule, *, sample_times_s, dt_s, x1
             period = motion_period_s(motion) if period_s is None else period_s
             forces[i] = moving_average(sample_times, forces[i], assembly.channel_filter_periods * period)
     return forces
+
+
+_POOLS = {}
+
+
+def _pool(workers):
+    """A thread pool of ``workers`` threads, kept for the process's life (a batch is often milliseconds)."""
+    if workers not in _POOLS:
+        _POOLS[workers] = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="hybridsim-batch")
+    return _POOLS[workers]
 
 
 def _check_damper_like(job, damper):

@@ -138,3 +138,19 @@ print(len(run_lock_logic.signatures), len(run_lock_batch.signatures))
 """
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert run.stdout.split() == ["1", "1"], run.stdout + run.stderr
+
+
+@pytest.mark.parametrize("n_tasks, threads, ranges_per_thread", [(1, 2, 1), (5, 2, 1), (8, 3, 1), (37, 2, 4), (3, 2, 4)])
+def test_task_ranges_cover_every_task_once(n_tasks, threads, ranges_per_thread):
+    from numba import njit
+
+    from hybridsim.simulation.threads import run_in_ranges
+
+    @njit(nogil=True)
+    def count(first, end, hits):
+        for task in range(first, end):
+            hits[task] += 1
+
+    hits = np.zeros(n_tasks, dtype=np.int64)
+    run_in_ranges(count, n_tasks, (hits,), threads=threads, ranges_per_thread=ranges_per_thread)
+    assert np.array_equal(hits, np.ones(n_tasks, dtype=np.int64))

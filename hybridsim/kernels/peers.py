@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit, prange
+from numba import njit
 
 from hybridsim.kernels import layout
 from hybridsim.kernels.jit import inline_kernel, kernel
@@ -195,16 +195,19 @@ def run_peer(model, t, x, v, command, parameters, force_out):
     return PEER_SUCCESS, substeps
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def run_peer_batch(model, t, x, v, command, starts, vectors, force_out, status):
-    """:func:`run_peer` for every pair of a parameter vector and a recording, parallel over the pairs.
+@njit(cache=True, nogil=True, error_model="numpy")
+def run_peer_batch(first_task, end_task, model, t, x, v, command, starts, vectors, force_out, status):
+    """:func:`run_peer` for the pairs ``first_task <= task < end_task`` of a parameter vector and a recording.
 
-    A fit's finite-difference Jacobian is one vector per free parameter on every recording: in one
-    call those runs share the cores (the serial fit ran them one after another on one).  Each pair
-    is the serial kernel on its own slice, so every force is bit-identical to a single run.
+    A fit's finite-difference Jacobian is one vector per free parameter on every recording: the
+    Python layer (:func:`hybridsim.simulation.threads.run_in_ranges`) runs ranges of those pairs on
+    all threads at once (the GIL released).  Each pair is the serial kernel on its own slice, so
+    every force is bit-identical to a single run.
 
     Parameters
     ----------
+    first_task, end_task : int
+        Task ``vector * n_recordings + recording``; only those tasks' outputs are written.
     model : int
     t, x, v, command : float64[n_total]
         The recordings' samples, concatenated.
@@ -217,7 +220,7 @@ def run_peer_batch(model, t, x, v, command, starts, vectors, force_out, status):
         Each run's status.
     """
     n_recordings = starts.shape[0] - 1
-    for task in prange(vectors.shape[0] * n_recordings):
+    for task in range(first_task, end_task):
         vector = task // n_recordings
         recording = task % n_recordings
         first, last = starts[recording], starts[recording + 1]

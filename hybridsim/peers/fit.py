@@ -20,6 +20,7 @@ from hybridsim.fitting.preparation import split_holdout
 from hybridsim.kernels import peers as kernel
 from hybridsim.peers.models import BETA_RATIO_BOUNDS, FILTER, PEERS
 from hybridsim.simulation.status import MESSAGES
+from hybridsim.simulation.threads import run_in_ranges
 
 #: Pre-yield displacements (z saturation, m) the starts try: ``gamma = beta = 1 / (2 z_max^2)`` (A = 1).
 START_PREYIELD_M = (2e-4, 6e-4, 2e-3)
@@ -134,7 +135,10 @@ class _Batch:
         vectors = np.ascontiguousarray(vectors, dtype=np.float64)
         force = np.empty((vectors.shape[0], self.t.size))
         status = np.empty((vectors.shape[0], len(self.samples)), dtype=np.int64)
-        kernel.run_peer_batch(model.code, self.t, self.x, self.v, self.command, self.starts, vectors, force, status)
+        # recordings differ in length: shorter ranges, handed out as threads free up
+        run_in_ranges(kernel.run_peer_batch, vectors.shape[0] * len(self.samples),
+                      (model.code, self.t, self.x, self.v, self.command, self.starts, vectors, force, status),
+                      ranges_per_thread=4)
         return force, status
 
     def part(self, force_row, index):

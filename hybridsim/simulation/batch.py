@@ -15,7 +15,6 @@ import itertools
 import math
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -29,6 +28,7 @@ from hybridsim.model.params import DamperParameters
 from hybridsim.simulation import status as codes
 from hybridsim.simulation.channels import motion_period_s, moving_average
 from hybridsim.simulation.hysteresis import hysteretic_force
+from hybridsim.simulation.threads import run_in_ranges
 from hybridsim.simulation.job import (SAMPLE_TOLERANCE, check_unique_inverse, control_damping, prepare, schedule_of,
                                       skewed_times)
 
@@ -90,7 +90,6 @@ def simulate_batch(dampers, motion, field=0.0, *, duration_s=None, t_start_s=0.0
 
     Other parameters are those of :func:`hybridsim.simulate`.
     """
-    import numba
 
     dampers = list(dampers)
     if not dampers:
@@ -132,21 +131,8 @@ def simulate_batch(dampers, motion, field=0.0, *, duration_s=None, t_start_s=0.0
                  column("mass_kg"), column("hedstrom_loss"), column("hedstrom_transition_speed_m_s"),
                  job.x1_initial, int(max_switches_per_step), n_samples, extensions,
                  force_out, target, squared, summaries, status, steps)
-    workers = min(n_sets, int(threads) if threads is not None else numba.get_num_threads())
-    if workers < 1:
-        raise InputError(f"threads must be at least 1, got {threads}", key="threads")
     started = time.perf_counter()
-    if workers == 1:
-        run_lock_batch(0, n_sets, *arguments)
-    else:
-        # contiguous ranges of sets, one per thread: the kernel releases the GIL and writes only its own rows
-        edges = np.linspace(0, n_sets, workers + 1).round().astype(int)
-        # the calling thread takes the first range itself (a handoff less)
-        pending = [_pool(workers - 1).submit(run_lock_batch, int(first), int(end), *arguments)
-                   for first, end in zip(edges[1:-1], edges[2:])]
-        run_lock_batch(0, int(edges[1]), *arguments)
-        for future in pending:
-            future.result()
+    run_in_ranges(run_lock_batch, n_sets, arguments, threads=threads)
     elapsed = time.perf_counter() - started
     nrmse = None
     if target.size:
@@ -225,16 +211,6 @@ def forces_at_sample_times(models, motion, schedule, *, sample_times_s, dt_s, x1
             period = motion_period_s(motion) if period_s is None else period_s
             forces[i] = moving_average(sample_times, forces[i], assembly.channel_filter_periods * period)
     return forces
-
-
-_POOLS = {}
-
-
-def _pool(workers):
-    """A thread pool of ``workers`` threads, kept for the process's life (a batch is often milliseconds)."""
-    if workers not in _POOLS:
-        _POOLS[workers] = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="hybridsim-batch")
-    return _POOLS[workers]
 
 
 def _check_damper_like(job, damper):

@@ -1,0 +1,68 @@
+"""Run a serial, GIL-free numba kernel on ranges of its tasks, one thread per range.
+
+The batch kernels (:func:`hybridsim.kernels.batch.run_lock_batch`,
+:func:`hybridsim.kernels.peers.run_peer_batch`) take a task range ``[first, end)`` and write only
+that range's outputs, so ranges can run at once.  Threads, not numba's ``parallel=True``: numba's
+parallel lowering links the whole serial kernel into its gufunc and optimises it again on a cold
+start, and its worker threads' waiting costs CPU in every fit.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from hybridsim.errors import InputError
+
+_POOLS = {}
+
+
+def _pool(workers):
+    """A pool of ``workers`` threads, kept for the process's life (a batch often takes milliseconds)."""
+    if workers not in _POOLS:
+        _POOLS[workers] = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="hybridsim-batch")
+    return _POOLS[workers]
+
+
+def thread_count(threads):
+    """``threads``, or numba's thread count (``NUMBA_NUM_THREADS``, all cores unless set) for ``None``."""
+    import numba
+
+    count = numba.get_num_threads() if threads is None else int(threads)
+    if count < 1:
+        raise InputError(f"threads must be at least 1, got {threads}", key="threads")
+    return count
+
+
+def run_in_ranges(kernel, n_tasks, arguments, *, threads=None, ranges_per_thread=1):
+    """Call ``kernel(first, end, *arguments)`` on contiguous ranges that cover ``range(n_tasks)``.
+
+    Parameters
+    ----------
+    kernel : numba dispatcher
+        Compiled with ``nogil=True``; it writes only its range's outputs.
+    n_tasks : int
+    arguments : tuple
+        The kernel's other arguments.
+    threads : int, optional
+        Threads (default :func:`thread_count`).
+    ranges_per_thread : int
+        More, shorter ranges than threads, handed out as threads free up: for tasks of unequal
+        length (recordings).  With one range per thread the calling thread runs the first.
+    """
+    workers = min(n_tasks, thread_count(threads))
+    if workers <= 1:
+        if n_tasks:
+            kernel(0, n_tasks, *arguments)
+        return
+    n_ranges = min(n_tasks, workers * max(1, int(ranges_per_thread)))
+    edges = [int(edge) for edge in np.linspace(0, n_tasks, n_ranges + 1).round()]
+    pairs = list(zip(edges[:-1], edges[1:]))
+    if n_ranges == workers:
+        pending = [_pool(workers - 1).submit(kernel, first, end, *arguments) for first, end in pairs[1:]]
+        kernel(pairs[0][0], pairs[0][1], *arguments)
+    else:
+        pending = [_pool(workers).submit(kernel, first, end, *arguments) for first, end in pairs]
+    for future in pending:
+        future.result()

@@ -189,6 +189,63 @@ def test_the_fit_recovers_a_bouc_wen_damper_from_data_made_by_an_independent_sol
     assert np.allclose(forces + fit.force_offsets_N[prepared[0].name], fit.forces[prepared[0].name])
 
 
+def test_a_line_in_the_control_with_a_negative_intercept_is_followed_through_two_er_field_levels():
+    # An ER fluid's yield grows faster than linearly (E^1.5): through two field levels the line of alpha
+    # meets zero above E = 0.  Two positive coefficients could not follow it (the intercept stopped on
+    # its bound: NRMSE 0.31 on a two-level ER set, 0.03 at either level alone).  Data from SciPy's
+    # solver (_reference), 1 % noise; the field never reaches the line's zero.
+    truth = {kernel.P_ALPHA_A: -3e5, kernel.P_ALPHA_B: 6e5, kernel.P_C0_A: 1500.0, kernel.P_C0_B: 100.0,
+             kernel.P_K0: 400.0, kernel.P_GAMMA: 1.5e6, kernel.P_BETA: 5e5, kernel.P_A: 1.0, kernel.P_N: 2.0}
+    rng = np.random.default_rng(11)
+    prepared = []
+    for frequency, amplitude in ((1.3, 8e-3), (3.1, 3e-3)):
+        for field in (1.0, 4.0):
+            t, x, v = _sine(frequency=frequency, amplitude=amplitude, sample_hz=500.0, duration=3.0 / frequency + 0.5)
+            command = np.full(t.size, field)
+            clean = _reference(kernel.PEER_BOUC_WEN, t, x, v, command, _vector(truth))
+            noise = 0.01 * np.sqrt(np.mean(clean**2)) * rng.standard_normal(t.size)
+            prepared.append(_Prepared(f"{frequency}Hz{field}kVmm", _Recording(t, clean + noise, command),
+                                      _Motion(x, v), t >= 1.0 / frequency))
+    fit = fit_peer(prepared, "bouc_wen", holdout=["3.1Hz1.0kVmm"])
+    alpha = lambda field: fit.params["alpha_a_N_m"] + fit.params["alpha_b_N_m_per_unit"] * field  # noqa: E731
+    for field in (1.0, 4.0):
+        assert alpha(field) == pytest.approx(truth[kernel.P_ALPHA_A] + truth[kernel.P_ALPHA_B] * field, rel=0.1)
+    assert fit.params["alpha_a_N_m"] < 0.0
+    assert fit.nrmse_fit < 0.0125 and fit.nrmse_holdout < 0.0125
+    assert all(error is not None and error > 0.0 for error in fit.stderr.values())
+
+
+def test_the_control_line_maps_coefficients_to_end_values_and_back_with_its_jacobian():
+    from hybridsim.peers.fit import _ControlLine, _Samples
+
+    free = PEERS["spencer"].free
+    names = [p.name for p in free]
+    samples = [_Samples("a", np.zeros(2), np.zeros(2), np.zeros(2), np.array([0.5, 0.5]), np.zeros(2), np.ones(2, bool)),
+               _Samples("b", np.zeros(2), np.zeros(2), np.zeros(2), np.array([3.0, 2.0]), np.zeros(2), np.ones(2, bool))]
+    line = _ControlLine.of(free, samples)
+    assert (line.u_low, line.u_high) == (0.5, 3.0)
+    paired = {(names[a], names[b]) for a, b in line.pairs}
+    assert paired == {("alpha_a_N_m", "alpha_b_N_m_per_unit"), ("c0_a_N_s_m", "c0_b_N_s_m_per_unit"),
+                      ("c1_a_N_s_m", "c1_b_N_s_m_per_unit")}
+    coefficients = np.linspace(-2.0, 7.0, len(free))
+    variables = line.to_variables(coefficients)
+    a, b = names.index("alpha_a_N_m"), names.index("alpha_b_N_m_per_unit")
+    # by hand: the line's values at u = 0.5 and u = 3
+    assert variables[a] == pytest.approx(coefficients[a] + 0.5 * coefficients[b])
+    assert variables[b] == pytest.approx(coefficients[a] + 3.0 * coefficients[b])
+    np.testing.assert_allclose(line.to_coefficients(variables), coefficients, rtol=1e-12, atol=1e-12)
+    # the Jacobian against central differences of the (linear) inverse map
+    numeric = np.empty((len(free), len(free)))
+    for column in range(len(free)):
+        step = np.zeros(len(free))
+        step[column] = 1e-3
+        numeric[:, column] = (np.array(line.to_coefficients(np.array(variables) + step))
+                              - np.array(line.to_coefficients(np.array(variables) - step))) / 2e-3
+    np.testing.assert_allclose(line.coefficient_jacobian(variables), numeric, rtol=1e-9, atol=1e-12)
+    # one control level: the coefficients stay as they are
+    assert _ControlLine.of(free, samples[:1]).pairs == ()
+
+
 def test_the_batch_kernel_gives_each_pair_the_serial_kernels_forces_bit_for_bit():
     """The fits run every (parameter vector, recording) pair in one parallel call: each pair's force
     must be the serial kernel's exactly, statuses included (a too-stiff vector among good ones)."""

@@ -4,7 +4,8 @@ The objective is the calibration's: each fit recording's residual (after its sta
 weighted by ``1 / (rms(F) sqrt(n))``, so every recording counts alike, and one load-cell zero
 offset per recording eliminated by projection (the mean residual), held-out recordings
 included.  The free parameters are positive and fitted in log space (trust-region
-reflective); a few starts derived from the data (a Coulomb + viscous regression per control
+reflective), those linear in the control as their values at the lowest and the highest control
+(:class:`_ControlLine`); a few starts derived from the data (a Coulomb + viscous regression per control
 level and a choice of pre-yield displacement) run briefly and the best one is finished.
 """
 
@@ -260,6 +261,62 @@ def _starts(model, fit_samples):
     return starts
 
 
+@dataclass(frozen=True)
+class _ControlLine:
+    """The free variables of the parameters linear in the control, ``p(u) = p_a + p_b u``.
+
+    Each pair ``(p_a, p_b)`` is fitted as the logarithms of ``p`` at the lowest and the highest
+    control of the fit recordings, ``u_low`` and ``u_high``: the line is then positive wherever
+    the data are, and its intercept may take either sign.  Fitted as two positive coefficients,
+    the intercept could not fall below 0, so a yield law growing faster than linearly (an ER
+    fluid's ``E^1.5``) could not be followed through its levels: on a two-level ER set the fit
+    stopped at ``p_a`` on its bound with an NRMSE of 0.31 (0.03 at either level alone).  With
+    one control level only, the pair keeps the two positive coefficients.
+    """
+
+    pairs: tuple  # ((index of p_a, index of p_b) in the free parameters, ...)
+    u_low: float
+    u_high: float
+
+    @classmethod
+    def of(cls, free, fit_samples):
+        u_low = min(float(np.min(s.command)) for s in fit_samples)
+        u_high = max(float(np.max(s.command)) for s in fit_samples)
+        names = [p.name for p in free]
+        pairs = []
+        if u_high - u_low > 1e-9 * max(abs(u_low), abs(u_high), 1e-300):
+            for index, name in enumerate(names):
+                if name.endswith("_a_N_m") or name.endswith("_a_N_s_m"):
+                    partner = name.replace("_a_N_", "_b_N_", 1) + "_per_unit"
+                    if partner in names:
+                        pairs.append((index, names.index(partner)))
+        return cls(tuple(pairs), u_low, u_high)
+
+    def to_variables(self, values):
+        """Coefficients ``(p_a, p_b)`` (in ``values``, by free index) -> ``(p(u_low), p(u_high))``."""
+        values = list(values)
+        for a, b in self.pairs:
+            values[a], values[b] = values[a] + values[b] * self.u_low, values[a] + values[b] * self.u_high
+        return values
+
+    def to_coefficients(self, values):
+        """The inverse of :meth:`to_variables`."""
+        values = list(values)
+        for a, b in self.pairs:
+            slope = (values[b] - values[a]) / (self.u_high - self.u_low)
+            values[a], values[b] = values[a] - slope * self.u_low, slope
+        return values
+
+    def coefficient_jacobian(self, variables):
+        """d(coefficients) / d(variables) at ``variables`` (values, not their logarithms)."""
+        gradient = np.eye(len(variables))
+        span = self.u_high - self.u_low
+        for a, b in self.pairs:
+            gradient[a, a], gradient[a, b] = 1.0 + self.u_low / span, -self.u_low / span
+            gradient[b, a], gradient[b, b] = -1.0 / span, 1.0 / span
+        return gradient
+
+
 def fit_peer(prepared, name, *, holdout, filter_command=None, max_nfev=150):
     """Fit peer ``name`` to prepared recordings; held-out ones are predicted, not fitted.
 
@@ -294,11 +351,16 @@ def fit_peer(prepared, name, *, holdout, filter_command=None, max_nfev=150):
     weights = [1.0 / (math.sqrt(float(np.mean(s.force[s.mask] ** 2))) * math.sqrt(np.count_nonzero(s.mask)))
                for s in fit_samples]
 
+    line = _ControlLine.of(free, fit_samples)
+
     def vector_of(theta):
         return _vector(model, values_of(theta))
 
+    def variables_of(theta):
+        return [math.exp(value) if p.positive else float(value) for p, value in zip(free, theta)]
+
     def values_of(theta):
-        return {p.name: math.exp(value) if p.positive else float(value) for p, value in zip(free, theta)}
+        return dict(zip((p.name for p in free), line.to_coefficients(variables_of(theta))))
 
     batch = _Batch(fit_samples)
 
@@ -341,16 +403,21 @@ def fit_peer(prepared, name, *, holdout, filter_command=None, max_nfev=150):
                              x_scale="jac", max_nfev=nfev, ftol=1e-10, xtol=1e-10)
 
     def theta_of(start):
-        return np.array([math.log(start[p.name]) if p.positive else start[p.name] for p in free])
+        variables = line.to_variables([start[p.name] for p in free])
+        return np.array([math.log(value) if p.positive else value for p, value in zip(free, variables)])
 
     trials = [solve(theta_of(start), theta_of(start), START_NFEV) for start in starts]
     index = min(range(len(trials)), key=lambda i: trials[i].cost)
     final = solve(trials[index].x, theta_of(starts[index]), max_nfev)
     nfev = int(final.nfev + sum(trial.nfev for trial in trials))
-    return _result(model, free, final, samples, fit_samples, holdout, vector_of, values_of, nfev)
+    # d(coefficient) / d(theta): the line's Jacobian times d(variable) / d(theta) (the variable itself in log space)
+    variables = variables_of(final.x)
+    gradient = line.coefficient_jacobian(variables) * np.array(
+        [value if p.positive else 1.0 for p, value in zip(free, variables)])
+    return _result(model, free, final, samples, fit_samples, holdout, vector_of, values_of, nfev, gradient)
 
 
-def _result(model, free, solution, samples, fit_samples, holdout, vector_of, values_of, nfev):
+def _result(model, free, solution, samples, fit_samples, holdout, vector_of, values_of, nfev, gradient):
     vector = vector_of(solution.x)
     params = values_of(solution.x)
     jacobian = solution.jac
@@ -359,13 +426,15 @@ def _result(model, free, solution, samples, fit_samples, holdout, vector_of, val
     count = len(free) + n_offsets
     dof = max(weighted.size - count, 1)
     normal = jacobian.T @ jacobian
-    log_errors = np.full(len(free), np.nan)
+    errors = np.full(len(free), np.nan)
     if np.linalg.matrix_rank(normal) == len(free):
-        variances = np.diag(np.linalg.inv(normal)) * float(weighted @ weighted) / dof
-        log_errors = np.where(variances > 0.0, np.sqrt(np.abs(variances)), np.nan)
+        # the fitted variables' covariance, carried to the reported coefficients by ``gradient``
+        # (d coefficient / d fitted variable: the value itself for a lone positive parameter in log space)
+        covariance = np.linalg.inv(normal) * float(weighted @ weighted) / dof
+        variances = np.diag(gradient @ covariance @ gradient.T)
+        errors = np.where(variances > 0.0, np.sqrt(np.abs(variances)), np.nan)
     # None where the data do not determine a parameter (rank-deficient or a non-positive variance)
-    stderr = {p.name: (float(abs(params[p.name]) * error if p.positive else error) if np.isfinite(error) else None)
-              for p, error in zip(free, log_errors)}
+    stderr = {p.name: float(error) if np.isfinite(error) else None for p, error in zip(free, errors)}
     nrmse, offsets, forces = {}, {}, {}
     pooled = {"fit": [0.0, 0.0], "holdout": [0.0, 0.0]}
     for s in samples:

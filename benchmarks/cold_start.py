@@ -131,14 +131,19 @@ def _install_phase_hooks():
 
     select.Refit.__call__ = named_refit
 
-    original = batch.run_lock_batch
+    import threading
 
-    def run_lock_batch(*args):
-        result = original(*args)
+    original = batch.run_lock_batch
+    counting = threading.Lock()
+
+    def run_lock_batch(first_set, end_set, *args):
+        # called once per range of sets, from several threads: each call counts its own rows
+        result = original(first_set, end_set, *args)
         phase = RECORD.phase
-        RECORD.batch_calls[phase] += 1
-        RECORD.batch_sets[phase] += len(args[12])  # the damping column: one entry per parameter set
-        RECORD.batch_steps[phase] += int(args[-1].sum())
+        with counting:
+            RECORD.batch_calls[phase] += first_set == 0  # one batch: the range that starts it
+            RECORD.batch_sets[phase] += end_set - first_set
+            RECORD.batch_steps[phase] += int(args[-1][first_set:end_set].sum())  # steps[], written by this call
         return result
 
     batch.run_lock_batch = run_lock_batch

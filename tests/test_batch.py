@@ -154,3 +154,47 @@ def test_task_ranges_cover_every_task_once(n_tasks, threads, ranges_per_thread):
     hits = np.zeros(n_tasks, dtype=np.int64)
     run_in_ranges(count, n_tasks, (hits,), threads=threads, ranges_per_thread=ranges_per_thread)
     assert np.array_equal(hits, np.ones(n_tasks, dtype=np.int64))
+
+
+def _child_batch(connection, dampers, options):
+    connection.send(simulate_batch(dampers, MOTION, 2.0, threads=2, traces=True, **options).force)
+
+
+def test_a_process_forked_after_a_batch_runs_its_own_batch():
+    # the thread pools survive a fork as objects, not as threads: a child that reused them would wait
+    # forever on its first batch (it did, with a process-pool sweep after a batch in the parent)
+    import multiprocessing
+
+    dampers = [apply_overrides(CONFIG, s).damper() for s in SETS[:4]]
+    options = dict(duration_s=0.2, dt_s=2e-5, sample_hz=500.0)
+    parent = simulate_batch(dampers, MOTION, 2.0, threads=2, traces=True, **options)
+    context = multiprocessing.get_context("fork")
+    receiver, sender = context.Pipe(duplex=False)
+    child = context.Process(target=_child_batch, args=(sender, dampers, options))
+    child.start()
+    try:
+        assert receiver.poll(60), "the forked child's batch did not finish in 60 s"
+        assert np.array_equal(receiver.recv(), parent.force)
+    finally:
+        child.kill()
+        child.join()
+
+
+def test_a_range_that_raises_leaves_no_range_running():
+    import threading
+    import time
+
+    from hybridsim.simulation.threads import run_in_ranges
+
+    finished = []
+
+    def kernel(first, end, marks):
+        if first == 0:
+            raise RuntimeError("the first range fails")
+        time.sleep(0.2)
+        finished.append((first, end, threading.current_thread().name))
+
+    with pytest.raises(RuntimeError, match="first range"):
+        run_in_ranges(kernel, 4, ([],), threads=2)
+    # the other range had finished before the error reached the caller
+    assert [(first, end) for first, end, _ in finished] == [(2, 4)]

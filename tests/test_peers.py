@@ -297,3 +297,44 @@ def test_forward_difference_steps_are_scipys_inside_the_bounds():
     lower, upper = np.full(5, -np.inf), np.full(5, np.inf)
     assert np.all(forward_difference_steps(x0, lower, upper, 1e-6) != 0.0)
     np.testing.assert_array_equal(forward_difference_jacobian(batched, x0, f0, lower, upper, 1e-6), unbounded)
+
+
+def test_a_noisy_command_column_around_zero_field_fits_like_the_clean_one():
+    # a zero level read with noise puts the lowest control below 0: the line's start there must stay
+    # positive (a log of a negative start stopped the fit, and with it the diagnosis)
+    import dataclasses
+
+    from hybridsim import nominal_config
+    from hybridsim.fitting.preparation import prepare_recording
+    from hybridsim.synthetic.generator import synthetic_recording
+
+    damper = nominal_config().damper()
+    rng = np.random.default_rng(5)
+    clean, noisy = [], []
+    for field in (0.0, 4.0, 8.0):
+        recording = synthetic_recording(damper, frequency_Hz=1.5, amplitude_m=8e-3, field=field, duration_s=2.5,
+                                        sample_hz=500.0, rng=rng, name=f"{field}kV.csv")
+        clean.append(prepare_recording(recording))
+        command = recording.control + 0.01 * rng.standard_normal(recording.control.size)
+        noisy.append(prepare_recording(dataclasses.replace(recording, control=command)))
+    assert min(float(p.recording.control.min()) for p in noisy) < 0.0
+    reference = fit_peer(clean, "bouc_wen", holdout=[])
+    fit = fit_peer(noisy, "bouc_wen", holdout=[])
+    assert fit.nrmse_fit == pytest.approx(reference.nrmse_fit, rel=0.1)
+
+
+def test_the_lines_stay_positive_at_a_held_out_control_outside_the_fit_levels():
+    # the lines span every recording the peer is run on: fitted at 2 and 4 kV/mm, run at 0 on the hold-out
+    # (spanning the fit recordings only, alpha(0) came out at -2.4e6 N/m and the hold-out NRMSE at 3.5)
+    from hybridsim import nominal_config
+    from hybridsim.fitting.preparation import prepare_recording
+    from hybridsim.synthetic.generator import synthetic_recording
+
+    damper = nominal_config().damper()
+    rng = np.random.default_rng(3)
+    prepared = [prepare_recording(synthetic_recording(damper, frequency_Hz=1.5, amplitude_m=8e-3, field=field,
+                                                      duration_s=2.5, sample_hz=500.0, rng=rng, name=f"{field}kV.csv"))
+                for field in (0.0, 2.0, 4.0)]
+    fit = fit_peer(prepared, "bouc_wen", holdout=["0.0kV.csv"])
+    assert fit.params["alpha_a_N_m"] > 0.0 and fit.params["c0_a_N_s_m"] > 0.0
+    assert fit.nrmse["0.0kV.csv"] <= 1.0 + 1e-9

@@ -2,7 +2,8 @@
 
 Each set runs the serial kernel :func:`~hybridsim.kernels.lock.run_lock_logic`
 with its own extension slots, so a set's result is bit-identical to a single run.  Scratch arrays
-are allocated once per set, never inside the step loop.
+are allocated once per call and cleared for each set (the lock kernel writes them, never reads
+them), never inside the step loop.
 
 The kernel is serial and releases the GIL (``nogil``): the Python layer
 (:func:`hybridsim.simulation.batch.simulate_batch`) runs one call per thread on disjoint ranges of

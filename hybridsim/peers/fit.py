@@ -31,6 +31,8 @@ START_C1_RATIO = (5.0, 30.0)
 START_NFEV = 12
 #: Bounds of each log parameter around its start: a factor of 1e4 either way.
 LOG_SPAN = math.log(1e4)
+#: Control spans (fraction of the largest |control|) below which the recordings hold one control level.
+LEVEL_SPAN = 0.05
 #: Relative step of the forward-difference Jacobian (SciPy's ``diff_step``).
 DIFF_STEP = 1e-6
 
@@ -266,8 +268,8 @@ class _ControlLine:
     """The free variables of the parameters linear in the control, ``p(u) = p_a + p_b u``.
 
     Each pair ``(p_a, p_b)`` is fitted as the logarithms of ``p`` at the lowest and the highest
-    control of the fit recordings, ``u_low`` and ``u_high``: the line is then positive wherever
-    the data are, and its intercept may take either sign.  Fitted as two positive coefficients,
+    control of the recordings, ``u_low`` and ``u_high``: the line is then positive wherever the
+    peer is run, and its intercept may take either sign.  Fitted as two positive coefficients,
     the intercept could not fall below 0, so a yield law growing faster than linearly (an ER
     fluid's ``E^1.5``) could not be followed through its levels: on a two-level ER set the fit
     stopped at ``p_a`` on its bound with an NRMSE of 0.31 (0.03 at either level alone).  With
@@ -279,12 +281,17 @@ class _ControlLine:
     u_high: float
 
     @classmethod
-    def of(cls, free, fit_samples):
-        u_low = min(float(np.min(s.command)) for s in fit_samples)
-        u_high = max(float(np.max(s.command)) for s in fit_samples)
+    def of(cls, free, samples):
+        """The line over every recording the peer is run on (held-out ones too: their control is an input).
+
+        A span below :data:`LEVEL_SPAN` of the largest control is one level with noise on its
+        column: there the line's ends would be ill-determined, and the pair keeps its coefficients.
+        """
+        u_low = min(float(np.min(s.command)) for s in samples)
+        u_high = max(float(np.max(s.command)) for s in samples)
         names = [p.name for p in free]
         pairs = []
-        if u_high - u_low > 1e-9 * max(abs(u_low), abs(u_high), 1e-300):
+        if u_high - u_low > LEVEL_SPAN * max(abs(u_low), abs(u_high)):
             for index, name in enumerate(names):
                 if name.endswith("_a_N_m") or name.endswith("_a_N_s_m"):
                     partner = name.replace("_a_N_", "_b_N_", 1) + "_per_unit"
@@ -297,6 +304,16 @@ class _ControlLine:
         values = list(values)
         for a, b in self.pairs:
             values[a], values[b] = values[a] + values[b] * self.u_low, values[a] + values[b] * self.u_high
+        return values
+
+    def start_variables(self, coefficients):
+        """:meth:`to_variables` of a start's coefficients, each end at least 1e-3 of the line's value at the
+        largest |control| (a start's positive coefficients give a negative end below zero control)."""
+        values = self.to_variables(coefficients)
+        reach = max(abs(self.u_low), abs(self.u_high))
+        for a, b in self.pairs:
+            floor = 1e-3 * (coefficients[a] + coefficients[b] * reach)
+            values[a], values[b] = max(values[a], floor), max(values[b], floor)
         return values
 
     def to_coefficients(self, values):
@@ -351,7 +368,7 @@ def fit_peer(prepared, name, *, holdout, filter_command=None, max_nfev=150):
     weights = [1.0 / (math.sqrt(float(np.mean(s.force[s.mask] ** 2))) * math.sqrt(np.count_nonzero(s.mask)))
                for s in fit_samples]
 
-    line = _ControlLine.of(free, fit_samples)
+    line = _ControlLine.of(free, samples)
 
     def vector_of(theta):
         return _vector(model, values_of(theta))
@@ -403,7 +420,7 @@ def fit_peer(prepared, name, *, holdout, filter_command=None, max_nfev=150):
                              x_scale="jac", max_nfev=nfev, ftol=1e-10, xtol=1e-10)
 
     def theta_of(start):
-        variables = line.to_variables([start[p.name] for p in free])
+        variables = line.start_variables([start[p.name] for p in free])
         return np.array([math.log(value) if p.positive else value for p, value in zip(free, variables)])
 
     trials = [solve(theta_of(start), theta_of(start), START_NFEV) for start in starts]

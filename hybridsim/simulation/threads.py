@@ -9,13 +9,17 @@ start, and its worker threads' waiting costs CPU in every fit.
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
+import os
+from concurrent.futures import ThreadPoolExecutor, wait
 
 import numpy as np
 
 from hybridsim.errors import InputError
 
 _POOLS = {}
+# a pool's threads do not survive a fork, but its count of idle threads does: a forked child
+# (a process-pool sweep, multiprocessing) would wait forever on a submitted range
+os.register_at_fork(after_in_child=_POOLS.clear)
 
 
 def _pool(workers):
@@ -61,8 +65,12 @@ def run_in_ranges(kernel, n_tasks, arguments, *, threads=None, ranges_per_thread
     pairs = list(zip(edges[:-1], edges[1:]))
     if n_ranges == workers:
         pending = [_pool(workers - 1).submit(kernel, first, end, *arguments) for first, end in pairs[1:]]
-        kernel(pairs[0][0], pairs[0][1], *arguments)
+        try:
+            kernel(pairs[0][0], pairs[0][1], *arguments)
+        finally:
+            wait(pending)  # nothing writes into the caller's arrays after this returns or raises
     else:
         pending = [_pool(workers).submit(kernel, first, end, *arguments) for first, end in pairs]
+        wait(pending)
     for future in pending:
         future.result()

@@ -8,8 +8,8 @@ them), never inside the step loop.
 The kernel is serial and releases the GIL (``nogil``): the Python layer
 (:func:`hybridsim.simulation.batch.simulate_batch`) runs one call per thread on disjoint ranges of
 sets.  A ``parallel=True`` kernel with ``prange`` did the same work, but numba's parallel lowering
-linked the whole lock kernel into its gufunc and optimised it again: about 11 CPU s of a cold
-start, against about 1 s for this serial loop.
+linked the whole lock kernel into its gufunc and optimised it again: 8-11 CPU s of a cold
+start, against 1.7-2.8 s for this serial loop.
 """
 
 from __future__ import annotations

@@ -30,10 +30,15 @@ def _pool(workers):
 
 
 def thread_count(threads):
-    """``threads``, or numba's thread count (``NUMBA_NUM_THREADS``, all cores unless set) for ``None``."""
+    """``threads``, or numba's thread count (``NUMBA_NUM_THREADS``, all cores unless set) for ``None``.
+
+    Read from numba's configuration, not ``numba.get_num_threads()``: that would start numba's
+    threading layer (OpenMP here), which no kernel uses any more, and a process forked after GNU
+    OpenMP has run fails.
+    """
     import numba
 
-    count = numba.get_num_threads() if threads is None else int(threads)
+    count = numba.config.NUMBA_NUM_THREADS if threads is None else int(threads)
     if count < 1:
         raise InputError(f"threads must be at least 1, got {threads}", key="threads")
     return count

@@ -1175,7 +1175,8 @@ def _step_loop(
                     if locate_events != 0:
                         kind = roots.ROOT_BAND if gas_on else roots.ROOT_REVERSAL
                         if gas_on:
-                            args = roots.pack(mode, t_piece, x1, v1 + mode * creep_speed, spring_extension(fy, fy, k, slots))
+                            # the spring's extension at F_y: this piece's flow solve has just brought it up to date
+                            args = roots.pack(mode, t_piece, x1, v1 + mode * creep_speed, corner_gas)
                         else:
                             args = roots.pack(mode, t_piece, x1, v1 + mode * creep_speed if creep else v1, k, fy)
                         f_low = roots.event_residual(kind, t_piece, args, motion_code, params, tt, xx, vv, aa)

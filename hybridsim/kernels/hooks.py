@@ -180,27 +180,66 @@ def temperature_after_step(theta, heat, h, slots):
 
 
 @inline_kernel
-def column_extension(f, stiffness, slots):
-    """Extension (m) of one fluid column carrying force ``f >= 0``."""
+def gas_column(stiffness, slots):
+    """The gas-laden column's constants of a run, from the spring hook's slots.
+
+    ``(liquid, gas, pressure_force, inverse_pressure_force, rate_at_zero)``: the liquid's share
+    of the compliance ``(1 - phi) / k`` (m/N), the gas term's ``phi V_c / (n A)`` (m), the
+    charge pressure's force ``A p0`` (N) and its reciprocal (1/N), and ``1 / d_col'(0)`` (N/m);
+    without gas ``(1 / k, 0, 0, 0, k)``.  A step loop asks once per run, not at every
+    evaluation: numba's arrays carry no promise that a store elsewhere in the loop leaves
+    ``slots`` alone, so LLVM cannot hoist the reads and their divisions out of the loop itself.
+    """
     phi = slots[layout.SPRING_GAS_FRACTION]
     if phi <= 0.0:
-        return f / stiffness
+        return 1.0 / stiffness, 0.0, 0.0, 0.0, stiffness
     area = slots[layout.SPRING_AREA]
-    return f * (1.0 - phi) / stiffness + phi * slots[layout.SPRING_COLUMN] / (slots[layout.SPRING_POLYTROPIC] * area) * math.log1p(
-        f / (area * slots[layout.SPRING_GAS_PRESSURE])
-    )
+    pressure_force = area * slots[layout.SPRING_GAS_PRESSURE]
+    liquid = (1.0 - phi) / stiffness
+    gas = phi * slots[layout.SPRING_COLUMN] / (slots[layout.SPRING_POLYTROPIC] * area)
+    inverse_pressure_force = 1.0 / pressure_force
+    return liquid, gas, pressure_force, inverse_pressure_force, 1.0 / (liquid + gas * inverse_pressure_force)
+
+
+@inline_kernel
+def column_extension_of(f, column):
+    """Extension (m) of one gas-laden fluid column carrying ``f >= 0`` N; ``column`` from :func:`gas_column`."""
+    liquid, gas, _, inverse_pressure_force, _ = column
+    return f * liquid + gas * math.log1p(f * inverse_pressure_force)
+
+
+@inline_kernel
+def column_extension(f, stiffness, slots):
+    """Extension (m) of one fluid column carrying force ``f >= 0``."""
+    if slots[layout.SPRING_GAS_FRACTION] <= 0.0:
+        return f / stiffness
+    return column_extension_of(f, gas_column(stiffness, slots))
 
 
 @inline_kernel
 def column_compliance(f, stiffness, slots):
     """d(extension)/d(force) of one column, m/N."""
-    phi = slots[layout.SPRING_GAS_FRACTION]
-    if phi <= 0.0:
+    if slots[layout.SPRING_GAS_FRACTION] <= 0.0:
         return 1.0 / stiffness
-    area = slots[layout.SPRING_AREA]
-    return (1.0 - phi) / stiffness + phi * slots[layout.SPRING_COLUMN] / (slots[layout.SPRING_POLYTROPIC] * area) / (
-        area * slots[layout.SPRING_GAS_PRESSURE] + f
-    )
+    liquid, gas, pressure_force, _, _ = gas_column(stiffness, slots)
+    return liquid + gas / (pressure_force + f)
+
+
+@inline_kernel
+def spring_state_of(magnitude, yield_force, column):
+    """(|d| m, d|d|/d|F| m/N, -d^2|d|/d|F|^2 m/N^2) of the gas-laden spring at force magnitude ``magnitude``.
+
+    One division for the three (the bilinear structure of eq. 6: both columns carry ``|F| / 2``
+    within the corner, one carries ``|F| - F_y / 2`` beyond); ``column`` from :func:`gas_column`.
+    """
+    liquid, gas, pressure_force, _, _ = column
+    if magnitude <= yield_force:
+        column_force, chain = 0.5 * magnitude, 0.5
+    else:
+        column_force, chain = magnitude - 0.5 * yield_force, 1.0
+    inverse = 1.0 / (pressure_force + column_force)
+    compliance = liquid + gas * inverse
+    return column_extension_of(column_force, column), chain * compliance, chain * chain * gas * inverse * inverse
 
 
 @inline_kernel
@@ -214,9 +253,18 @@ def spring_extension(magnitude, yield_force, stiffness, slots):
 @inline_kernel
 def spring_compliance(magnitude, yield_force, stiffness, slots):
     """d|d| / d|F| at spring force magnitude ``magnitude``, m/N."""
+    if slots[layout.SPRING_GAS_FRACTION] <= 0.0:
+        return 0.5 / stiffness if magnitude <= yield_force else 1.0 / stiffness
+    return spring_compliance_of(magnitude, yield_force, gas_column(stiffness, slots))
+
+
+@inline_kernel
+def spring_compliance_of(magnitude, yield_force, column):
+    """d|d| / d|F| (m/N) of the gas-laden spring at force magnitude ``magnitude``; ``column`` from :func:`gas_column`."""
+    liquid, gas, pressure_force, _, _ = column
     if magnitude <= yield_force:
-        return 0.5 * column_compliance(0.5 * magnitude, stiffness, slots)
-    return column_compliance(magnitude - 0.5 * yield_force, stiffness, slots)
+        return 0.5 * (liquid + gas / (pressure_force + 0.5 * magnitude))
+    return liquid + gas / (pressure_force + magnitude - 0.5 * yield_force)
 
 
 @inline_kernel
@@ -226,52 +274,77 @@ def spring_compliance_fall(magnitude, yield_force, stiffness, slots):
     The gas column stiffens as it is compressed (``d_col'' = -gas / (A p0 + f)^2``); a flow
     solve in the force bounds its Newton error after a step with it.
     """
-    phi = slots[layout.SPRING_GAS_FRACTION]
-    if phi <= 0.0:
+    if slots[layout.SPRING_GAS_FRACTION] <= 0.0:
         return 0.0
-    gas = phi * slots[layout.SPRING_COLUMN] / (slots[layout.SPRING_POLYTROPIC] * slots[layout.SPRING_AREA])
-    pressure_force = slots[layout.SPRING_AREA] * slots[layout.SPRING_GAS_PRESSURE]
-    if magnitude <= yield_force:
-        # within the corner both columns carry |F| / 2: the chain rule's two halves
-        column_force = pressure_force + 0.5 * magnitude
-        return 0.25 * gas / (column_force * column_force)
-    column_force = pressure_force + magnitude - 0.5 * yield_force
-    return gas / (column_force * column_force)
+    return spring_state_of(magnitude, yield_force, gas_column(stiffness, slots))[2]
 
 
 @inline_kernel
 def spring_tangent(extension, force, yield_force, stiffness, slots):
     """d kappa / d d (N/m) at extension ``extension`` (m) where the spring carries ``force`` (N)."""
-    if slots[layout.SPRING_GAS_FRACTION] > 0.0:
-        return 1.0 / spring_compliance(abs(force), yield_force, stiffness, slots)
-    return 2.0 * stiffness if abs(extension) <= 0.5 * yield_force / stiffness else stiffness
+    return spring_tangent_of(slots[layout.SPRING_GAS_FRACTION] > 0.0, extension, force, yield_force, stiffness,
+                             gas_column(stiffness, slots))
+
+
+@inline_kernel
+def spring_tangent_of(gas_on, extension, force, yield_force, stiffness, column):
+    """:func:`spring_tangent` with the gas column's constants ``column`` (:func:`gas_column`) held by the caller."""
+    if gas_on:
+        return 1.0 / spring_compliance_of(abs(force), yield_force, column)
+    return 2.0 * stiffness if 2.0 * stiffness * abs(extension) <= yield_force else stiffness
 
 
 @kernel
 def gas_spring_force(extension, yield_force, stiffness, slots):
-    """kappa(d) with entrained gas: :func:`spring_extension` inverted, N.
+    """kappa(d) with entrained gas: :func:`spring_extension` inverted, N (:func:`gas_spring_force_near` from below)."""
+    return gas_spring_force_near(extension, yield_force, gas_column(stiffness, slots), 0.0)
+
+
+@inline_kernel
+def gas_spring_force_near(extension, yield_force, column, near):
+    """kappa(d) with entrained gas by Newton from a spring force ``near`` (N, any sign; 0: none known).
 
     Both branches carry one column at ``f`` with ``d_col(f) = |d|`` (``|F| = 2 f`` within the
     corner, ``f + F_y / 2`` beyond), so one inversion serves both and the branch is
-    ``f <= F_y / 2``.  ``d_col`` is increasing and concave, so Newton from the lower bound
-    ``|d| / d_col'(0)`` (the softest compliance) climbs monotonically to the root: 2 to 4
-    iterations, no bracket, each step's error after it estimated from the curvature.
+    ``f <= F_y / 2``.  ``d_col`` is increasing and concave, so a Newton step from anywhere lands
+    at or below the root, and from below it climbs monotonically; a step below the lower bound
+    ``|d| / d_col'(0)`` (the softest compliance) is taken to it.  From the lower bound 2 to 4
+    iterations; from a force within ~1e-5 N of the root one (a locked step's quadratic
+    predictor; the step start's own force, a few N away at 1e-5 s, leaves two or three).  Each
+    step's error after it is estimated from the curvature (``d_col'' = -gas / (A p0 + f)^2``).
     """
     magnitude_d = abs(extension)
     if magnitude_d == 0.0:
         return 0.0
-    f = magnitude_d / column_compliance(0.0, stiffness, slots)
-    # d_col'' = -gas / (A p0 + f)^2, so Newton's next error is ~ gas step^2 / (2 d_col' (A p0 + f)^2)
-    gas = slots[layout.SPRING_GAS_FRACTION] * slots[layout.SPRING_COLUMN] / (slots[layout.SPRING_POLYTROPIC]
-                                                                              * slots[layout.SPRING_AREA])  # fmt: skip
-    pressure_force = slots[layout.SPRING_AREA] * slots[layout.SPRING_GAS_PRESSURE]
+    liquid, gas, pressure_force, _, rate_at_zero = column
+    lowest = magnitude_d * rate_at_zero
+    magnitude = abs(near)
+    f = (0.5 * magnitude if magnitude <= yield_force else magnitude - 0.5 * yield_force) if magnitude > 0.0 else lowest
+    if not (f > lowest):
+        f = lowest
     for _ in range(MAX_ITER):
-        compliance = column_compliance(f, stiffness, slots)
-        step = (column_extension(f, stiffness, slots) - magnitude_d) / compliance
-        f -= step
-        if gas * step * step <= 2e-16 * f * compliance * (pressure_force + f) ** 2:
+        inverse = 1.0 / (pressure_force + f)
+        compliance = liquid + gas * inverse
+        step = (column_extension_of(f, column) - magnitude_d) / compliance
+        f = max(f - step, lowest)
+        # Newton's next error ~ gas step^2 / (2 d_col' (A p0 + f)^2), against rounding of f
+        if gas * step * step * inverse * inverse <= 2e-16 * f * compliance:
             break
     return math.copysign(2.0 * f if f <= 0.5 * yield_force else f + 0.5 * yield_force, extension)
+
+
+@kernel
+def gas_spring_force_of(extension, yield_force, column):
+    """:func:`gas_spring_force` with the gas column's constants ``column`` (:func:`gas_column`): floats only."""
+    return gas_spring_force_near(extension, yield_force, column, 0.0)
+
+
+@inline_kernel
+def spring_of_column(gas_on, extension, yield_force, stiffness, column):
+    """kappa(d), N: seed eq. 6, or with ``gas_on`` the gas-laden column of constants ``column`` (:func:`gas_column`)."""
+    if gas_on:
+        return gas_spring_force_of(extension, yield_force, column)
+    return spring_force(extension, yield_force, stiffness)
 
 
 @inline_kernel

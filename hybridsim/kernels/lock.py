@@ -55,6 +55,9 @@ from hybridsim.kernels.hooks import (
     discovered_force,
     discovered_on,
     discovered_step_end,
+    gas_column,
+    gas_spring_force_near,
+    gas_spring_force_of,
     hook_flags,
     inertia_residual,
     lag_start_weight,
@@ -63,17 +66,18 @@ from hybridsim.kernels.hooks import (
     slow_states_at_step_start,
     spring,
     spring_compliance,
-    spring_compliance_fall,
     spring_extension,
     spring_of,
-    spring_tangent,
+    spring_of_column,
+    spring_state_of,
+    spring_tangent_of,
     temperature_after_step,
 )
-from hybridsim.kernels.jit import inline_kernel, kernel
+from hybridsim.kernels.jit import inline_kernel, kernel, loop_kernel
 from hybridsim.kernels.layout import CHATTERING, EVENT_LOCATION_FAILED, LOCKED, NONFINITE, SOLVE_FAILED, SUCCESS
 from hybridsim.kernels.motion import MOTION_SINE, motion_state_called, sampled_state, sine_advance, sine_state
 from hybridsim.kernels.steps import log_event, next_step_end, record_sample, record_window, stop_cursor
-from hybridsim.kernels.valve import damper_force, damper_speed_newton, damper_velocity_exact
+from hybridsim.kernels.valve import damper_force, damper_speed_newton, damper_velocity_exact, spring_force
 
 MAX_NEWTON = 60
 MAX_BISECTIONS = 200
@@ -240,7 +244,7 @@ def flow_speed_of(creep, magnitude, yield_force, damping, hedstrom_loss, transit
 
 @kernel
 def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffness, loss, speed_c, guess,
-                       yield_extension, slots):  # fmt: skip
+                       yield_extension, column, slots):  # fmt: skip
     """Force magnitude ``G`` and end speed of a trapezoidal flow step with a general spring (the spring hook).
 
     The extension ``d(G)`` is explicit, so ``x1`` and the end speed ``u(G)`` follow from
@@ -249,11 +253,12 @@ def solve_flow_general(direction, x_end, x1, v1, h, yield_force, damping, stiffn
     when the step has no flowing solution (``u(F_y) <= 0``: flow reversal inside the
     step), or iterations -2 when the solve failed.  ``guess`` (N): a force near the root (the
     predictor's, or the step start's), from which :func:`flow_force_newton` starts; the bracketed
-    solve is the fallback.  ``yield_extension``: the spring's ``d(F_y)``, m (0 without field).
+    solve is the fallback.  ``yield_extension``: the spring's ``d(F_y)``, m (0 without field);
+    ``column``: the gas column's constants (:func:`hooks.gas_column`).
     """
     if loss <= 0.0:
         g, u, iterations = flow_force_newton(direction * (2.0 * (x_end - x1) / h - v1), h, yield_force, damping,
-                                             stiffness, guess, yield_extension, slots)  # fmt: skip
+                                             stiffness, guess, yield_extension, column, slots)  # fmt: skip
         if iterations != -2:
             return g, u, iterations
     u_low = roots.flow_speed(yield_force, direction, x_end, x1, v1, h, yield_force, stiffness, slots)
@@ -303,7 +308,7 @@ def gas_corner(yield_force, corner_yield_force, corner, stiffness, slots):
 
 
 @inline_kernel
-def flow_force_newton(reach, h, yield_force, damping, stiffness, guess, yield_extension, slots):
+def flow_force_newton(reach, h, yield_force, damping, stiffness, guess, yield_extension, column, slots):
     """Force magnitude ``G`` (N) of a general flow step by Newton with the valve's inverse in closed form.
 
     The step's end speed from the spring, ``reach - 2 d(G) / h`` (``reach = s (2 (x_end - x1)
@@ -317,7 +322,8 @@ def flow_force_newton(reach, h, yield_force, damping, stiffness, guess, yield_ex
     below rounding: from a good guess that is one evaluation, not a second to confirm it.  Whether
     the step flows at all (the spring's speed at ``y = 0`` positive) is asked only when the root
     lies below the guess: above it, the decreasing residual is positive at 0 too.
-    ``yield_extension``: ``d(F_y)`` (m; 0 without field), the caller's (see :func:`gas_corner`).
+    ``yield_extension``: ``d(F_y)`` (m; 0 without field), the caller's (see :func:`gas_corner`);
+    ``column``: the gas column's constants (:func:`hooks.gas_column`), read where gas is on.
     Returns (G, the end speed m/s, iterations) as :func:`solve_flow_general` does; iterations
     -2 when it did not converge in 40 (the caller then takes the bracketed solve).
     """
@@ -343,9 +349,10 @@ def flow_force_newton(reach, h, yield_force, damping, stiffness, guess, yield_ex
     for it in range(40):
         force = offset + scale * y
         if gas_on:
-            spring_speed = reach - 2.0 * spring_extension(force, yield_force, stiffness, slots) / h
-            spring_slope = spring_rate * spring_compliance(force, yield_force, stiffness, slots)
-            spring_curvature = spring_rate * scale * spring_compliance_fall(force, yield_force, stiffness, slots)
+            extension, compliance, compliance_fall = spring_state_of(force, yield_force, column)
+            spring_speed = reach - 2.0 * extension / h
+            spring_slope = spring_rate * compliance
+            spring_curvature = spring_rate * scale * compliance_fall
         else:
             spring_speed = reach - linear_rate * (y + 0.5)
             spring_slope = linear_rate
@@ -369,13 +376,13 @@ def flow_force_newton(reach, h, yield_force, damping, stiffness, guess, yield_ex
                 if spring_speed_at_yield(gas_on, reach, h, yield_extension, linear_rate) <= 0.0:
                     return math.nan, math.nan, -1
                 flows = True
-        slope = spring_slope + valve_slope  # -dR/dy > 0
-        step = residual / slope
+        inverse_slope = 1.0 / (spring_slope + valve_slope)  # -dR/dy > 0
+        step = residual * inverse_slope
         y_next = y + step
         # Newton's error after this step, |R''| step^2 / (2 |R'|) (R'' = spring'' - valve'', both >= 0:
         # their sum bounds it), against rounding of y and of the residual's largest term
-        error_after = 0.5 * (spring_curvature + valve_curvature) * step * step / slope
-        tolerance = 1e-15 * (y + offset / scale) + 4e-16 * abs(reach) / slope
+        error_after = 0.5 * (spring_curvature + valve_curvature) * step * step * inverse_slope
+        tolerance = 1e-15 * (y + offset / scale) + 4e-16 * abs(reach) * inverse_slope
         if (error_after <= tolerance and low <= y_next <= high) or high - low <= 4e-16 * (y + 1.0):
             # the spring's speed at the root, from this evaluation (exact on the bilinear spring)
             return offset + scale * y_next, max(spring_speed - spring_slope * step, 0.0), it + 1
@@ -424,7 +431,7 @@ def solve_inertia_step(v1, force_a, chi_a, x_end, x1, h, fluid_mass, yield_force
 
 @inline_kernel
 def inertia_slip_newton(direction, v1, spring_a, chi_a, x_end, x1, h, fluid_mass, yield_force, damping, stiffness,
-                        valve_guess, slots):  # fmt: skip
+                        valve_guess, gas_on, column):  # fmt: skip
     """End velocity and valve force of a step slipping in ``direction``, ideal valve: Newton, no nested solve.
 
     In ``y = G / F_y - 1`` (``G`` the valve force's magnitude at the step end) the speed is
@@ -442,7 +449,6 @@ def inertia_slip_newton(direction, v1, spring_a, chi_a, x_end, x1, h, fluid_mass
     """
     field = yield_force > 0.0
     valve_ratio = yield_force / damping
-    gas_on = slots[layout.SPRING_GAS_FRACTION] > 0.0
     corner = 0.5 * yield_force / stiffness  # of the bilinear spring (seed eq. 6), written out below
     low = 0.0
     high = 1e300  # no upper bound yet (finite: the width test below must not read inf <= inf)
@@ -461,8 +467,8 @@ def inertia_slip_newton(direction, v1, spring_a, chi_a, x_end, x1, h, fluid_mass
             speed, speed_slope, speed_curvature, valve, valve_slope = y, 1.0, 0.0, damping * y, damping
         extension = x_end - x1 - 0.5 * h * (v1 + direction * speed)
         if gas_on:
-            spring_end = spring(extension, yield_force, stiffness, slots)
-            tangent = spring_tangent(extension, spring_end, yield_force, stiffness, slots)
+            spring_end = gas_spring_force_of(extension, yield_force, column)
+            tangent = spring_tangent_of(True, extension, spring_end, yield_force, stiffness, column)
         elif abs(extension) <= corner:
             spring_end, tangent = 2.0 * stiffness * extension, 2.0 * stiffness
         else:
@@ -502,7 +508,7 @@ def inertia_slip_newton(direction, v1, spring_a, chi_a, x_end, x1, h, fluid_mass
 
 @inline_kernel
 def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, v_b, a_b,
-                  yield_force, damping, stiffness, mass, loss, speed_c, fluid_mass, locate_events, chi_start,
+                  yield_force, damping, stiffness, mass, loss, speed_c, column, locate_events, chi_start,
                   valve_guess, slots, motion_code, params, tt, xx, vv, aa):  # fmt: skip
     """One piece of a step with fluid inertia (the inertia hook): slip to the step end, or to a stick.
 
@@ -510,13 +516,17 @@ def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x
     slipping in direction s exactly when s R(s 0+) < 0; where that quantity crosses
     zero inside the piece the fluid sticks (a simple root, unlike the fluid velocity
     itself, which touches zero tangentially as it follows chi^-1).  The slip, every
-    step's case, is :func:`inertia_slip_piece`, which takes no motion arrays (passing
-    them cost every step more than its solve); only a stick, located on the motion,
-    calls :func:`inertia_stick_piece` with them.  ``chi_start``: chi(v1) (N) where the caller
-    knows it (the last slipping piece's end, with the same F_y and c), else NaN (then it is
-    solved from v1); ``valve_guess``: :func:`inertia_slip_newton`'s.  A fluid mass runs on the hooks'
-    instantiation only, so the parallel hook is the literal True here (30 arguments: one more and
-    Python 3.11 packs the call into ``*args``, which numba cannot inline).
+    step's case, is :func:`inertia_slip_piece`, which takes floats only (the gas column's
+    constants for ``slots``; the parallel force and the work are added here; passing the motion's
+    arrays cost every step more than its solve); a slip its Newton does not settle goes to
+    :func:`inertia_slip_fallback`,
+    and only a stick, located on the motion, calls :func:`inertia_stick_piece` with the arrays.
+    ``chi_start``: chi(v1) (N) where the caller knows it (the last slipping piece's end, with
+    the same F_y and c), else NaN (then it is solved from v1); ``valve_guess``:
+    :func:`inertia_slip_newton`'s; ``column``: the gas column's constants
+    (:func:`hooks.gas_column`).  A fluid mass runs on the hooks' instantiation only, so the
+    parallel hook is on here (30 arguments: one more and Python 3.11 packs the call into
+    ``*args``, which numba cannot inline).
 
     Returns
     -------
@@ -525,21 +535,34 @@ def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x
     when the solve failed; ``stuck`` 1 when the piece ended at a stick (an event, logged by the
     caller), and the valve force then NaN (set-valued at rest).
     """
-    piece = inertia_slip_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, v_b, a_b,
-                               yield_force, damping, stiffness, mass, loss, speed_c, fluid_mass, True, chi_start,
-                               valve_guess, slots)  # fmt: skip
-    if piece[13] >= 0:
-        return piece
+    fluid_mass = slots[layout.INERTIA_FLUID_MASS]
+    gas_on = slots[layout.SPRING_GAS_FRACTION] > 0.0
+    h = t_end - t_piece
+    piece = inertia_slip_piece(mode, h, x1, v1, spring_a, x_b, a_b, yield_force, damping, stiffness, mass, loss,
+                               speed_c, fluid_mass, chi_start, valve_guess, gas_on, column)  # fmt: skip
+    if piece[0] == SLIP_UNSETTLED:
+        piece = inertia_slip_fallback(mode, h, x1, v1, spring_a, piece[6], x_b, a_b, yield_force, damping, stiffness,
+                                      mass, loss, speed_c, fluid_mass, slots)  # fmt: skip
+    iterations, x1_b, v_end, spring_b, force_b, dissipation, chi_b = piece
+    if iterations >= 0:
+        parallel_b = parallel_force(x_b, v_b, slots)
+        work = 0.5 * ((force_a + parallel_a) * v_a + (force_b + parallel_b) * v_b) * h
+        return iterations, t_end, x1_b, v_end, mode, spring_b, force_b, parallel_b, x_b, v_b, a_b, work, dissipation, 0, chi_b
     return inertia_stick_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, yield_force,
                                damping, stiffness, mass, loss, speed_c, fluid_mass, locate_events, True, chi_start,
                                slots, motion_code, params, tt, xx, vv, aa)  # fmt: skip
 
 
+#: :func:`inertia_slip_piece`'s iteration count where the piece does not slip to its end (a stick inside)
+SLIP_STICKS = -2
+#: ... where it slips but its Newton did not settle, or the valve has a yield loss (the bracketed solve then)
+SLIP_UNSETTLED = -1
+
+
 @inline_kernel
-def inertia_slip_test(mode, t_piece, t_end, x1, v1, spring_a, x_b, yield_force, damping, stiffness, loss, speed_c,
-                      fluid_mass, chi_start, slots):  # fmt: skip
+def inertia_slip_test(mode, h, x1, v1, spring_a, x_b, yield_force, damping, stiffness, loss, speed_c, fluid_mass,
+                      chi_start, gas_on, column):  # fmt: skip
     """(chi at the piece start N, s R(s 0+) N s) of :func:`inertia_piece`: the piece slips to its end where < 0."""
-    h = t_end - t_piece
     if v1 == 0.0:
         chi_a = mode * yield_force
     elif chi_start == chi_start:
@@ -547,40 +570,58 @@ def inertia_slip_test(mode, t_piece, t_end, x1, v1, spring_a, x_b, yield_force, 
     else:
         chi_a = damper_force(v1, yield_force, damping, loss, speed_c)
     # s R(s 0+) of inertia_residual, with chi(s 0+) = s F_y written out (no cubic solve at 1e-300)
-    spring_slip = spring(x_b - x1 - 0.5 * h * (v1 + mode * 1e-300), yield_force, stiffness, slots)
+    spring_slip = spring_of_column(gas_on, x_b - x1 - 0.5 * h * (v1 + mode * 1e-300), yield_force, stiffness, column)
     return chi_a, mode * (fluid_mass * (mode * 1e-300 - v1) - 0.5 * h * (spring_a - chi_a + spring_slip - mode * yield_force))
 
 
+@inline_kernel
+def inertia_slip_end(h, x1, v1, v_end, chi_a, chi_b, x_b, a_b, yield_force, stiffness, mass, gas_on, column):
+    """(x1 m, spring force N, piston force N, dissipation J) at the end of a slipping piece of ``h`` s."""
+    x1_b = x1 + 0.5 * h * (v1 + v_end)
+    spring_b = spring_of_column(gas_on, x_b - x1_b, yield_force, stiffness, column)
+    return x1_b, spring_b, spring_b + mass * a_b, 0.5 * (chi_a * v1 + chi_b * v_end) * h
+
+
 @kernel
-def inertia_slip_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, v_b, a_b,
-                       yield_force, damping, stiffness, mass, loss, speed_c, fluid_mass, parallel_on, chi_start,
-                       valve_guess, slots):  # fmt: skip
-    """:func:`inertia_piece` where the piece slips to its end; ``stuck`` -1 (the rest dummies) where it does not."""
-    h = t_end - t_piece
-    chi_a, q_end = inertia_slip_test(mode, t_piece, t_end, x1, v1, spring_a, x_b, yield_force, damping, stiffness, loss,
-                                     speed_c, fluid_mass, chi_start, slots)  # fmt: skip
+def inertia_slip_piece(mode, h, x1, v1, spring_a, x_b, a_b, yield_force, damping, stiffness, mass, loss, speed_c,
+                       fluid_mass, chi_start, valve_guess, gas_on, column):  # fmt: skip
+    """A piece of ``h`` s with fluid inertia slipping to its end, by :func:`inertia_slip_newton`: floats only.
+
+    Returns (iterations, x1 m, v1 m/s, spring force N, piston force N, dissipation J, chi(v1) N)
+    at the piece end; iterations :data:`SLIP_STICKS` where the piece does not slip to its end,
+    :data:`SLIP_UNSETTLED` where it does but the Newton did not settle (the rest then holds the
+    start's values and chi at the start).
+    """
+    chi_a, q_end = inertia_slip_test(mode, h, x1, v1, spring_a, x_b, yield_force, damping, stiffness, loss, speed_c,
+                                     fluid_mass, chi_start, gas_on, column)  # fmt: skip
     # from rest with the spring still above yield at the piece end, the fluid keeps slipping
     # (a rounding-level q_end >= 0 on a sliver of a step after an unlock is no stop)
-    resting_push = v1 == 0.0 and mode * spring(x_b - x1, yield_force, stiffness, slots) > yield_force
-    if q_end < 0.0 or resting_push:
-        iterations = -1
-        if q_end < 0.0 and loss <= 0.0:
-            v_end, chi_b, iterations = inertia_slip_newton(mode, v1, spring_a, chi_a, x_b, x1, h, fluid_mass,
-                                                           yield_force, damping, stiffness, valve_guess, slots)  # fmt: skip
-        if iterations < 0:
-            v_end, iterations = solve_inertia_step(v1, spring_a, chi_a, x_b, x1, h, fluid_mass, yield_force, damping,
-                                                   stiffness, loss, speed_c, slots)  # fmt: skip
-            if mode * v_end < 0.0:
-                v_end = 0.0  # the residual's jump at v = 0: the root sits at the jump itself
-            chi_b = damper_force(v_end, yield_force, damping, loss, speed_c)
-        x1_b = x1 + 0.5 * h * (v1 + v_end)
-        spring_b = spring(x_b - x1_b, yield_force, stiffness, slots)
-        force_b = spring_b + mass * a_b
-        parallel_b = parallel_force(x_b, v_b, slots) if parallel_on else 0.0
-        work = 0.5 * ((force_a + parallel_a) * v_a + (force_b + parallel_b) * v_b) * h
-        dissipation = 0.5 * (chi_a * v1 + chi_b * v_end) * h
-        return iterations, t_end, x1_b, v_end, mode, spring_b, force_b, parallel_b, x_b, v_b, a_b, work, dissipation, 0, chi_b
-    return 0, t_piece, x1, v1, mode, spring_a, force_a, parallel_a, x_a, v_a, 0.0, 0.0, 0.0, -1, math.nan
+    resting_push = v1 == 0.0 and mode * spring_of_column(gas_on, x_b - x1, yield_force, stiffness, column) > yield_force
+    if not (q_end < 0.0 or resting_push):
+        return SLIP_STICKS, x1, v1, spring_a, 0.0, 0.0, chi_a
+    if q_end < 0.0 and loss <= 0.0:
+        v_end, chi_b, iterations = inertia_slip_newton(mode, v1, spring_a, chi_a, x_b, x1, h, fluid_mass, yield_force,
+                                                       damping, stiffness, valve_guess, gas_on, column)  # fmt: skip
+        if iterations >= 0:
+            x1_b, spring_b, force_b, dissipation = inertia_slip_end(h, x1, v1, v_end, chi_a, chi_b, x_b, a_b,
+                                                                    yield_force, stiffness, mass, gas_on, column)
+            return iterations, x1_b, v_end, spring_b, force_b, dissipation, chi_b
+    return SLIP_UNSETTLED, x1, v1, spring_a, 0.0, 0.0, chi_a
+
+
+@kernel
+def inertia_slip_fallback(mode, h, x1, v1, spring_a, chi_a, x_b, a_b, yield_force, damping, stiffness, mass, loss,
+                          speed_c, fluid_mass, slots):  # fmt: skip
+    """:func:`inertia_slip_piece`'s slip by the bracketed solve (:func:`solve_inertia_step`): the same tuple."""
+    v_end, iterations = solve_inertia_step(v1, spring_a, chi_a, x_b, x1, h, fluid_mass, yield_force, damping, stiffness,
+                                           loss, speed_c, slots)  # fmt: skip
+    if mode * v_end < 0.0:
+        v_end = 0.0  # the residual's jump at v = 0: the root sits at the jump itself
+    chi_b = damper_force(v_end, yield_force, damping, loss, speed_c)
+    x1_b, spring_b, force_b, dissipation = inertia_slip_end(h, x1, v1, v_end, chi_a, chi_b, x_b, a_b, yield_force,
+                                                            stiffness, mass, slots[layout.SPRING_GAS_FRACTION] > 0.0,
+                                                            gas_column(stiffness, slots))  # fmt: skip
+    return iterations, x1_b, v_end, spring_b, force_b, dissipation, chi_b
 
 
 @kernel
@@ -588,8 +629,9 @@ def inertia_stick_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, paralle
                         damping, stiffness, mass, loss, speed_c, fluid_mass, locate_events, parallel_on, chi_start, slots,
                         motion_code, params, tt, xx, vv, aa):  # fmt: skip
     """:func:`inertia_piece` where the fluid sticks inside the piece: the stick located on the motion."""
-    chi_a, q_end = inertia_slip_test(mode, t_piece, t_end, x1, v1, spring_a, x_b, yield_force, damping, stiffness, loss,
-                                     speed_c, fluid_mass, chi_start, slots)  # fmt: skip
+    chi_a, q_end = inertia_slip_test(mode, t_end - t_piece, x1, v1, spring_a, x_b, yield_force, damping, stiffness, loss,
+                                     speed_c, fluid_mass, chi_start, slots[layout.SPRING_GAS_FRACTION] > 0.0,
+                                     gas_column(stiffness, slots))  # fmt: skip
     t_event = t_end
     if locate_events != 0:
         # s R at the piece start with end velocity s 0+; from rest it starts at 0- (the spring force
@@ -764,6 +806,25 @@ def remembered(sequential, history, latest, previous, earlier, value):
 
 
 @inline_kernel
+def locked_force_end(gas_on, sequential, history, latest, previous, earlier, extension, spring_start, yield_force,
+                     stiffness, column, inertial_force):  # fmt: skip
+    """(piston force N, and the predictor's history after it) at the end of a locked step of extension ``extension`` (m).
+
+    The spring force plus ``inertial_force`` (the piston mass's, N).
+    With gas, Newton starts from the quadratic predictor of the last locked steps' spring forces
+    (N; the history is the flow path's, which a lock and an unlock both restart): one evaluation
+    (a log), where the step start's force ``spring_start`` would leave two or three.  On the
+    bilinear spring the closed form, the history untouched.
+    """
+    if not gas_on:
+        return spring_force(extension, yield_force, stiffness) + inertial_force, history, latest, previous, earlier
+    spring_end = gas_spring_force_near(extension, yield_force, column,
+                                       predicted(sequential, history, latest, previous, earlier, spring_start))
+    history, latest, previous, earlier = remembered(sequential, history, latest, previous, earlier, spring_end)
+    return spring_end + inertial_force, history, latest, previous, earlier
+
+
+@inline_kernel
 def unlock_time(general, direction, t_piece, t_end, x1, x_b, corner, stiffness, yield_force, locate_events,
                 motion_code, params, tt, xx, vv, aa, slots):  # fmt: skip
     """Time (s) a locked piece unlocks at, its spring pushing in ``direction`` past the corner by ``t_end``.
@@ -918,7 +979,7 @@ def run_lock_logic(
         locate_events, slots, out, events, summary)  # fmt: skip
 
 
-@kernel
+@loop_kernel
 def _step_loop(
     general, parallel_on, t_start, dt, motion_code, params, tt, xx, vv, aa,
     stop_t, stop_code, stop_yield_force, stop_damping, yield_force_initial,
@@ -964,9 +1025,9 @@ def _step_loop(
     history = 0
     y_1 = y_2 = y_3 = 0.0
     # a fluid mass: the valve force at the last slipping piece's end, and the v1, F_y, c it was solved with;
-    # gas: the spring's extension at F_y (gas_corner), and that F_y
+    # gas: the spring's extension at F_y (gas_corner), that F_y, and the column's constants (read where gas is on)
     chi_end = chi_velocity = chi_yield_force = chi_damping = math.nan
-    corner_gas, corner_yield_force = 0.0, math.nan
+    corner_gas, corner_yield_force, column = 0.0, math.nan, gas_column(k, slots)
     rotate = motion_code == MOTION_SINE
     cos_step = math.cos(params[1] * dt) if rotate else 1.0
     sin_step = math.sin(params[1] * dt) if rotate else 0.0
@@ -1067,7 +1128,8 @@ def _step_loop(
                 d_end = x_b - x1
                 if (fy > 0.0 and abs(d_end) <= corner) or (fy <= 0.0 and d_end == 0.0):
                     # locked through the rest of the step (x1 frozen): the common case
-                    force_b = spring_of(gas_on, d_end, fy, k, slots) + mass * a_b
+                    force_b, history, y_1, y_2, y_3 = locked_force_end(
+                        gas_on, t_piece == t and full_step, history, y_1, y_2, y_3, d_end, spring_a, fy, k, column, mass * a_b)
                     parallel_b = parallel_force(x_b, v_b, slots) if parallel_on else 0.0
                     work += 0.5 * (power(force_a, parallel_a, v_a, parallel_on)
                                    + power(force_b, parallel_b, v_b, parallel_on)) * (t_end - t_piece)
@@ -1105,7 +1167,7 @@ def _step_loop(
                 (iterations, t_piece, x1, v1, new_mode, spring_a, force_a, parallel_a, x_a, v_a, a_a, work_piece,
                  dissipation_piece, stuck, chi_end) = inertia_piece(
                     mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, v_b, a_b, fy, c, k,
-                    mass, hedstrom_loss, transition_speed, fluid_mass, locate_events, chi_start, valve_guess,
+                    mass, hedstrom_loss, transition_speed, column, locate_events, chi_start, valve_guess,
                     slots, motion_code, params, tt, xx, vv, aa)  # fmt: skip
                 chi_velocity, chi_yield_force, chi_damping = v1, fy, c
                 work += work_piece
@@ -1133,7 +1195,7 @@ def _step_loop(
                     magnitude, speed, iterations = solve_flow_general(
                         mode, x_b, x1 + mode * creep_speed * h, v1 - mode * creep_speed, h, fy, c, k, hedstrom_loss,
                         transition_speed, predicted(sequential, history, y_1, y_2, y_3, mode * spring_a),
-                        corner_gas, slots)  # fmt: skip
+                        corner_gas, column, slots)  # fmt: skip
                     if iterations == -2:
                         return SOLVE_FAILED, n_events, n_steps, t_piece
                     flowing = iterations > 0

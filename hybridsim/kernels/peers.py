@@ -29,7 +29,7 @@ import math
 from numba import njit
 
 from hybridsim.kernels import layout
-from hybridsim.kernels.jit import inline_kernel, kernel
+from hybridsim.kernels.jit import inline_kernel, kernel, loop_kernel
 
 PEER_BOUC_WEN = 0
 PEER_SPENCER = 1
@@ -116,7 +116,7 @@ def _stiffness_bound(model, z, u, speed, parameters):
     return rate
 
 
-@kernel
+@loop_kernel
 def run_peer(model, t, x, v, command, parameters, force_out):
     """Integrate a peer model over a recording's samples; the force at every sample.
 

@@ -201,8 +201,7 @@ def spring_force(extension, yield_force, stiffness):
     ``k d + sign(d) F_y / 2`` beyond (one column).  ``k`` is the stiffness of
     one fluid column, N/m; continuous at the corner, where it equals ``F_y``.
     """
-    corner = 0.5 * yield_force / stiffness
-    if abs(extension) <= corner:
+    if 2.0 * stiffness * abs(extension) <= yield_force:  # |d| <= F_y / (2 k), without the division
         return 2.0 * stiffness * extension
     return stiffness * extension + math.copysign(0.5 * yield_force, extension)
 

@@ -72,7 +72,7 @@ def test_summary_slots_have_one_meaning_each():
     assert len(set(slots.values())) == len(slots) and max(slots.values()) < layout.N_SUMMARY
 
 
-@pytest.mark.parametrize("name", ["thermal_drift", "field_lag", "entrained_air", "fluid_inertia"])
+@pytest.mark.parametrize("name", ["thermal_drift", "field_lag", "entrained_air", "fluid_inertia", "flow_yield_loss"])
 def test_newton_per_step_counts_iterations_with_an_effect_on(name):
     """Slot 4 was the Newton count, the table extrapolations and the temperature rise: with an
     effect on, newton_per_step read 0 or a temperature.  It counts the flow-step solver's iterations
@@ -80,7 +80,8 @@ def test_newton_per_step_counts_iterations_with_an_effect_on(name):
     predictor and Halley step: the seed path's count), with gas or a fluid mass the general solve's,
     which starts from the same kind of predictor (of the force) and stops on the error its step
     leaves: about the seed's count too (it was 2.8 and 2.9 per step, from the step start's force
-    and with a second evaluation to confirm the first)."""
+    and with a second evaluation to confirm the first).  The yield loss's joint solve stops on its
+    step's error too (1.94 per step when it confirmed each step with a second evaluation)."""
     size = {effects.get(name).size.name: effects.get(name).generator[effects.get(name).size.name]}
     result = simulate(CONFIG, MOTION, 2.0, duration_s=0.5, dt_s=1e-5, effects={name: size})
     seed = simulate(CONFIG, MOTION, 2.0, duration_s=0.5, dt_s=1e-5)

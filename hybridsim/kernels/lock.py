@@ -180,7 +180,9 @@ def flow_step_with_yield_loss(driving, stiffness_half_step, yield_force, damping
     ``R(0) < 0`` (``driving > F_y``) and ``R > 0`` where ``G`` reaches ``F_e`` (``w = 1``); in
     between ``R / F_e`` increases (``F_e`` falls with speed), so the root is unique.  Bracketed
     Newton from the predictor's guess; the rounding floor of ``R`` is ``~eps driving``, as for
-    the residual ``chi(v) + K1 v - driving`` this replaces (same conditioning near yield).
+    the residual ``chi(v) + K1 v - driving`` this replaces (same conditioning near yield).  A step
+    ends the iteration where it is below that floor, or where the error it leaves (bounded from
+    ``R''``) is: from the predictor's guess one evaluation.
     Returns (G, v, G / F_y - 1, iterations), iterations -1 when it failed.
     """
     k1 = stiffness_half_step
@@ -200,7 +202,8 @@ def flow_step_with_yield_loss(driving, stiffness_half_step, yield_force, damping
             high = v  # w <= 1: past the root
             v_next = 0.5 * (low + high)
         else:
-            inverse_w = effective / magnitude
+            inverse_magnitude = 1.0 / magnitude
+            inverse_w = effective * inverse_magnitude
             inverse_w2 = inverse_w * inverse_w
             residual = (damping + k1) * v - driving + effective * (1.5 - 0.5 * inverse_w2)
             if residual > 0.0:
@@ -208,10 +211,24 @@ def flow_step_with_yield_loss(driving, stiffness_half_step, yield_force, damping
             else:
                 low = v
             slope = damping + k1 + 1.5 * effective_slope * (1.0 - inverse_w2) - k1 * inverse_w2 * inverse_w
-            v_next = v - residual / slope if slope > 0.0 else 0.5 * (low + high)
+            inverse_slope = 1.0 / slope if slope > 0.0 else 0.0
+            step = residual * inverse_slope
+            v_next = v - step if slope > 0.0 else 0.5 * (low + high)
             # converged on the raw Newton step, |dv| <= 4e-16 (v + driving / slope) (tested before the
             # bracket: at an exact zero of R the step is 0 and v sits on the bracket's end)
-            if slope > 0.0 and abs(residual) <= 4e-16 * (v_next * slope + driving):
+            floor = 4e-16 * (v_next + driving * inverse_slope)
+            if slope > 0.0 and abs(step) <= floor:
+                magnitude = driving - k1 * v_next
+                return magnitude, v_next, magnitude / yield_force - 1.0, it + 1
+            # or on the error this step leaves, |R''| step^2 / (2 R'), as the seed's solve does: from the
+            # predictor's guess one evaluation, not a second to confirm it.  R = (c + K1) v - driving
+            # + 1.5 F_e - F_e^3 / (2 G^2), G = driving - K1 v: its curvature bounded by its terms'
+            # magnitudes, with F_e'' = -2 F_e' / (u_c + v)
+            effective_curvature = -2.0 * effective_slope * inverse_ratio * inverse_speed_c
+            curvature = (1.5 * effective_curvature * abs(1.0 - inverse_w2)
+                         + (3.0 * effective_slope * effective_slope * inverse_w - 6.0 * effective_slope * k1 * inverse_w2
+                            + 3.0 * k1 * k1 * inverse_w2 * inverse_w) * inverse_magnitude)  # fmt: skip
+            if slope > 0.0 and low < v_next < high and 0.5 * curvature * step * step * inverse_slope <= floor:
                 magnitude = driving - k1 * v_next
                 return magnitude, v_next, magnitude / yield_force - 1.0, it + 1
             if not (low < v_next < high):

@@ -334,16 +334,21 @@ def gas_spring_force_near(extension, yield_force, column, near):
 
 
 @kernel
-def gas_spring_force_of(extension, yield_force, column):
-    """:func:`gas_spring_force` with the gas column's constants ``column`` (:func:`gas_column`): floats only."""
-    return gas_spring_force_near(extension, yield_force, column, 0.0)
+def gas_spring_force_of(extension, yield_force, column, near):
+    """:func:`gas_spring_force_near` called, not inlined: floats only (``column`` from :func:`gas_column`).
+
+    A step loop calls it where the gas spring is inverted (a locked step, a fluid mass's slip):
+    inlined, its Newton loop would be typed and lowered again in each of the loop's two
+    specialisations, the seed model's included, where it never runs.
+    """
+    return gas_spring_force_near(extension, yield_force, column, near)
 
 
 @inline_kernel
 def spring_of_column(gas_on, extension, yield_force, stiffness, column):
     """kappa(d), N: seed eq. 6, or with ``gas_on`` the gas-laden column of constants ``column`` (:func:`gas_column`)."""
     if gas_on:
-        return gas_spring_force_of(extension, yield_force, column)
+        return gas_spring_force_of(extension, yield_force, column, 0.0)
     return spring_force(extension, yield_force, stiffness)
 
 

@@ -56,7 +56,6 @@ from hybridsim.kernels.hooks import (
     discovered_on,
     discovered_step_end,
     gas_column,
-    gas_spring_force_near,
     gas_spring_force_of,
     hook_flags,
     inertia_residual,
@@ -484,7 +483,7 @@ def inertia_slip_newton(direction, v1, spring_a, chi_a, x_end, x1, h, fluid_mass
             speed, speed_slope, speed_curvature, valve, valve_slope = y, 1.0, 0.0, damping * y, damping
         extension = x_end - x1 - 0.5 * h * (v1 + direction * speed)
         if gas_on:
-            spring_end = gas_spring_force_of(extension, yield_force, column)
+            spring_end = gas_spring_force_of(extension, yield_force, column, 0.0)
             tangent = spring_tangent_of(True, extension, spring_end, yield_force, stiffness, column)
         elif abs(extension) <= corner:
             spring_end, tangent = 2.0 * stiffness * extension, 2.0 * stiffness
@@ -835,8 +834,8 @@ def locked_force_end(gas_on, sequential, history, latest, previous, earlier, ext
     """
     if not gas_on:
         return spring_force(extension, yield_force, stiffness) + inertial_force, history, latest, previous, earlier
-    spring_end = gas_spring_force_near(extension, yield_force, column,
-                                       predicted(sequential, history, latest, previous, earlier, spring_start))
+    spring_end = gas_spring_force_of(extension, yield_force, column,
+                                     predicted(sequential, history, latest, previous, earlier, spring_start))
     history, latest, previous, earlier = remembered(sequential, history, latest, previous, earlier, spring_end)
     return spring_end + inertial_force, history, latest, previous, earlier
 

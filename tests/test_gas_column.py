@@ -64,12 +64,13 @@ def _state(magnitude, yield_force, stiffness, slots):
 @pytest.mark.parametrize("gas", [{}, {"phi": 5e-3}, {"phi": 1e-6, "pressure": 1e6}])
 def test_the_gas_spring_inverse_from_any_start_is_the_columns_inverse(gas):
     # Newton from the lower bound (no guess), from far above and below the root, from the wrong
-    # sign, and from the root itself: each lands on brentq's root to rounding
+    # sign, from the root itself and from no finite force at all: each lands on brentq's root to rounding
     slots = _slots(**gas)
     corner = _column_extension(0.5 * YIELD_FORCE, **gas)
     for extension in (1e-9, 0.3 * corner, corner, -0.9 * corner, 3.0 * corner, -20.0 * corner):
         expected = _spring_force(extension, **gas)
-        for near in (0.0, 10.0 * expected, 0.01 * expected, -expected, expected, expected + 3.0):
+        for near in (0.0, 10.0 * expected, 0.01 * expected, -expected, expected, expected + 3.0, math.inf, -math.inf,
+                     math.nan, 1e300):
             got = _near(extension, YIELD_FORCE, STIFFNESS, slots, near)
             assert abs(got - expected) <= 4e-15 * abs(expected) + 1e-300, (extension, near, got, expected)
         assert hooks.gas_spring_force(extension, YIELD_FORCE, STIFFNESS, slots) == _near(

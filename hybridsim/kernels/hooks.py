@@ -309,8 +309,8 @@ def gas_spring_force_near(extension, yield_force, column, near):
     ``f <= F_y / 2``.  ``d_col`` is increasing and concave, so a Newton step from anywhere lands
     at or below the root, and from below it climbs monotonically; a step below the lower bound
     ``|d| / d_col'(0)`` (the softest compliance) is taken to it.  From the lower bound 2 to 4
-    iterations; from a force within ~1e-5 N of the root one (a locked step's quadratic
-    predictor; the step start's own force, a few N away at 1e-5 s, leaves two or three).  Each
+    iterations; from a force within ~7e-6 N of the root one (a locked step's quadratic
+    predictor mostly is; the step start's own force, a few N away at 1e-5 s, leaves two or three).  Each
     step's error after it is estimated from the curvature (``d_col'' = -gas / (A p0 + f)^2``).
     """
     magnitude_d = abs(extension)
@@ -320,7 +320,7 @@ def gas_spring_force_near(extension, yield_force, column, near):
     lowest = magnitude_d * rate_at_zero
     magnitude = abs(near)
     f = (0.5 * magnitude if magnitude <= yield_force else magnitude - 0.5 * yield_force) if magnitude > 0.0 else lowest
-    if not (f > lowest):
+    if not (lowest < f < math.inf):
         f = lowest
     for _ in range(MAX_ITER):
         inverse = 1.0 / (pressure_force + f)

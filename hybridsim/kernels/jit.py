@@ -32,5 +32,5 @@ inline_kernel = njit(cache=True, error_model="numpy", inline="always")
 #: were counted up and down at every step of a fluid mass, and ``slots`` at every parallel force,
 #: a third of that loop's time.  A step loop allocates nothing and keeps no array beyond its call
 #: (its callers, counted as usual, own the arrays), so it needs no counts.  ``_nrt`` is numba's
-#: own switch for this (its tests use it); ``tests/test_kernels_nrt.py`` checks that it still acts.
+#: own switch for this (its tests use it); ``tests/test_gas_column.py`` checks that it still acts.
 loop_kernel = njit(cache=True, error_model="numpy", _nrt=False)

@@ -781,7 +781,8 @@ def state_at_field_switch(mode, v1, spring_now, yield_command, damping, hedstrom
     The algebraic state is re-solved under the new yield force: a locked damper whose spring
     force ``spring_now`` (N) exceeds it unlocks, a flowing one takes the flow velocity of its
     force or locks.  Only a fluid mass keeps the velocity continuous through a field step.
-    ``restarted``: the flow velocity was re-solved (the predictor's history no longer applies).
+    ``restarted``: the flow velocity was re-solved, or a flowing damper locked (the predictor's
+    history no longer applies: a locked step with gas reads it for spring forces, signed).
     """
     if mode == LOCKED:
         if abs(spring_now) <= yield_command:
@@ -796,7 +797,7 @@ def state_at_field_switch(mode, v1, spring_now, yield_command, damping, hedstrom
     if mode * spring_now > yield_command:
         return mode, mode * flow_speed_of(creep, mode * spring_now, yield_command, damping, hedstrom_loss,
                                           transition_speed, slots), True  # fmt: skip
-    return LOCKED, 0.0, False
+    return LOCKED, 0.0, True
 
 
 @inline_kernel
@@ -828,9 +829,10 @@ def locked_force_end(gas_on, sequential, history, latest, previous, earlier, ext
 
     The spring force plus ``inertial_force`` (the piston mass's, N).
     With gas, Newton starts from the quadratic predictor of the last locked steps' spring forces
-    (N; the history is the flow path's, which a lock and an unlock both restart): one evaluation
-    (a log), where the step start's force ``spring_start`` would leave two or three.  On the
-    bilinear spring the closed form, the history untouched.
+    (N, signed; the history is the flow path's, which a lock, an unlock and a field switch's lock
+    all restart): one or two evaluations (a log each; two where the piston is fast, ~1/3 of the
+    steps at 0.025 m/s in the review's check), where the step start's force ``spring_start``
+    would leave two or three.  On the bilinear spring the closed form, the history untouched.
     """
     if not gas_on:
         return spring_force(extension, yield_force, stiffness) + inertial_force, history, latest, previous, earlier

@@ -217,15 +217,6 @@ def column_extension(f, stiffness, slots):
 
 
 @inline_kernel
-def column_compliance(f, stiffness, slots):
-    """d(extension)/d(force) of one column, m/N."""
-    if slots[layout.SPRING_GAS_FRACTION] <= 0.0:
-        return 1.0 / stiffness
-    liquid, gas, pressure_force, _, _ = gas_column(stiffness, slots)
-    return liquid + gas / (pressure_force + f)
-
-
-@inline_kernel
 def spring_state_of(magnitude, yield_force, column):
     """(|d| m, d|d|/d|F| m/N, -d^2|d|/d|F|^2 m/N^2) of the gas-laden spring at force magnitude ``magnitude``.
 

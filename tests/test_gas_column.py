@@ -57,6 +57,11 @@ def _near(extension, yield_force, stiffness, slots, near):
 
 
 @njit(cache=False)
+def _tangent(gas_on, extension, force, yield_force, stiffness, slots):
+    return hooks.spring_tangent_of(gas_on, extension, force, yield_force, stiffness, hooks.gas_column(stiffness, slots))
+
+
+@njit(cache=False)
 def _state(magnitude, yield_force, stiffness, slots):
     return hooks.spring_state_of(magnitude, yield_force, hooks.gas_column(stiffness, slots))
 
@@ -91,7 +96,8 @@ def test_the_gas_springs_state_is_its_extension_and_the_hand_derivatives():
         assert fall == pytest.approx(chain**2 * g / (pressure_force + f) ** 2, rel=1e-15)
         assert extension == hooks.spring_extension(magnitude, YIELD_FORCE, STIFFNESS, slots)
         assert compliance == hooks.spring_compliance(magnitude, YIELD_FORCE, STIFFNESS, slots)
-        assert fall == hooks.spring_compliance_fall(magnitude, YIELD_FORCE, STIFFNESS, slots)
+        assert _tangent(True, extension, magnitude, YIELD_FORCE, STIFFNESS, slots) == pytest.approx(1.0 / compliance,
+                                                                                                    rel=1e-15)
 
 
 def test_without_gas_the_column_helpers_are_the_bilinear_spring():
@@ -102,7 +108,7 @@ def test_without_gas_the_column_helpers_are_the_bilinear_spring():
             STIFFNESS * extension + math.copysign(0.5 * YIELD_FORCE, extension))
         assert hooks.spring(extension, YIELD_FORCE, STIFFNESS, slots) == pytest.approx(spring, rel=1e-15)
         tangent = 2.0 * STIFFNESS if abs(extension) <= corner else STIFFNESS
-        assert hooks.spring_tangent(extension, spring, YIELD_FORCE, STIFFNESS, slots) == tangent
+        assert _tangent(False, extension, spring, YIELD_FORCE, STIFFNESS, slots) == tangent
 
 
 def _binds_an_array_in_a_branchy_helper_source():

@@ -217,6 +217,17 @@ def column_extension(f, stiffness, slots):
 
 
 @inline_kernel
+def column_share(magnitude, yield_force):
+    """(force on the column that carries it N, d f / d|F|) at spring force magnitude ``magnitude`` (eq. 6).
+
+    Within the corner both columns carry ``|F| / 2``; beyond it one carries ``|F| - F_y / 2``.
+    """
+    if magnitude <= yield_force:
+        return 0.5 * magnitude, 0.5
+    return magnitude - 0.5 * yield_force, 1.0
+
+
+@inline_kernel
 def spring_state_of(magnitude, yield_force, column):
     """(|d| m, d|d|/d|F| m/N, -d^2|d|/d|F|^2 m/N^2) of the gas-laden spring at force magnitude ``magnitude``.
 
@@ -224,10 +235,7 @@ def spring_state_of(magnitude, yield_force, column):
     within the corner, one carries ``|F| - F_y / 2`` beyond); ``column`` from :func:`gas_column`.
     """
     liquid, gas, pressure_force, _, _ = column
-    if magnitude <= yield_force:
-        column_force, chain = 0.5 * magnitude, 0.5
-    else:
-        column_force, chain = magnitude - 0.5 * yield_force, 1.0
+    column_force, chain = column_share(magnitude, yield_force)
     inverse = 1.0 / (pressure_force + column_force)
     compliance = liquid + gas * inverse
     return column_extension_of(column_force, column), chain * compliance, chain * chain * gas * inverse * inverse
@@ -253,33 +261,17 @@ def spring_compliance(magnitude, yield_force, stiffness, slots):
 def spring_compliance_of(magnitude, yield_force, column):
     """d|d| / d|F| (m/N) of the gas-laden spring at force magnitude ``magnitude``; ``column`` from :func:`gas_column`."""
     liquid, gas, pressure_force, _, _ = column
-    if magnitude <= yield_force:
-        return 0.5 * (liquid + gas / (pressure_force + 0.5 * magnitude))
-    return liquid + gas / (pressure_force + magnitude - 0.5 * yield_force)
-
-
-@inline_kernel
-def spring_compliance_fall(magnitude, yield_force, stiffness, slots):
-    """-d^2|d| / d|F|^2 (m/N^2) at spring force magnitude ``magnitude``: >= 0, 0 without gas.
-
-    The gas column stiffens as it is compressed (``d_col'' = -gas / (A p0 + f)^2``); a flow
-    solve in the force bounds its Newton error after a step with it.
-    """
-    if slots[layout.SPRING_GAS_FRACTION] <= 0.0:
-        return 0.0
-    return spring_state_of(magnitude, yield_force, gas_column(stiffness, slots))[2]
-
-
-@inline_kernel
-def spring_tangent(extension, force, yield_force, stiffness, slots):
-    """d kappa / d d (N/m) at extension ``extension`` (m) where the spring carries ``force`` (N)."""
-    return spring_tangent_of(slots[layout.SPRING_GAS_FRACTION] > 0.0, extension, force, yield_force, stiffness,
-                             gas_column(stiffness, slots))
+    column_force, chain = column_share(magnitude, yield_force)
+    return chain * (liquid + gas / (pressure_force + column_force))
 
 
 @inline_kernel
 def spring_tangent_of(gas_on, extension, force, yield_force, stiffness, column):
-    """:func:`spring_tangent` with the gas column's constants ``column`` (:func:`gas_column`) held by the caller."""
+    """d kappa / d d (N/m) at extension ``extension`` (m) where the spring carries ``force`` (N).
+
+    With ``gas_on`` the gas-laden column of constants ``column`` (:func:`gas_column`), else the
+    bilinear spring of seed eq. 6.
+    """
     if gas_on:
         return 1.0 / spring_compliance_of(abs(force), yield_force, column)
     return 2.0 * stiffness if 2.0 * stiffness * abs(extension) <= yield_force else stiffness
@@ -310,7 +302,7 @@ def gas_spring_force_near(extension, yield_force, column, near):
     liquid, gas, pressure_force, _, rate_at_zero = column
     lowest = magnitude_d * rate_at_zero
     magnitude = abs(near)
-    f = (0.5 * magnitude if magnitude <= yield_force else magnitude - 0.5 * yield_force) if magnitude > 0.0 else lowest
+    f = column_share(magnitude, yield_force)[0] if magnitude > 0.0 else lowest
     if not (lowest < f < math.inf):
         f = lowest
     for _ in range(MAX_ITER):

@@ -17,7 +17,7 @@ import pytest
 from numba import njit
 from scipy.optimize import brentq
 
-from hybridsim.kernels import hooks, layout, lock, peers
+from hybridsim.kernels import hooks, inverse, layout, lock, peers, roots, steps
 
 STIFFNESS = 3.5e6  # N/m, one column
 YIELD_FORCE = 800.0  # N
@@ -146,3 +146,56 @@ def test_the_step_loops_are_built_without_reference_counts():
     assert "NRT_incref" not in ir and "NRT_decref" not in ir
     for dispatcher in (lock._step_loop, peers.run_peer):
         assert dispatcher.targetoptions["_nrt"] is False, dispatcher
+
+
+def _stage(x, values):
+    # large enough that LLVM's own inliner leaves the plain calls to it in place (checked below)
+    total = 0.0
+    for k in range(values.shape[0]):
+        w = values[k] * x + 1.0
+        for j in range(3):
+            total += math.sqrt(w * w + j) + math.exp(-w) * math.sin(w + j) + math.log1p(w * w + j)
+            if total > 1e6:
+                total = math.cos(total) + math.atan2(w, total) + math.tanh(x * w)
+            elif total < -1e6:
+                total = math.sin(total) - math.atan2(total, w) + math.tanh(w - x)
+            else:
+                total -= math.expm1(-abs(w)) * math.cosh(0.1 * w) / (1.0 + w * w)
+        if values[0] > 2.0:
+            for j in range(values.shape[0]):
+                total += math.gamma(1.0 + abs(values[j])) * math.erf(w) + math.lgamma(2.0 + w * w)
+    return total
+
+
+def _four_stages_source(stage):
+    def step(n, values):
+        total = 0.0
+        for i in range(n):
+            x = 1e-3 * i
+            total += stage(x, values) + 2.0 * stage(x + 0.5, values) + 2.0 * stage(x + 0.25, values) + stage(x + 1.0, values)
+        return total
+
+    return step
+
+
+def _calls_to(dispatcher, callee):
+    ir = dispatcher.inspect_llvm(dispatcher.signatures[0])
+    # `callee` as it appears in the mangled name (length-prefixed, then the ABI tag)
+    return sum(1 for line in ir.splitlines() if " call " in line and callee in line)
+
+
+def test_a_helper_typed_once_is_inlined_by_llvm_at_every_site():
+    # technique 2's `_rates` relies on numba's `forceinline` (LLVM's alwaysinline): check the switch
+    # still inlines a helper LLVM would otherwise call, and that the kernels carry it
+    forced = njit(cache=False, error_model="numpy", _nrt=False, forceinline=True)(_stage)
+    plain = njit(cache=False, error_model="numpy")(_stage)
+    values = np.linspace(0.1, 1.0, 8)
+    with_forced = njit(cache=False, error_model="numpy")(_four_stages_source(forced))
+    with_plain = njit(cache=False, error_model="numpy")(_four_stages_source(plain))
+    assert with_forced(50, values) == pytest.approx(with_plain(50, values), rel=1e-14)
+    assert _calls_to(with_plain, "6_stageB") == 4
+    assert _calls_to(with_forced, "6_stageB") == 0
+    assert inverse._rates.targetoptions["forceinline"] is True
+    # the called helpers serve loops without counts and allocate nothing: none of them counts either
+    for helper in (steps.log_event, steps.record_sample, hooks.spring_of, hooks.parallel_force, roots.pack):
+        assert helper.targetoptions["_nrt"] is False, helper

@@ -39,13 +39,13 @@ from __future__ import annotations
 import math
 
 from hybridsim.kernels import layout
-from hybridsim.kernels.jit import inline_kernel, kernel
+from hybridsim.kernels.jit import called_kernel, inline_kernel, kernel
 from hybridsim.kernels.valve import damper_force, spring_force
 
 MAX_ITER = 200
 
 
-@inline_kernel
+@called_kernel
 def hook_flags(slots):
     """(parallel on, slow states on, gas spring on, fluid mass kg) of an extension array."""
     parallel = (slots[layout.PARALLEL_COULOMB_FORCE] > 0.0 or slots[layout.PARALLEL_BREAKAWAY_FORCE] > 0.0
@@ -63,7 +63,7 @@ def hook_flags(slots):
 GAS_VOLUME_FLOOR = 0.05
 
 
-@inline_kernel
+@called_kernel
 def parallel_force(x, v, slots):
     """Force in parallel with the fluid path at piston position ``x`` (m) and velocity ``v`` (m/s), N."""
     force = slots[layout.PARALLEL_PRELOAD] + slots[layout.PARALLEL_VISCOUS] * v
@@ -98,7 +98,7 @@ def gas_spring_parallel_force(x, slots):
 # --- pre-yield flow -------------------------------------------------------------------------------
 
 
-@inline_kernel
+@called_kernel
 def preyield_creep_speed(yield_force, damping, slots):
     """Creep speed at yield ``F_y / c_pre = r F_y / c`` (m/s), by which flow is shifted; 0 when off."""
     ratio = slots[layout.PREYIELD_VISCOSITY_RATIO]
@@ -179,7 +179,7 @@ def temperature_after_step(theta, heat, h, slots):
 # --- the spring, with or without entrained gas ------------------------------------------------------
 
 
-@inline_kernel
+@called_kernel
 def gas_column(stiffness, slots):
     """The gas-laden column's constants of a run, from the spring hook's slots.
 
@@ -341,7 +341,7 @@ def spring(extension, yield_force, stiffness, slots):
     return spring_of(slots[layout.SPRING_GAS_FRACTION] > 0.0, extension, yield_force, stiffness, slots)
 
 
-@inline_kernel
+@called_kernel
 def spring_of(gas_on, extension, yield_force, stiffness, slots):
     """:func:`spring` with the hook's switch ``gas_on`` (from :func:`hook_flags`) held by the caller."""
     if gas_on:
@@ -363,7 +363,7 @@ def inertia_residual(v, v1, force_a, chi_a, x_end, x1, h, fluid_mass, yield_forc
 # --- the discovered force -------------------------------------------------------------------------
 
 
-@inline_kernel
+@called_kernel
 def discovered_on(slots):
     """Whether any coefficient of the discovered force is non-zero (asked once per run)."""
     for index in range(layout.DISCOVERED_FIRST, layout.DISCOVERED_FIRST + layout.N_DISCOVERED):
@@ -400,7 +400,7 @@ def discovered_force(t, x, v, mode, since_reversal, control, control_lagged, for
             + slots[first + 15] * since_reversal + slots[first + 16] * t)
 
 
-@inline_kernel
+@called_kernel
 def discovered_step_end(t, t_end, x_end, v_start, v_end, mode, t_reversal, yield_command, control_lagged, force_rate,
                         force_start, work, slots):
     """The discovered force's state after a step from ``t`` to ``t_end`` (s), and its work.

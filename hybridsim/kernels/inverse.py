@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from hybridsim.kernels.jit import inline_kernel, kernel
+from hybridsim.kernels.jit import called_kernel, inline_kernel, llvm_inline_kernel, kernel
 
 from hybridsim.kernels import layout, roots
 from hybridsim.kernels.layout import EVENT_LOCATION_FAILED, NONFINITE, SUCCESS
@@ -95,7 +95,7 @@ def inverse_damper_called(force, yield_force, control, damping, hedstrom_loss, t
                           control_step, force_step, table)
 
 
-@inline_kernel
+@called_kernel
 def _mode_of(spring, yield_force):
     if spring > yield_force:
         return 1
@@ -123,7 +123,7 @@ def _locate_band(a, b, t0, h, direction, corner, x1a, x1b, v1a, v1b, slots, moti
     return t if iterations >= 0 else math.nan
 
 
-@inline_kernel
+@llvm_inline_kernel
 def _rates(x, v, a, x1, fy, control, damping, stiffness, mass, hedstrom_loss, transition_speed, inverse_code, control_step, force_step, table):
     """(x1', W', D', extrapolated) for piston state (x, v, a) and damper displacement x1."""
     spring = spring_force(x - x1, fy, stiffness)
@@ -131,7 +131,7 @@ def _rates(x, v, a, x1, fy, control, damping, stiffness, mass, hedstrom_loss, tr
     return v1, (spring + mass * a) * v, spring * v1, extrapolated
 
 
-@inline_kernel
+@called_kernel
 def _half_step_phases(sin_phase, cos_phase, t, t_end, rotate, cos_half, sin_half, params):
     """(sin, cos) of the sinusoid's phase at mid-step and at ``t_end``: by rotation through the half
     step's angle on full steps (``rotate``), else evaluated directly."""

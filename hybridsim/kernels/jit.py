@@ -1,4 +1,4 @@
-"""The one numba decorator all kernels use.
+"""The numba decorators of the kernels: one set of options, and how each kind of helper is compiled.
 
 ``cache=True`` so compiled kernels survive the process; ``error_model="numpy"``
 so float division never raises (kernels never raise: they return a status),
@@ -19,11 +19,27 @@ def typed_kernel(signature):
     return njit(signature, cache=True, error_model="numpy")
 
 
-#: For small helpers called in the step loops with array arguments: inlining at the
-#: numba IR level lets the reference-count increments on those arrays be pruned.  Only for
-#: what runs every step: each inlined copy is compiled again inside its caller (numba
-#: deep-copies the callee's IR per call site), so a rare path calls a plain :data:`kernel`.
+#: For the few per-step helpers where a call would cost the step loops time (the flow step's
+#: solve, a slow state's or a fluid mass's step, a locked step with gas, recorded motion): inlined
+#: at numba's IR level, so their callers see no call.  numba deep-copies and types the callee's IR
+#: again at every call site and in each specialisation of the loop, so everything else is a
+#: :data:`called_kernel`.
 inline_kernel = njit(cache=True, error_model="numpy", inline="always")
+
+#: For helpers of the step loops and of technique 2 that are not :data:`inline_kernel`: compiled
+#: once per signature and called; LLVM inlines the small ones into their callers when it links
+#: them (numba links a callee's module in before the caller's last optimisation).  As IR-inlined
+#: helpers these were half of the lock kernel's compilation (65 -> 30-40 CPU s for a first
+#: ``simulate``), at equal speed per step (``benchmarks/kernel_ab.py``).  Without reference
+#: counts, like the loops they serve: a helper allocates nothing, and one compiled first from
+#: Python would otherwise carry counts into the loop that calls it later.
+called_kernel = njit(cache=True, error_model="numpy", _nrt=False)
+
+#: For a helper called at several sites of one kernel's inner step (technique 2's four RK4
+#: stages): typed once, then inlined by LLVM at every site (numba's ``forceinline``, LLVM's
+#: ``alwaysinline``), where an IR-inlined copy per site would be typed four times and a plain
+#: call left the stage 1.3x slower.
+llvm_inline_kernel = njit(cache=True, error_model="numpy", _nrt=False, forceinline=True)
 
 #: For the step loops (technique 1's lock logic, the peers' integrator): compiled without numba's
 #: reference counting.  numba counts a reference up and down (an atomic operation, through a call)

@@ -72,7 +72,7 @@ from hybridsim.kernels.hooks import (
     spring_tangent_of,
     temperature_after_step,
 )
-from hybridsim.kernels.jit import inline_kernel, kernel, loop_kernel
+from hybridsim.kernels.jit import called_kernel, inline_kernel, kernel, loop_kernel
 from hybridsim.kernels.layout import CHATTERING, EVENT_LOCATION_FAILED, LOCKED, NONFINITE, SOLVE_FAILED, SUCCESS
 from hybridsim.kernels.motion import MOTION_SINE, motion_state_called, sampled_state, sine_advance, sine_state
 from hybridsim.kernels.steps import log_event, next_step_end, record_sample, record_window, stop_cursor
@@ -249,7 +249,7 @@ def flow_velocity_for_force(magnitude, yield_force, damping, hedstrom_loss, tran
     return damper_speed_newton(magnitude, yield_force, damping, hedstrom_loss, transition_speed, 0.5 * (magnitude / damping))
 
 
-@inline_kernel
+@called_kernel
 def flow_speed_of(creep, magnitude, yield_force, damping, hedstrom_loss, transition_speed, slots):
     """:func:`flow_velocity_for_force`, plus the pre-yield creep speed at yield where ``creep`` is on, m/s."""
     speed = flow_velocity_for_force(magnitude, yield_force, damping, hedstrom_loss, transition_speed)
@@ -311,7 +311,7 @@ def spring_speed_at_yield(gas_on, reach, h, yield_extension, linear_rate):
     return reach - 0.5 * linear_rate
 
 
-@inline_kernel
+@called_kernel
 def gas_corner(yield_force, corner_yield_force, corner, stiffness, slots):
     """(|d| of the gas-laden spring at F_y, m; the F_y it belongs to): ``corner`` kept while F_y is.
 
@@ -732,7 +732,7 @@ def creep_piece(t_piece, t_end, x1, x_a, v_a, a_a, spring_a, force_a, parallel_a
     return t_e, x1_e, v1_e, x_e, v_e, a_e, spring_e, force_e, parallel_e, work, dissipation
 
 
-@inline_kernel
+@called_kernel
 def flow_step_constants(regular, slow_on, h, stiffness, damping, yield_force, k1_full, inverse_k1_full, beta_full,
                         inverse_yield_full):
     """``(K1, 1 / K1, beta, 1 / F_y)`` of a bilinear flow step of ``h`` s (:func:`solve_flow_step`'s constants).
@@ -751,7 +751,7 @@ def flow_step_constants(regular, slow_on, h, stiffness, damping, yield_force, k1
     return k1, inverse_k1, beta, inverse_yield
 
 
-@inline_kernel
+@called_kernel
 def power(force, parallel, velocity, parallel_on):
     """Power of the piston force (W): ``(F + F_p) v``, or ``F v`` where the parallel hook is off."""
     if parallel_on:
@@ -759,7 +759,7 @@ def power(force, parallel, velocity, parallel_on):
     return force * velocity
 
 
-@inline_kernel
+@called_kernel
 def damping_at_switch(damping_now, damping_reference, damping_commanded):
     """(damping now, reference damping) in N s/m after a field switch commands ``damping_commanded``.
 
@@ -800,7 +800,7 @@ def state_at_field_switch(mode, v1, spring_now, yield_command, damping, hedstrom
     return LOCKED, 0.0, True
 
 
-@inline_kernel
+@called_kernel
 def predicted(sequential, history, latest, previous, earlier, fallback):
     """A full step's flow solution extrapolated from the last three (quadratic), else ``fallback``.
 
@@ -814,7 +814,7 @@ def predicted(sequential, history, latest, previous, earlier, fallback):
     return fallback
 
 
-@inline_kernel
+@called_kernel
 def remembered(sequential, history, latest, previous, earlier, value):
     """(history, latest, previous, earlier) after a step solved to ``value``: kept in sequence, or restarted."""
     if sequential:
@@ -842,7 +842,7 @@ def locked_force_end(gas_on, sequential, history, latest, previous, earlier, ext
     return spring_end + inertial_force, history, latest, previous, earlier
 
 
-@inline_kernel
+@called_kernel
 def unlock_time(general, direction, t_piece, t_end, x1, x_b, corner, stiffness, yield_force, locate_events,
                 motion_code, params, tt, xx, vv, aa, slots):  # fmt: skip
     """Time (s) a locked piece unlocks at, its spring pushing in ``direction`` past the corner by ``t_end``.

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from hybridsim.kernels.jit import inline_kernel, kernel
+from hybridsim.kernels.jit import called_kernel, inline_kernel, kernel
 
 MOTION_SINE = 0
 MOTION_SAMPLED = 1
@@ -111,7 +111,7 @@ def motion_state_called(t, code, params, table_t, table_x, table_v, table_a):
 RESYNC_STEPS = 1024
 
 
-@inline_kernel
+@called_kernel
 def sine_advance(sin_phase, cos_phase, t_new, rotations, full_step, cos_step, sin_step, params):
     """(sin, cos) of the sinusoid's phase at ``t_new`` and the updated rotation count.
 
@@ -125,7 +125,7 @@ def sine_advance(sin_phase, cos_phase, t_new, rotations, full_step, cos_step, si
     return math.sin(phase), math.cos(phase), 0
 
 
-@inline_kernel
+@called_kernel
 def sine_state(sin_phase, cos_phase, params):
     """x (m), v (m/s), a (m/s^2) of the sinusoid from the (sin, cos) of its phase."""
     amplitude = params[0]

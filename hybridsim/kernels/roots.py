@@ -23,7 +23,7 @@ import math
 from numba import types
 
 from hybridsim.kernels.hooks import inertia_residual, spring_extension
-from hybridsim.kernels.jit import inline_kernel, kernel, typed_kernel
+from hybridsim.kernels.jit import called_kernel, inline_kernel, kernel, typed_kernel
 from hybridsim.kernels.motion import motion_state
 from hybridsim.kernels.valve import damper_force
 
@@ -59,7 +59,7 @@ ILLINOIS_SIGNATURE = types.Tuple((types.float64, types.int64))(
     types.int64, types.int64, types.int64)
 
 
-@inline_kernel
+@called_kernel
 def pack(a0, a1=0.0, a2=0.0, a3=0.0, a4=0.0, a5=0.0, a6=0.0, a7=0.0, a8=0.0, a9=0.0, a10=0.0, a11=0.0):
     """The ``args`` tuple of a residual (floats; missing entries zero)."""
     return (float(a0), float(a1), float(a2), float(a3), float(a4), float(a5), float(a6), float(a7), float(a8),
@@ -82,7 +82,7 @@ def flow_speed(g, direction, x_end, x1, v1, h, yield_force, stiffness, slots):
     return direction * (2.0 * (x1_end - x1) / h - v1)
 
 
-@inline_kernel
+@called_kernel
 def position_residual(kind, x, t, args):
     """The event residuals that depend on the piston position ``x`` at time ``t`` only."""
     if kind == ROOT_UNLOCK:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from hybridsim.kernels import layout
-from hybridsim.kernels.jit import inline_kernel
+from hybridsim.kernels.jit import called_kernel
 
 #: A stop within this fraction of a step of a grid point ends that step (which grows or shrinks by
 #: as much) instead of leaving a sliver: a recording's clock, its interval estimated from the time
@@ -15,7 +15,7 @@ STOP_SNAP = 1e-6
 REGULAR_TOLERANCE = 1e-9
 
 
-@inline_kernel
+@called_kernel
 def log_event(n_events, t, x1, mode_from, mode_to, cause, events):
     """Append (t, x1, from, to, cause) as a row of ``events``; rows past its length are counted only."""
     if n_events < events.shape[0]:
@@ -25,13 +25,13 @@ def log_event(n_events, t, x1, mode_from, mode_to, cause, events):
     return n_events + 1
 
 
-@inline_kernel
+@called_kernel
 def stop_cursor(stop_t, dt):
     """Start of the walk along the stop list: (n_stops, next stop, grid index, snap s, regular tolerance s)."""
     return stop_t.shape[0], 0, 0, STOP_SNAP * dt, REGULAR_TOLERANCE * dt
 
 
-@inline_kernel
+@called_kernel
 def next_step_end(t_start, dt, grid_index, target, snap):
     """End of the next step -- the next grid point, or the next stop if it comes first -- and the grid index.
 
@@ -46,7 +46,7 @@ def next_step_end(t_start, dt, grid_index, target, snap):
     return grid_next, grid_index + 1
 
 
-@inline_kernel
+@called_kernel
 def record_sample(out, n_samples, t, x, v, a, x1, v1, force, yield_force, mode, work, dissipation):
     """Write one output row (the ``layout.OUT_*`` channels) if ``out`` has room; return the new sample count."""
     if n_samples < out.shape[0]:
@@ -64,7 +64,7 @@ def record_sample(out, n_samples, t, x, v, a, x1, v1, force, yield_force, mode, 
     return n_samples + 1
 
 
-@inline_kernel
+@called_kernel
 def record_window(code, summary, work, dissipation):
     """Store work and dissipation (J) in the summary at a loop-area window stop."""
     if code & layout.STOP_WINDOW_START:

@@ -112,7 +112,8 @@ def test_sweep_names_the_set_whose_valve_falls_with_speed(tmp_path, capsys):
 
 def test_one_specialisation_of_each_kernel_for_single_runs_batches_and_fits():
     # A second specialisation of the lock kernel (the batch once passed the literal 1 for
-    # locate_events) is a second full compilation on a cold start.  In a fresh process: a single
+    # locate_events; the batch's sets are now Python calls of it) is a second full compilation on
+    # a cold start.  In a fresh process: a single
     # run, a batch with and without traces and target, and a fit's batch at sample times.
     import subprocess
     import sys
@@ -120,7 +121,7 @@ def test_one_specialisation_of_each_kernel_for_single_runs_batches_and_fits():
     code = """
 import numpy as np
 from hybridsim import SineMotion, SampledMotion, nominal_config, simulate
-from hybridsim.kernels.batch import run_lock_batch
+from hybridsim.kernels.batch import squared_error_of
 from hybridsim.kernels.lock import run_lock_logic
 from hybridsim.simulation.batch import forces_at_sample_times, simulate_batch
 from hybridsim.model.inputs import FieldSchedule
@@ -134,7 +135,7 @@ simulate_batch([damper], motion, 2.0, duration_s=0.1, dt_s=1e-4, sample_hz=500.0
 t = np.arange(200) / 1000.0
 sampled = SampledMotion.from_samples(t, 8e-3 * np.sin(4 * np.pi * t))
 forces_at_sample_times([damper], sampled, FieldSchedule.constant(2.0), sample_times_s=t, dt_s=2.5e-4)
-print(len(run_lock_logic.signatures), len(run_lock_batch.signatures))
+print(len(run_lock_logic.signatures), len(squared_error_of.signatures))
 """
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert run.stdout.split() == ["1", "1"], run.stdout + run.stderr

@@ -17,7 +17,7 @@ import pytest
 from numba import njit
 from scipy.optimize import brentq
 
-from hybridsim.kernels import hooks, inverse, layout, lock, peers, roots, steps
+from hybridsim.kernels import hooks, inverse, layout, lock, peers, steps
 
 STIFFNESS = 3.5e6  # N/m, one column
 YIELD_FORCE = 800.0  # N
@@ -197,5 +197,5 @@ def test_a_helper_typed_once_is_inlined_by_llvm_at_every_site():
     assert _calls_to(with_forced, "6_stageB") == 0
     assert inverse._rates.targetoptions["forceinline"] is True
     # the called helpers serve loops without counts and allocate nothing: none of them counts either
-    for helper in (steps.log_event, steps.record_sample, hooks.spring_of, hooks.parallel_force, roots.pack):
+    for helper in (steps.log_event, steps.record_sample, hooks.spring_of, hooks.parallel_force, lock.predicted):
         assert helper.targetoptions["_nrt"] is False, helper

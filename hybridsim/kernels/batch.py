@@ -1,27 +1,37 @@
-"""Batch runs: a range of parameter sets through technique 1 in one numba call, without the GIL.
+"""Batch runs: a range of parameter sets through technique 1, one call of the lock kernel per set.
 
-Each set runs the serial kernel :func:`~hybridsim.kernels.lock.run_lock_logic`
-with its own extension slots, so a set's result is bit-identical to a single run.  Scratch arrays
-are allocated once per call and cleared for each set (the lock kernel writes them, never reads
-them), never inside the step loop.
+Each set runs the serial kernel :func:`~hybridsim.kernels.lock.run_lock_logic` (compiled with
+``nogil``) with its own extension slots, so a set's result is bit-identical to a single run.
+Scratch arrays are allocated once per range and cleared for each set (the lock kernel writes
+them, never reads them), never inside the step loop.
 
-The kernel is serial and releases the GIL (``nogil``): the Python layer
-(:func:`hybridsim.simulation.batch.simulate_batch`) runs one call per thread on disjoint ranges of
-sets.  A ``parallel=True`` kernel with ``prange`` did the same work, but numba's parallel lowering
-linked the whole lock kernel into its gufunc and optimised it again: 8-11 CPU s of a cold
-start, against 1.7-2.8 s for this serial loop.
+The loop over sets is Python: the Python layer
+(:func:`hybridsim.simulation.batch.simulate_batch`) runs one range per thread, and each set's
+call releases the GIL for its whole step loop.  A numba loop over the sets (as this was) links
+the whole lock kernel into its own module and optimises it once more on a cold start (2.5-3.1 CPU
+s, before that 8-11 s as a ``parallel=True`` kernel), to save a call's dispatch per set
+(microseconds, against milliseconds for a set's steps).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from hybridsim.kernels import layout
+from hybridsim.kernels.jit import kernel
 from hybridsim.kernels.lock import run_lock_logic
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@kernel
+def squared_error_of(out, target_force):
+    """Sum over samples of ``(F - target)^2``, N^2, in sample order (``out[n_samples, layout.N_OUT]``)."""
+    total = 0.0
+    for j in range(target_force.shape[0]):
+        difference = out[j, layout.OUT_FORCE] - target_force[j]
+        total += difference * difference
+    return total
+
+
 def run_lock_batch(
     first_set, end_set, t_start, dt, motion_code, params, tt, xx, vv, aa,
     stop_t, stop_code, stop_yield_force, stop_damping, yield_force_initial,
@@ -40,10 +50,9 @@ def run_lock_batch(
     ``(F - target)^2``, when ``target_force`` has ``n_samples`` entries),
     ``summaries[n_sets, N_SUMMARY]``, ``status``, ``steps``.
     """
-    # events are located (not recorded); an int64, not the literal 1, so the call has the
-    # signature of a single run from Python: one specialisation of the lock kernel, compiled
-    # once, not a second one with the constant folded in (which doubled the cold start)
-    locate_events = np.int64(1)
+    # events are located (not recorded): a Python int, so the call has the signature of a single
+    # run from Python and the lock kernel is compiled once
+    locate_events = 1
     keep_traces = force_out.shape[1] == n_samples
     compare = target_force.shape[0] == n_samples
     out = np.zeros((n_samples, layout.N_OUT))
@@ -62,14 +71,8 @@ def run_lock_batch(
         )  # fmt: skip
         status[i] = code
         steps[i] = n_steps
-        for j in range(layout.N_SUMMARY):
-            summaries[i, j] = summary[j]
+        summaries[i] = summary
         if keep_traces:
-            for j in range(n_samples):
-                force_out[i, j] = out[j, layout.OUT_FORCE]
+            force_out[i] = out[:, layout.OUT_FORCE]
         if compare:
-            total = 0.0
-            for j in range(n_samples):
-                difference = out[j, layout.OUT_FORCE] - target_force[j]
-                total += difference * difference
-            squared_error[i] = total
+            squared_error[i] = squared_error_of(out, target_force)

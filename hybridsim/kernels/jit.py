@@ -9,6 +9,10 @@ from numba import njit
 
 kernel = njit(cache=True, error_model="numpy")
 
+#: For a kernel that Python threads call at once (technique 1's lock kernel, one call per
+#: parameter set in a batch): the GIL is released for the whole call.
+nogil_kernel = njit(cache=True, nogil=True, error_model="numpy")
+
 
 def typed_kernel(signature):
     """:data:`kernel` compiled for ``signature`` only (at import, or loaded from the cache).
@@ -34,6 +38,16 @@ inline_kernel = njit(cache=True, error_model="numpy", inline="always")
 #: counts, like the loops they serve: a helper allocates nothing, and one compiled first from
 #: Python would otherwise carry counts into the loop that calls it later.
 called_kernel = njit(cache=True, error_model="numpy", _nrt=False)
+
+
+def typed_called_kernel(*argument_types):
+    """:data:`called_kernel` compiled for these argument types only (at import, or from the cache).
+
+    For a small helper that the loops call with constants at some sites (an event's mode,
+    ``LOCKED``): numba would otherwise compile one specialisation per mix of literal and run-time
+    arguments (four of ``log_event``), each a fixed ~0.2 CPU s of a cold start.
+    """
+    return njit(tuple(argument_types), cache=True, error_model="numpy", _nrt=False)
 
 #: For a helper called at several sites of one kernel's inner step (technique 2's four RK4
 #: stages): typed once, then inlined by LLVM at every site (numba's ``forceinline``, LLVM's

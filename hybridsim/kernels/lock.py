@@ -48,6 +48,8 @@ from __future__ import annotations
 
 import math
 
+from numba import types
+
 from hybridsim.kernels import layout, roots
 from hybridsim.kernels.hooks import (
     control_of,
@@ -72,7 +74,7 @@ from hybridsim.kernels.hooks import (
     spring_tangent_of,
     temperature_after_step,
 )
-from hybridsim.kernels.jit import called_kernel, inline_kernel, kernel, loop_kernel
+from hybridsim.kernels.jit import called_kernel, inline_kernel, kernel, loop_kernel, nogil_kernel, typed_called_kernel
 from hybridsim.kernels.layout import CHATTERING, EVENT_LOCATION_FAILED, LOCKED, NONFINITE, SOLVE_FAILED, SUCCESS
 from hybridsim.kernels.motion import MOTION_SINE, motion_state_called, sampled_state, sine_advance, sine_state
 from hybridsim.kernels.steps import log_event, next_step_end, record_sample, record_window, stop_cursor
@@ -800,7 +802,7 @@ def state_at_field_switch(mode, v1, spring_now, yield_command, damping, hedstrom
     return LOCKED, 0.0, True
 
 
-@called_kernel
+@typed_called_kernel(types.boolean, types.int64, *[types.float64] * 4)
 def predicted(sequential, history, latest, previous, earlier, fallback):
     """A full step's flow solution extrapolated from the last three (quadratic), else ``fallback``.
 
@@ -814,7 +816,7 @@ def predicted(sequential, history, latest, previous, earlier, fallback):
     return fallback
 
 
-@called_kernel
+@typed_called_kernel(types.boolean, types.int64, *[types.float64] * 4)
 def remembered(sequential, history, latest, previous, earlier, value):
     """(history, latest, previous, earlier) after a step solved to ``value``: kept in sequence, or restarted."""
     if sequential:
@@ -920,7 +922,7 @@ def discovered_start(discovered, t, x, v, mode, yield_command, slots):
     return t, t, control_lagged, 0.0, 0.0, extra
 
 
-@kernel
+@nogil_kernel
 def run_lock_logic(
     t_start, dt, motion_code, params, tt, xx, vv, aa,
     stop_t, stop_code, stop_yield_force, stop_damping, yield_force_initial,

@@ -59,7 +59,7 @@ ILLINOIS_SIGNATURE = types.Tuple((types.float64, types.int64))(
     types.int64, types.int64, types.int64)
 
 
-@called_kernel
+@inline_kernel
 def pack(a0, a1=0.0, a2=0.0, a3=0.0, a4=0.0, a5=0.0, a6=0.0, a7=0.0, a8=0.0, a9=0.0, a10=0.0, a11=0.0):
     """The ``args`` tuple of a residual (floats; missing entries zero)."""
     return (float(a0), float(a1), float(a2), float(a3), float(a4), float(a5), float(a6), float(a7), float(a8),

@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+from numba import types
+
 from hybridsim.kernels import layout
-from hybridsim.kernels.jit import called_kernel
+from hybridsim.kernels.jit import called_kernel, typed_called_kernel
+
+_INT, _FLOAT = types.int64, types.float64
+_TABLE = types.float64[:, ::1]
 
 #: A stop within this fraction of a step of a grid point ends that step (which grows or shrinks by
 #: as much) instead of leaving a sliver: a recording's clock, its interval estimated from the time
@@ -15,7 +20,7 @@ STOP_SNAP = 1e-6
 REGULAR_TOLERANCE = 1e-9
 
 
-@called_kernel
+@typed_called_kernel(_INT, _FLOAT, _FLOAT, _INT, _INT, _INT, _TABLE)
 def log_event(n_events, t, x1, mode_from, mode_to, cause, events):
     """Append (t, x1, from, to, cause) as a row of ``events``; rows past its length are counted only."""
     if n_events < events.shape[0]:
@@ -31,7 +36,7 @@ def stop_cursor(stop_t, dt):
     return stop_t.shape[0], 0, 0, STOP_SNAP * dt, REGULAR_TOLERANCE * dt
 
 
-@called_kernel
+@typed_called_kernel(_FLOAT, _FLOAT, _INT, _FLOAT, _FLOAT)
 def next_step_end(t_start, dt, grid_index, target, snap):
     """End of the next step -- the next grid point, or the next stop if it comes first -- and the grid index.
 
@@ -46,7 +51,7 @@ def next_step_end(t_start, dt, grid_index, target, snap):
     return grid_next, grid_index + 1
 
 
-@called_kernel
+@typed_called_kernel(_TABLE, _INT, *[_FLOAT] * 8, _INT, _FLOAT, _FLOAT)
 def record_sample(out, n_samples, t, x, v, a, x1, v1, force, yield_force, mode, work, dissipation):
     """Write one output row (the ``layout.OUT_*`` channels) if ``out`` has room; return the new sample count."""
     if n_samples < out.shape[0]:

@@ -1,8 +1,9 @@
-"""Run a serial, GIL-free numba kernel on ranges of its tasks, one thread per range.
+"""Run a batch on ranges of its tasks, one thread per range, the GIL released by its kernels.
 
-The batch kernels (:func:`hybridsim.kernels.batch.run_lock_batch`,
-:func:`hybridsim.kernels.peers.run_peer_batch`) take a task range ``[first, end)`` and write only
-that range's outputs, so ranges can run at once.  Threads, not numba's ``parallel=True``: numba's
+The batches (:func:`hybridsim.kernels.batch.run_lock_batch`, a Python loop of GIL-free lock
+kernel calls; :func:`hybridsim.kernels.peers.run_peer_batch`, a serial ``nogil`` kernel) take a
+task range ``[first, end)`` and write only that range's outputs, so ranges can run at once.
+Threads, not numba's ``parallel=True``: numba's
 parallel lowering links the whole serial kernel into its gufunc and optimises it again on a cold
 start, and its worker threads' waiting costs CPU in every fit.
 """
@@ -49,8 +50,9 @@ def run_in_ranges(kernel, n_tasks, arguments, *, threads=None, ranges_per_thread
 
     Parameters
     ----------
-    kernel : numba dispatcher
-        Compiled with ``nogil=True``; it writes only its range's outputs.
+    kernel : callable
+        A ``nogil`` numba kernel, or a Python loop of such kernels' calls; it writes only its
+        range's outputs.
     n_tasks : int
     arguments : tuple
         The kernel's other arguments.

@@ -195,7 +195,17 @@ def test_a_helper_typed_once_is_inlined_by_llvm_at_every_site():
     assert with_forced(50, values) == pytest.approx(with_plain(50, values), rel=1e-14)
     assert _calls_to(with_plain, "6_stageB") == 4
     assert _calls_to(with_forced, "6_stageB") == 0
-    assert inverse._rates.targetoptions["forceinline"] is True
-    # the called helpers serve loops without counts and allocate nothing: none of them counts either
+    # and in technique 2 itself: compiled afresh (its cached code has no IR to read), no call to a stage
+    from hybridsim import SineMotion, nominal_config, simulate
+
+    simulate(nominal_config(), SineMotion(8e-3, 2.0), 2.0, duration_s=0.01, dt_s=1e-5, method="inverse")
+    fresh = njit(cache=False, error_model="numpy")(inverse.run_inverse.py_func)
+    fresh.compile(inverse.run_inverse.signatures[0])
+    # the stage's symbol as the pattern names it (so the count below can find it)
+    assert inverse._rates.overloads and all("6_ratesB" in compiled.fndesc.mangled_name
+                                            for compiled in inverse._rates.overloads.values())
+    assert _calls_to(fresh, "6_ratesB") == 0
+    # numba's callee inherits `nrt` from the caller it is first compiled in: the called helpers set
+    # it themselves, so one compiled first from Python brings no counts into a loop compiled later
     for helper in (steps.log_event, steps.record_sample, hooks.spring_of, hooks.parallel_force, lock.predicted):
         assert helper.targetoptions["_nrt"] is False, helper

@@ -1011,11 +1011,8 @@ def _step_loop(
 
     ``general``: the general path; ``parallel_on``: the parallel-force hook (both the literal
     False in the seed model's specialisation, ``parallel_on`` the literal True in the hooks').
-    Only the per-step helpers where a call would cost time are inlined at numba's IR level (the
-    flow step's solve, a slow state's and a fluid mass's step, a locked step with gas, recorded
-    motion); the other helpers are called (``jit.called_kernel``: typed once, LLVM inlines the
-    small ones), and so is what runs at the start, at stops and at events (compiled once, shared
-    by both specialisations).
+    Only per-step helpers where a call costs time are IR-inlined; the rest is called
+    (``jit.called_kernel``, LLVM inlines the small ones; compiled once for both specialisations).
     """
     k = stiffness
     fy = yield_force_initial

@@ -8,7 +8,7 @@ them, never reads them), never inside the step loop.
 The loop over sets is Python: the Python layer
 (:func:`hybridsim.simulation.batch.simulate_batch`) runs one range per thread, and each set's
 call releases the GIL for its whole step loop.  A numba loop over the sets (as this was) links
-the whole lock kernel into its own module and optimises it once more on a cold start (2.5-3.1 CPU
+the whole lock kernel into its own module and optimises it once more on a cold start (2.1-3.2 CPU
 s, before that 8-11 s as a ``parallel=True`` kernel), to save a call's dispatch per set
 (microseconds, against milliseconds for a set's steps).
 """

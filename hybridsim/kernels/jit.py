@@ -33,7 +33,7 @@ inline_kernel = njit(cache=True, error_model="numpy", inline="always")
 #: For helpers of the step loops and of technique 2 that are not :data:`inline_kernel`: compiled
 #: once per signature and called; LLVM inlines the small ones into their callers when it links
 #: them (numba links a callee's module in before the caller's last optimisation).  As IR-inlined
-#: helpers these were half of the lock kernel's compilation (65 -> 30-40 CPU s for a first
+#: helpers these were half of the lock kernel's compilation (64-80 -> 30-50 CPU s for a first
 #: ``simulate``), at equal speed per step (``benchmarks/kernel_ab.py``).  Without reference
 #: counts, like the loops they serve: a helper allocates nothing, and one compiled first from
 #: Python would otherwise carry counts into the loop that calls it later.

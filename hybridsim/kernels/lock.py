@@ -802,7 +802,11 @@ def state_at_field_switch(mode, v1, spring_now, yield_command, damping, hedstrom
     return LOCKED, 0.0, True
 
 
-@typed_called_kernel(types.boolean, types.int64, *[types.float64] * 4)
+#: (sequential, history, latest, previous, earlier, value): the flow predictor's helpers' arguments.
+PREDICTOR_ARGUMENTS = (types.boolean, types.int64, types.float64, types.float64, types.float64, types.float64)
+
+
+@typed_called_kernel(*PREDICTOR_ARGUMENTS)
 def predicted(sequential, history, latest, previous, earlier, fallback):
     """A full step's flow solution extrapolated from the last three (quadratic), else ``fallback``.
 
@@ -816,7 +820,7 @@ def predicted(sequential, history, latest, previous, earlier, fallback):
     return fallback
 
 
-@typed_called_kernel(types.boolean, types.int64, *[types.float64] * 4)
+@typed_called_kernel(*PREDICTOR_ARGUMENTS)
 def remembered(sequential, history, latest, previous, earlier, value):
     """(history, latest, previous, earlier) after a step solved to ``value``: kept in sequence, or restarted."""
     if sequential:

@@ -28,7 +28,7 @@ def _drop_stale_kernel_caches(kernels=None):
     try:
         if stamp.exists() and stamp.read_text() == digest.hexdigest():
             return
-        for stale in list(cache.glob("*.nbi")) + list(cache.glob("*.nbc")):
+        for stale in list(cache.glob("*.nbi")) + list(cache.glob("*.nbc")) + list(cache.glob("*.nbi.lock")):
             stale.unlink()
         cache.mkdir(exist_ok=True)
         stamp.write_text(digest.hexdigest())
@@ -37,6 +37,10 @@ def _drop_stale_kernel_caches(kernels=None):
 
 
 _drop_stale_kernel_caches()
+
+from hybridsim.kernel_cache import serialise_cache_saves as _serialise_cache_saves  # noqa: E402
+
+_serialise_cache_saves()
 
 from hybridsim.model.config import RigConfig, load_config, nominal_config  # noqa: E402
 from hybridsim.errors import InputError, NumericalError  # noqa: E402

@@ -32,7 +32,26 @@ DEMO_SHORTLIST = 2
 
 
 def run_demo(*, out="hybridsim-demo"):
-    """Run the demo, write figures and ``summary.md`` into ``out``, return 0."""
+    """Run the demo, write figures and ``summary.md`` into ``out``, return 0.
+
+    On an empty numba cache with a core to spare, a child process compiles
+    technique 2 and half of the lock kernel while the demo compiles the other
+    half (:mod:`hybridsim.app.warm`).
+    """
+    from hybridsim.app import warm
+
+    started = time.perf_counter()
+    head_start = warm.start()
+    try:
+        if head_start is not None:
+            head_start.compile_the_other_half()
+        return _run_demo(out, started)
+    finally:
+        if head_start is not None:
+            head_start.finish()
+
+
+def _run_demo(out, started):
     import numpy as np
 
     from hybridsim.model.config import nominal_config
@@ -42,7 +61,6 @@ def run_demo(*, out="hybridsim-demo"):
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    started = time.perf_counter()
     config = nominal_config()
     damper = config.damper()
     print("hybridsim demo: the electrorheological long-stroke damper model (Sims et al.)")

@@ -1003,6 +1003,42 @@ def run_lock_logic(
         locate_events, slots, out, events, summary)  # fmt: skip
 
 
+@nogil_kernel
+def run_seed_loop(
+    t_start, dt, motion_code, params, tt, xx, vv, aa,
+    stop_t, stop_code, stop_yield_force, stop_damping, yield_force_initial,
+    damping, stiffness, mass, hedstrom_loss, transition_speed,
+    x1_initial, max_switches_per_step, locate_events, slots,
+    out, events, summary,
+):  # fmt: skip
+    """The seed specialisation of the loop alone, with :func:`run_lock_logic`'s arguments.
+
+    Called with the argument types :func:`run_lock_logic` gets, this and
+    :func:`run_hooked_loop` compile (and cache) the two specialisations of
+    :func:`_step_loop` that :func:`run_lock_logic` calls, one each, so that two
+    processes can compile the lock kernel's halves at once
+    (:mod:`hybridsim.app.warm`).  The hooks are ignored: it runs the seed model.
+    """
+    return _step_loop(False, False, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,
+        yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial, max_switches_per_step,
+        locate_events, slots, out, events, summary)  # fmt: skip
+
+
+@nogil_kernel
+def run_hooked_loop(
+    t_start, dt, motion_code, params, tt, xx, vv, aa,
+    stop_t, stop_code, stop_yield_force, stop_damping, yield_force_initial,
+    damping, stiffness, mass, hedstrom_loss, transition_speed,
+    x1_initial, max_switches_per_step, locate_events, slots,
+    out, events, summary,
+):  # fmt: skip
+    """The hooks' specialisation of the loop alone (see :func:`run_seed_loop`); any hooks, or none."""
+    _, slow_on, gas_on, fluid_mass = hook_flags(slots)
+    return _step_loop(slow_on or gas_on or fluid_mass > 0.0, True, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,
+        yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial, max_switches_per_step,
+        locate_events, slots, out, events, summary)  # fmt: skip
+
+
 @loop_kernel
 def _step_loop(
     general, parallel_on, t_start, dt, motion_code, params, tt, xx, vv, aa,

@@ -105,13 +105,13 @@ def _result(job, method, kernel_run, *, check, newton, warnings, samples=None):
                 n_steps, elapsed, float(summary[layout.SUM_PEAK_FORCE]), newton, warnings)
 
 
-def _lock_run(job, *, max_switches_per_step, locate_events, slots):
+def _lock_run(job, *, max_switches_per_step, locate_events, slots, kernel=run_lock_logic):
     damper = job.damper
     tail = (job.stop_yield_force, job.stop_damping, job.yield_force_initial, job.damping_initial, damper.stiffness_N_m,
             damper.mass_kg,
             damper.hedstrom_loss, damper.hedstrom_transition_speed_m_s, job.x1_initial, int(max_switches_per_step),
             1 if locate_events else 0, _SEED_SLOTS if slots is None else slots)
-    run = _run_kernel(job, run_lock_logic, tail)
+    run = _run_kernel(job, kernel, tail)
     n_steps, summary = run[2], run[5]
     newton = float(summary[layout.SUM_NEWTON_ITERATIONS]) / n_steps if n_steps else 0.0
     return run, newton

@@ -28,7 +28,7 @@ def _drop_stale_kernel_caches(kernels=None):
     try:
         if stamp.exists() and stamp.read_text() == digest.hexdigest():
             return
-        for stale in list(cache.glob("*.nbi")) + list(cache.glob("*.nbc")) + list(cache.glob("*.nbi.lock")):
+        for stale in list(cache.glob("*.nbi")) + list(cache.glob("*.nbc")):
             stale.unlink()
         cache.mkdir(exist_ok=True)
         stamp.write_text(digest.hexdigest())

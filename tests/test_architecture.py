@@ -11,8 +11,9 @@ The rules:
       kernels <- model <- effects <- simulation <- fitting <- peers <- diagnosis <- synthetic <- app
 
   and a module imports only from its own layer or a lower one.  ``errors``,
-  ``progress`` and ``plots`` are shared leaves: ``errors`` and ``progress``
-  import nothing of the package and anything but the kernels may import them;
+  ``progress``, ``kernel_cache`` and ``plots`` are shared leaves: ``errors``,
+  ``progress`` and ``kernel_cache`` import nothing of the package and anything
+  but the kernels may import them;
   ``plots`` imports ``errors`` and, inside functions only, ``model``; anything
   above ``model`` may import it;
 - nothing imports ``hybridsim.app`` except ``hybridsim/__main__.py``; the
@@ -41,7 +42,7 @@ PACKAGE = ROOT / "hybridsim"
 #: bottom first; a module may import its own layer and the layers before it
 LAYERS = ("kernels", "model", "effects", "simulation", "fitting", "peers", "diagnosis", "synthetic", "app")
 #: shared leaves: they import nothing of the package, and anything but the kernels may import them
-LEAVES = ("errors", "progress")
+LEAVES = ("errors", "progress", "kernel_cache")
 #: what a kernel module may import from outside the package
 KERNEL_THIRD_PARTY = {"numpy", "numba", "math", "__future__"}
 

@@ -44,110 +44,147 @@ def test_the_two_halves_are_the_lock_kernels_two_specialisations():
         assert sum(str(entry).startswith("(Literal[bool](False), Literal[bool](False),") for entry in entries) == 1
 
 
-def test_the_childs_targets_run_and_report_their_stages():
-    # what the child runs, in this process (the suite's cache is warm, so this loads rather than compiles)
-    import io
+def _stage_pipe_child(code):
+    """A child running ``code`` with ``fd`` bound to the write end of a stage pipe, as a HeadStart."""
+    import os
 
-    stream = io.StringIO()
-    warm.compile_targets(stream=stream)
-    assert stream.getvalue().split() == list(warm.STAGES)
-
-
-def _child(code):
-    return warm.HeadStart(warm.subprocess.Popen([sys.executable, "-c", code], stdout=warm.subprocess.PIPE, bufsize=0),
-                          "test")
+    read_fd, write_fd = os.pipe()
+    process = warm.subprocess.Popen([sys.executable, "-c", f"import os; fd = {write_fd}; {code}"], pass_fds=(write_fd,))
+    os.close(write_fd)
+    return warm.HeadStart(process, read_fd, "test")
 
 
-def test_waiting_for_a_stage():
-    # two stages in one write: the second must not stay unseen in a buffer
-    both = _child("import sys, time; sys.stdout.write('inverse\\nseed\\n'); sys.stdout.flush(); time.sleep(30)")
-    assert both.wait_for("seed", timeout_s=20.0) and both.done == ["inverse", "seed"]
-    assert both.finish(wait_s=0.1) != 0  # still sleeping: stopped
-    silent = _child("import time; time.sleep(30)")
-    assert not silent.wait_for("seed", timeout_s=0.3)
-    silent.finish(wait_s=0.1)
-    ended = _child("print('inverse')")  # ends without the stage: no wait for the timeout
+def test_the_childs_program_runs_and_reports_the_seed_half():
+    # the real child program, as start() runs it (the suite's cache is warm, so it loads rather than compiles)
+    import os
+
+    read_fd, write_fd = os.pipe()
+    process = warm.subprocess.Popen(warm.child_argv(write_fd), pass_fds=(write_fd,), stdout=warm.subprocess.DEVNULL)
+    os.close(write_fd)
+    child = warm.HeadStart(process, read_fd, "test")
+    assert child.wait_for_seed(timeout_s=120.0)
+    assert child.finish(wait_s=60.0) == 0
+
+
+def test_waiting_for_the_seed_half():
+    in_two_writes = _stage_pipe_child("import time; os.write(fd, b'se'); time.sleep(0.2); os.write(fd, b'ed\\n'); time.sleep(30)")
+    assert in_two_writes.wait_for_seed(timeout_s=20.0)
+    assert in_two_writes.stop() != 0  # still sleeping: stopped
+    silent = _stage_pipe_child("import time; time.sleep(30)")
     began = warm.time.monotonic()
-    assert not ended.wait_for("seed", timeout_s=20.0)
+    assert not silent.wait_for_seed(timeout_s=0.3)
+    assert warm.time.monotonic() - began >= 0.3
+    silent.stop()
+    ended = _stage_pipe_child("pass")  # ends without the stage: no wait for the timeout
+    began = warm.time.monotonic()
+    assert not ended.wait_for_seed(timeout_s=20.0)
     assert warm.time.monotonic() - began < 10.0 and ended.finish() == 0
 
 
-def test_the_other_half_waits_for_the_child():
-    child = _child("print('inverse'); print('seed')")
-    assert child.compile_the_other_half(wait_s=20.0)
-    assert child.finish() == 0
+def test_each_side_compiles_its_own_half(monkeypatch):
+    import os
+
+    halves = []
+    monkeypatch.setattr(warm, "compile_half", halves.append)
+    monkeypatch.setattr(warm, "compile_technique_2", lambda: halves.append("technique 2"))
+    read_fd, write_fd = os.pipe()
+    warm.compile_targets(write_fd)  # the child's side
+    assert os.read(read_fd, 64) == warm.STAGE
+    os.close(read_fd)
+    reported = _stage_pipe_child("os.write(fd, b'seed\\n')")
+    assert reported.compile_the_other_half(wait_s=20.0)  # the demo's side
+    assert reported.finish() == 0
+    assert halves == ["seed", "hooks", "technique 2"]
+    # a child that never reports is waited for at most wait_s, then stopped
+    silent = _stage_pipe_child("import time; time.sleep(30)")
+    began = warm.time.monotonic()
+    assert not silent.compile_the_other_half(wait_s=0.5)
+    assert warm.time.monotonic() - began >= 0.5
+    assert silent.process.returncode is not None and silent.process.returncode != 0
 
 
-@pytest.mark.parametrize("environ, cached, idle, expected", [
-    ({"HYBRIDSIM_WARM": "0"}, False, 2.0, False),
-    ({"NUMBA_DISABLE_JIT": "1"}, False, 2.0, False),
-    ({}, None, 2.0, False),           # no cache to fill
-    ({}, True, 2.0, False),           # nothing left to compile
-    ({}, False, 2.0, True),           # an idle two-core machine
-    ({}, False, 1.6, False),          # another job holds most of the second core
-    ({}, False, None, False),         # load unknown
-    ({"HYBRIDSIM_WARM": "1"}, False, 0.1, True),
-    ({"HYBRIDSIM_WARM": "1"}, True, 2.0, False),
+@pytest.mark.parametrize("environ, cached, idle, cpus, locked, expected", [
+    ({"HYBRIDSIM_WARM": "0"}, False, 2.0, 2, True, False),
+    ({"NUMBA_DISABLE_JIT": "1"}, False, 2.0, 2, True, False),
+    ({}, None, 2.0, 2, True, False),          # no cache to fill
+    ({}, True, 2.0, 2, True, False),          # nothing left to compile
+    ({}, False, 2.0, 2, True, True),          # an idle two-core machine
+    ({}, False, 1.6, 2, True, False),         # another job holds most of the second core
+    ({}, False, None, 2, True, False),        # load unknown
+    ({}, False, 2.0, 1, True, False),         # one CPU allowed (affinity or a cgroup quota)
+    ({}, False, 2.0, 2, False, False),        # the cache saves are not locked (no fcntl)
+    ({"HYBRIDSIM_WARM": "1"}, False, 0.1, 2, True, True),
+    ({"HYBRIDSIM_WARM": "1"}, True, 2.0, 2, True, False),
+    ({"HYBRIDSIM_WARM": "1"}, False, 2.0, 1, True, False),
 ])
-def test_the_gate(environ, cached, idle, expected):
-    go, reason = warm.decision(environ=environ, cached=cached, idle=idle)
+def test_the_gate(environ, cached, idle, cpus, locked, expected):
+    go, reason = warm.decision(environ=environ, cached=cached, idle=idle, cpus=cpus, locked=locked)
     assert go is expected and reason
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc/stat")
-def test_idle_cores_are_read_from_proc_stat():
+def test_idle_cores_and_usable_cpus_are_read():
     import os
 
     idle = warm.idle_cores(sample_s=0.05)
     assert idle is not None and 0.0 <= idle <= os.cpu_count() + 1e-9
+    assert 1 <= warm.usable_cpus() <= os.cpu_count()
 
 
 def test_the_lock_kernels_cache_is_seen():
+    methods.simulate(nominal_config(), SineMotion(8e-3, 2.0), 2.0, duration_s=0.01, dt_s=1e-5)
     cached = warm.lock_kernel_cached()
     if JIT_ON:
-        assert cached is True  # this suite has run the lock kernel, so its cache index exists
+        assert cached is True  # the lock kernel has run, so its cache index exists
+        # forced or not, nothing starts on a cache that holds it
+        assert warm.start(environ={"HYBRIDSIM_WARM": "1"}, command=lambda fd: [sys.executable, "-c", "pass"]) is None
     else:
         assert cached is None
 
 
-def test_a_child_that_hangs_is_stopped_and_one_that_ends_is_reaped():
-    forced = {"HYBRIDSIM_WARM": "1", "PATH": ""}
-    sleeping = warm.HeadStart(warm.subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"]), "test")
-    assert sleeping.finish(wait_s=0.2) != 0
-    assert sleeping.process.poll() is not None
-    # the gate reads the cache, which this suite has filled (or, without the JIT, has none): nothing starts
-    assert warm.start(environ=forced, command=[sys.executable, "-c", "pass"]) is None
-    quick = warm.HeadStart(warm.subprocess.Popen([sys.executable, "-c", "pass"]), "test")
-    assert quick.finish() == 0
-
-
 def test_start_never_raises(monkeypatch):
     monkeypatch.setattr(warm, "lock_kernel_cached", lambda: False)
-    started = warm.start(environ={"HYBRIDSIM_WARM": "1"}, command=["/nonexistent/program"])
-    assert started is None
-    ended = warm.start(environ={"HYBRIDSIM_WARM": "1"}, command=[sys.executable, "-c", "pass"])
-    assert ended is not None and ended.finish() == 0
+    monkeypatch.setattr(warm, "usable_cpus", lambda: 2)
+    assert warm.start(environ={"HYBRIDSIM_WARM": "1"}, command=lambda fd: ["/nonexistent/program"]) is None
+    ended = warm.start(environ={"HYBRIDSIM_WARM": "1"}, command=lambda fd: [sys.executable, "-c", "pass"])
+    if warm.decision(environ={"HYBRIDSIM_WARM": "1"})[0]:
+        assert ended is not None and ended.finish() == 0
+    else:  # no fcntl here: the gate refuses
+        assert ended is None
 
 
-def _save_two_signatures_at_once(cache_file, save, monkeypatch):
-    """Two threads save entries "a" and "b" of one kernel, numba's index write slowed to widen its window."""
+def _save_two_signatures_at_once(cache_file, save, monkeypatch, *, rendezvous):
+    """Two threads save entries "a" and "b" of one kernel; return the index after both.
+
+    numba's index write is slowed to widen its window; with ``rendezvous`` both threads
+    read the index before either writes (what two processes do by chance, made certain).
+    """
     import threading
     import time
 
     from numba.core import caching
 
-    write_index = caching.IndexDataCacheFile._save_index
+    write_index, read_index = caching.IndexDataCacheFile._save_index, caching.IndexDataCacheFile._load_index
+    both_read = threading.Barrier(2, timeout=20.0)
 
     def slow_write_index(self, overloads):
         time.sleep(0.2)
         write_index(self, overloads)
 
+    def read_index_together(self):
+        overloads = read_index(self)
+        both_read.wait()
+        return overloads
+
     monkeypatch.setattr(caching.IndexDataCacheFile, "_save_index", slow_write_index)
+    if rendezvous:
+        monkeypatch.setattr(caching.IndexDataCacheFile, "_load_index", read_index_together)
     threads = [threading.Thread(target=save, args=(cache_file, key, payload)) for key, payload in (("a", "A"), ("b", "B"))]
     for thread in threads:
         thread.start()
     for thread in threads:
         thread.join()
+    monkeypatch.setattr(caching.IndexDataCacheFile, "_load_index", read_index)
     return cache_file._load_index()
 
 
@@ -161,10 +198,26 @@ def test_saves_of_two_signatures_at_once_keep_both_entries(tmp_path, monkeypatch
     assert save.serialised  # hybridsim wrapped numba's save when it was imported
     # numba's own save loses one of the two (both read the empty index, both take data file 1) ...
     unlocked = _save_two_signatures_at_once(caching.IndexDataCacheFile(str(tmp_path / "a"), "k-1.py311", "stamp"),
-                                            save.unlocked, monkeypatch)
+                                            save.unlocked, monkeypatch, rendezvous=True)
     assert len(unlocked) == 1
     # ... the locked save keeps both, each with its own data file
     cache_file = caching.IndexDataCacheFile(str(tmp_path / "b"), "k-1.py311", "stamp")
-    locked = _save_two_signatures_at_once(cache_file, save, monkeypatch)
+    locked = _save_two_signatures_at_once(cache_file, save, monkeypatch, rendezvous=False)
     assert set(locked) == {"a", "b"} and len(set(locked.values())) == 2
     assert cache_file.load("a") == "A" and cache_file.load("b") == "B"
+
+
+@pytest.mark.skipif(sys.platform.startswith("win"), reason="fcntl")
+def test_a_lock_that_is_not_released_delays_a_save_only_so_long(tmp_path):
+    # a process stopped while holding the lock must not stop every later save: the save goes ahead unlocked
+    import fcntl
+
+    from hybridsim import kernel_cache
+
+    index_path = str(tmp_path / "k-1.py311.nbi")
+    with open(f"{index_path}.lock", "a", encoding="ascii") as held:
+        fcntl.flock(held, fcntl.LOCK_EX)
+        began = warm.time.monotonic()
+        with kernel_cache._index_locked(index_path, wait_s=0.3):
+            waited = warm.time.monotonic() - began
+    assert 0.3 <= waited < 10.0

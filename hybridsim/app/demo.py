@@ -35,8 +35,8 @@ def run_demo(*, out="hybridsim-demo"):
     """Run the demo, write figures and ``summary.md`` into ``out``, return 0.
 
     On an empty numba cache with a core to spare, a child process compiles
-    technique 2 and half of the lock kernel while the demo compiles the other
-    half (:mod:`hybridsim.app.warm`).
+    the seed half of the lock kernel while the demo compiles the hooks' half
+    and technique 2 (:mod:`hybridsim.app.warm`).
     """
     from hybridsim.app import warm
 
@@ -45,10 +45,14 @@ def run_demo(*, out="hybridsim-demo"):
     try:
         if head_start is not None:
             head_start.compile_the_other_half()
-        return _run_demo(out, started)
-    finally:
+        status = _run_demo(out, started)
+    except BaseException:
         if head_start is not None:
-            head_start.finish()
+            head_start.stop()
+        raise
+    if head_start is not None:
+        head_start.finish()
+    return status
 
 
 def _run_demo(out, started):

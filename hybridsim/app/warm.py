@@ -6,27 +6,27 @@ Most of it is the lock kernel, whose step loop is compiled twice: the hooks'
 specialisation and the seed model's (:func:`hybridsim.kernels.lock.run_lock_logic`
 calls one or the other).  Where a second core is free, :func:`start` runs a
 child process (the same interpreter and package) that compiles the loop's seed
-specialisation into the same on-disk cache, through
-:func:`hybridsim.kernels.lock.run_seed_loop` (the same argument types as
-:func:`~hybridsim.kernels.lock.run_lock_logic`, so the same cache entry), and
-prints ``seed`` when it is saved.
+specialisation into the same on-disk cache
+(:func:`hybridsim.simulation.methods.compile_lock_half`: a trampoline with
+:func:`~hybridsim.kernels.lock.run_lock_logic`'s arguments, so the same cache
+entry), and writes ``seed`` on a pipe of its own when it is saved.
 
-The demo meanwhile compiles the hooks' specialisation (through
-:func:`hybridsim.kernels.lock.run_hooked_loop`) and then technique 2
+The demo meanwhile compiles the hooks' specialisation and then technique 2
 (:meth:`HeadStart.compile_the_other_half`), and waits, at most :data:`WAIT_S`,
 for the child's ``seed``.  Its first technique-1 run then finds both halves in
 numba's cache.  The two halves take about as long (both processes compile the
 helpers they share), so technique 2 on the demo's side is the child's margin:
-without it the demo would reach the seed half a second before the child had
-saved it, and compile it again.  If the child is late or fails, the demo
+without it the demo reached the seed half about when the child saved it, and
+in some runs compiled it a second time.  If the child is late or fails, the demo
 compiles what is missing itself: the same machine code either way, only the
 time differs.  numba's cache saves are serialised across processes
 (:func:`hybridsim.kernel_cache.serialise_cache_saves`).
 
 The gate (:func:`decision`): numba's JIT on, the lock kernel not in the cache,
-and at least :data:`FREE_CORES_NEEDED` of a core idle beside the one the demo
-uses, read from ``/proc/stat`` over :data:`SAMPLE_S` (without a free core the
-child would only halve the demo's).  ``HYBRIDSIM_WARM=0`` never starts it,
+the cache saves locked, two CPUs this process may use, and at least
+:data:`FREE_CORES_NEEDED` of a core idle beside the one the demo uses, read
+from ``/proc/stat`` over :data:`SAMPLE_S` (without a free core the child would
+only halve the demo's).  ``HYBRIDSIM_WARM=0`` never starts it,
 ``HYBRIDSIM_WARM=1`` starts it whatever the load (the cache and the JIT still
 decide).
 """
@@ -38,81 +38,74 @@ import select
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 #: Idle share of a core needed beside the demo's own before the child is started.
 FREE_CORES_NEEDED = 0.7
 #: How long the idle CPU time is sampled, s.
 SAMPLE_S = 0.2
-#: How long the demo waits for the child's seed half once its own half is compiled, s (the
-#: seed half alone takes ~11 CPU s: a child later than this is left, and the demo compiles it).
+#: How long the demo waits for the child's seed half once its own half and technique 2 are compiled,
+#: s.  A half's own compilation is 7-11 CPU s (its helpers cached): a child later than this is
+#: stopped, and the demo compiles the half itself.
 WAIT_S = 8.0
 #: How long :meth:`HeadStart.finish` waits for the child before it stops it, s.
 FINISH_WAIT_S = 10.0
-#: The child's program: compile the targets, printing each stage's name, then exit.
-CHILD_CODE = "from hybridsim.app.warm import compile_targets; compile_targets()"
-#: The child's stages, in its order.
-STAGES = ("seed",)
+#: What the child writes on its pipe once the seed half is in the cache.
+STAGE = b"seed\n"
+#: The child's program; its argument is the file descriptor of the pipe to write :data:`STAGE` on.
+CHILD_CODE = "import sys; from hybridsim.app.warm import compile_targets; compile_targets(int(sys.argv[1]))"
 
 
-def _seed_job(duration_s=1e-3):
-    """A short technique-1 job at the seed conditions (what the demo runs first)."""
+def _seed_conditions():
+    """(config, motion, field) of the demo's first run: 8 mm, 2 Hz, 2 kV/mm on the nominal rig."""
     from hybridsim.model.config import nominal_config
     from hybridsim.model.inputs import FieldSchedule, SineMotion
-    from hybridsim.simulation import methods
 
-    return methods.prepare(nominal_config(), SineMotion(8e-3, 2.0), FieldSchedule.constant(2.0), method="lock",
-                           duration_s=duration_s, dt_s=1e-5)
+    return nominal_config(), SineMotion(8e-3, 2.0), FieldSchedule.constant(2.0)
 
 
-def _run_half(kernel):
-    """Run one of the loop's trampolines on the seed job (compiling or loading it); return its status."""
-    from hybridsim.simulation import methods
+def compile_half(half):
+    """Compile (or load) one half of the lock kernel's step loop at the seed conditions; return its status."""
+    from hybridsim.simulation.methods import compile_lock_half
 
-    run, _ = methods._lock_run(_seed_job(), max_switches_per_step=8, locate_events=True, slots=None, kernel=kernel)
-    return run[0]
+    return compile_lock_half(*_seed_conditions(), half=half)
 
 
-def _compile_technique_2():
+def compile_technique_2():
     """Run technique 2 for a millisecond at the seed conditions (compiling or loading its kernel)."""
-    from hybridsim.model.config import nominal_config
-    from hybridsim.model.inputs import FieldSchedule, SineMotion
     from hybridsim.simulation.methods import simulate
 
-    simulate(nominal_config(), SineMotion(8e-3, 2.0), FieldSchedule.constant(2.0), method="inverse",
-             duration_s=1e-3, dt_s=1e-5)
+    simulate(*_seed_conditions(), method="inverse", duration_s=1e-3, dt_s=1e-5)
 
 
-def compile_targets(*, stream=None):
-    """The child's work: the loop's seed half; the stage's name on ``stream`` (default stdout) when saved."""
-    from hybridsim.kernels.lock import run_seed_loop
-
-    stream = sys.stdout if stream is None else stream
-    _run_half(run_seed_loop)
-    print(STAGES[0], file=stream, flush=True)
+def compile_targets(stage_fd):
+    """The child's work: the loop's seed half, then :data:`STAGE` on the file descriptor ``stage_fd``."""
+    compile_half("seed")
+    os.write(stage_fd, STAGE)
+    os.close(stage_fd)
 
 
 @dataclass
 class HeadStart:
-    """A started child process, why it was started, and the stages it has reported."""
+    """A started child process, the read end of its stage pipe, and why it was started."""
 
     process: subprocess.Popen
+    stage_fd: int
     reason: str
-    done: list = field(default_factory=list)
+    seen: bytes = b""
 
-    def wait_for(self, stage, *, timeout_s):
-        """Read the child's stages until ``stage`` is among them; True if it is within ``timeout_s``."""
+    def wait_for_seed(self, *, timeout_s):
+        """True if the child reports its seed half within ``timeout_s`` (False at once if it ends without)."""
         deadline = time.monotonic() + timeout_s
-        pipe = self.process.stdout
         try:
-            while stage not in self.done:
+            while STAGE not in self.seen:
                 remaining = deadline - time.monotonic()
-                if pipe is None or remaining <= 0.0 or not select.select([pipe], [], [], remaining)[0]:
+                if remaining <= 0.0 or not select.select([self.stage_fd], [], [], remaining)[0]:
                     return False
-                line = pipe.readline()
-                if not line:  # the child has ended
-                    return stage in self.done
-                self.done.append(line.decode("ascii", "replace").strip())
+                chunk = os.read(self.stage_fd, 64)
+                if not chunk:  # the child has ended (or closed its end)
+                    return False
+                self.seen += chunk
         except (OSError, ValueError):
             return False
         return True
@@ -120,20 +113,27 @@ class HeadStart:
     def compile_the_other_half(self, *, wait_s=WAIT_S):
         """Compile the loop's hooks' half and technique 2 here, then wait up to ``wait_s`` for the child's seed half.
 
-        Returns True if the child's seed half was saved in time.  Never raises:
-        a failure leaves the first technique-1 run to compile what is missing.
+        Returns True if the child's seed half was saved in time; if not, the
+        child is stopped (the first technique-1 run compiles the half itself).
+        Never raises: a failure leaves that run to compile what is missing.
         """
-        from hybridsim.kernels.lock import run_hooked_loop
-
         try:
-            _run_half(run_hooked_loop)
-            _compile_technique_2()
+            compile_half("hooks")
+            compile_technique_2()
         except Exception:  # noqa: BLE001 -- a speed-up only
+            self.stop()
             return False
-        return self.wait_for(STAGES[0], timeout_s=wait_s)
+        if self.wait_for_seed(timeout_s=wait_s):
+            return True
+        self.stop()
+        return False
+
+    def stop(self):
+        """Stop the child now (if it still runs) and reap it; return its exit status."""
+        return self.finish(wait_s=0.0)
 
     def finish(self, *, wait_s=FINISH_WAIT_S):
-        """Wait up to ``wait_s`` for the child, stop it if it is still running; return its exit status.
+        """Wait up to ``wait_s`` for the child, stop it if it still runs; return its exit status.
 
         A child stopped here was compiling something the run no longer needs;
         numba writes each cache file under a temporary name and renames it, so
@@ -141,12 +141,16 @@ class HeadStart:
         """
         try:
             return self.process.wait(timeout=wait_s)
-        except subprocess.TimeoutExpired:
+        except BaseException:  # the timeout, or an interrupt while waiting: never leave it running
             self.process.kill()
             return self.process.wait()
         finally:
-            if self.process.stdout is not None:
-                self.process.stdout.close()
+            if self.stage_fd >= 0:  # closed once only: a second close could hit a descriptor reused since
+                try:
+                    os.close(self.stage_fd)
+                except OSError:
+                    pass
+                self.stage_fd = -1
 
 
 def lock_kernel_cached():
@@ -158,6 +162,22 @@ def lock_kernel_cached():
     if index_path is None:
         return None
     return os.path.exists(index_path)
+
+
+def usable_cpus():
+    """CPUs this process may run on: its affinity, capped by a cgroup v2 quota where one is set."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cpus = os.cpu_count() or 1
+    try:
+        with open("/sys/fs/cgroup/cpu.max", encoding="ascii") as limit:
+            quota, period = limit.read().split()[:2]
+        if quota != "max":
+            cpus = min(cpus, max(1, int(float(quota) / float(period))))
+    except (OSError, ValueError):
+        pass
+    return cpus
 
 
 def _cpu_times():
@@ -184,23 +204,35 @@ def idle_cores(*, sample_s=SAMPLE_S):
 _READ = object()
 
 
-def decision(*, environ=None, cached=_READ, idle=_READ):
-    """(start the child?, why), from the environment, the cache and the idle cores.
+def decision(*, environ=None, cached=_READ, idle=_READ, cpus=_READ, locked=_READ):
+    """(start the child?, why), from the environment, the cache, the CPUs and the idle cores.
 
-    ``cached`` and ``idle`` are read (:func:`lock_kernel_cached`,
-    :func:`idle_cores`) where not given; None stands for "not known".
+    ``cached``, ``idle``, ``cpus`` and ``locked`` are read (:func:`lock_kernel_cached`,
+    :func:`idle_cores`, :func:`usable_cpus`,
+    :func:`hybridsim.kernel_cache.locks_saves`) where not given; None stands for
+    "not known".
     """
+    from hybridsim.kernel_cache import locks_saves
+
     environ = os.environ if environ is None else environ
     wish = environ.get("HYBRIDSIM_WARM", "")
     if wish == "0":
         return False, "HYBRIDSIM_WARM=0"
     if environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0"):
         return False, "numba's JIT is off"
+    if getattr(sys, "frozen", False):
+        return False, "a frozen build"
+    locked = locks_saves() if locked is _READ else locked
+    if not locked:
+        return False, "numba's cache saves are not locked here"
     cached = lock_kernel_cached() if cached is _READ else cached
     if cached is None:
         return False, "no numba cache"
     if cached:
         return False, "the lock kernel is cached"
+    cpus = usable_cpus() if cpus is _READ else cpus
+    if cpus < 2:
+        return False, f"{cpus} CPU usable"
     if wish == "1":
         return True, "HYBRIDSIM_WARM=1"
     idle = idle_cores() if idle is _READ else idle
@@ -211,20 +243,35 @@ def decision(*, environ=None, cached=_READ, idle=_READ):
     return True, f"{idle:.2f} cores idle"
 
 
+def child_argv(stage_fd):
+    """The child's command line: this interpreter, isolated from the working folder (``-P``)."""
+    return [sys.executable, "-P", "-c", CHILD_CODE, str(stage_fd)]
+
+
 def start(*, environ=None, command=None):
     """Start the child if :func:`decision` says so; return its :class:`HeadStart`, or None.
 
     Never raises: a head start that cannot start leaves the run as it was.
-    ``command`` replaces the child's program (tests).
+    ``command(stage_fd)`` replaces :func:`child_argv` (tests).
     """
+    read_fd = write_fd = None
     try:
         go, reason = decision(environ=environ)
         if not go:
             return None
-        argv = command if command is not None else [sys.executable, "-c", CHILD_CODE]
-        # unbuffered: a stage line read must not leave the next one in a buffer that select cannot see
-        process = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                                   bufsize=0, env=None if environ is None else dict(environ))
-        return HeadStart(process, reason)
+        read_fd, write_fd = os.pipe()
+        argv = (child_argv if command is None else command)(write_fd)
+        # the child's stdout and stderr go nowhere: numba's debug output there must never fill a pipe
+        # that nobody reads while the child holds a cache lock
+        process = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                   pass_fds=(write_fd,), env=None if environ is None else dict(environ))
+        os.close(write_fd)
+        return HeadStart(process, read_fd, reason)
     except Exception:  # noqa: BLE001 -- a speed-up only: any failure leaves the run to compile alone
+        for fd in (read_fd, write_fd):
+            if fd is not None:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
         return None

@@ -24,7 +24,7 @@ from hybridsim.effects import assemble, get
 from hybridsim.errors import InputError, NumericalError
 from hybridsim.kernels import inverse as inverse_kernel
 from hybridsim.kernels import layout
-from hybridsim.kernels.lock import run_lock_logic
+from hybridsim.kernels.lock import run_hooked_loop, run_lock_logic, run_seed_loop
 from hybridsim.model.inputs import SineMotion
 from hybridsim.simulation import status as codes
 from hybridsim.simulation.channels import motion_period_s, moving_average
@@ -115,6 +115,28 @@ def _lock_run(job, *, max_switches_per_step, locate_events, slots, kernel=run_lo
     n_steps, summary = run[2], run[5]
     newton = float(summary[layout.SUM_NEWTON_ITERATIONS]) / n_steps if n_steps else 0.0
     return run, newton
+
+
+#: The lock kernel's two halves, by name (:func:`compile_lock_half`).
+LOCK_HALVES = {"seed": run_seed_loop, "hooks": run_hooked_loop}
+
+
+def compile_lock_half(model, motion, field, *, half):
+    """Compile (or load from the cache) one specialisation of the lock kernel's step loop; return its status.
+
+    ``half`` is ``"seed"`` (the seed model's) or ``"hooks"`` (the hooks'):
+    :func:`hybridsim.kernels.lock.run_lock_logic` calls one or the other, and
+    its first call compiles both.  Each half is reached through a trampoline
+    with :func:`~hybridsim.kernels.lock.run_lock_logic`'s arguments, so it is the
+    cache entry that kernel looks up.  One millisecond of ``motion`` is run, at
+    technique 1's default step, with no effect (the hooks' half then runs the
+    seed model on its general branches).  For :mod:`hybridsim.app.warm`.
+    """
+    if half not in LOCK_HALVES:
+        raise InputError(f"unknown half {half!r} (known: {', '.join(LOCK_HALVES)})", key="half")
+    job = prepare(model, motion, field, method="lock", duration_s=1e-3, dt_s=1e-5)
+    run, _ = _lock_run(job, max_switches_per_step=8, locate_events=True, slots=None, kernel=LOCK_HALVES[half])
+    return run[0]
 
 
 def _run_lock(job, *, check, max_switches_per_step, locate_events, slots, **_):

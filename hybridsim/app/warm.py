@@ -7,9 +7,10 @@ specialisation and the seed model's (:func:`hybridsim.kernels.lock.run_lock_logi
 calls one or the other).  Where a second core is free, :func:`start` runs a
 child process (the same interpreter and package) that compiles the loop's seed
 specialisation into the same on-disk cache
-(:func:`hybridsim.simulation.methods.compile_lock_half`: a trampoline with
-:func:`~hybridsim.kernels.lock.run_lock_logic`'s arguments, so the same cache
-entry), and writes ``seed`` on a pipe of its own when it is saved.
+(:func:`hybridsim.simulation.methods.compile_lock_half`: the half is a kernel
+of its own, :func:`~hybridsim.kernels.lock.run_seed_loop`, which
+:func:`~hybridsim.kernels.lock.run_lock_logic` calls), and writes ``seed`` on
+a pipe of its own when it is saved.
 
 The demo meanwhile compiles the hooks' specialisation and then technique 2
 (:meth:`HeadStart.compile_the_other_half`), and waits, at most :data:`WAIT_S`,

@@ -994,11 +994,13 @@ def run_lock_logic(
     creep_on = slots[layout.PREYIELD_VISCOSITY_RATIO] > 0.0
     # the discovered force rides on the parallel hook's instantiation (its own flag inside)
     hooked = parallel_on or slow_on or gas_on or fluid_mass > 0.0 or creep_on or discovered_on(slots)
+    # each half through its own kernel, so that a second process can compile (and cache) one half
+    # while this one compiles the other (hybridsim.app.warm)
     if hooked:
-        return _step_loop(slow_on or gas_on or fluid_mass > 0.0, True, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,
-        yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial, max_switches_per_step,
-        locate_events, slots, out, events, summary)  # fmt: skip
-    return _step_loop(False, False, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,
+        return run_hooked_loop(t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force,
+            stop_damping, yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial,
+            max_switches_per_step, locate_events, slots, out, events, summary)  # fmt: skip
+    return run_seed_loop(t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,
         yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial, max_switches_per_step,
         locate_events, slots, out, events, summary)  # fmt: skip
 
@@ -1011,13 +1013,12 @@ def run_seed_loop(
     x1_initial, max_switches_per_step, locate_events, slots,
     out, events, summary,
 ):  # fmt: skip
-    """The seed specialisation of the loop alone, with :func:`run_lock_logic`'s arguments.
+    """The seed half of :func:`run_lock_logic`: the loop's seed specialisation, every hook a constant zero.
 
-    Called with the argument types :func:`run_lock_logic` gets, this and
-    :func:`run_hooked_loop` compile (and cache) the two specialisations of
-    :func:`_step_loop` that :func:`run_lock_logic` calls, one each, so that two
-    processes can compile the lock kernel's halves at once
-    (:mod:`hybridsim.app.warm`).  The hooks are ignored: it runs the seed model.
+    :func:`run_lock_logic` calls this or :func:`run_hooked_loop`; each is its
+    own cached kernel, so that two processes can compile the two halves at once
+    (:mod:`hybridsim.app.warm`).  Called directly, the hooks are ignored: it
+    runs the seed model.
     """
     return _step_loop(False, False, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,
         yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial, max_switches_per_step,
@@ -1032,7 +1033,7 @@ def run_hooked_loop(
     x1_initial, max_switches_per_step, locate_events, slots,
     out, events, summary,
 ):  # fmt: skip
-    """The hooks' specialisation of the loop alone (see :func:`run_seed_loop`); any hooks, or none."""
+    """The hooks' half of :func:`run_lock_logic` (see :func:`run_seed_loop`); any hooks, or none."""
     _, slow_on, gas_on, fluid_mass = hook_flags(slots)
     return _step_loop(slow_on or gas_on or fluid_mass > 0.0, True, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,
         yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial, max_switches_per_step,

@@ -125,12 +125,12 @@ def compile_lock_half(model, motion, field, *, half):
     """Compile (or load from the cache) one specialisation of the lock kernel's step loop; return its status.
 
     ``half`` is ``"seed"`` (the seed model's) or ``"hooks"`` (the hooks'):
-    :func:`hybridsim.kernels.lock.run_lock_logic` calls one or the other, and
-    its first call compiles both.  Each half is reached through a trampoline
-    with :func:`~hybridsim.kernels.lock.run_lock_logic`'s arguments, so it is the
-    cache entry that kernel looks up.  One millisecond of ``motion`` is run, at
-    technique 1's default step, with no effect (the hooks' half then runs the
-    seed model on its general branches).  For :mod:`hybridsim.app.warm`.
+    :func:`hybridsim.kernels.lock.run_lock_logic` calls one or the other
+    (:func:`~hybridsim.kernels.lock.run_seed_loop`,
+    :func:`~hybridsim.kernels.lock.run_hooked_loop`), and its first call
+    compiles both.  One millisecond of ``motion`` is run, at technique 1's
+    default step, with no effect (the hooks' half then runs the seed model on
+    its general branches).  For :mod:`hybridsim.app.warm`.
     """
     if half not in LOCK_HALVES:
         raise InputError(f"unknown half {half!r} (known: {', '.join(LOCK_HALVES)})", key="half")

@@ -19,7 +19,7 @@ def _pyplot():
 def _finish(fig, path):
     if path is not None:
         # each figure is laid out by tight_layout already; bbox_inches="tight" drew it once more to
-        # measure its extent (half of a PNG's time, ~2 s of a demo's six)
+        # measure its extent, about half of a PNG's time
         fig.savefig(path, dpi=110)
         _pyplot().close(fig)
     return fig

@@ -352,6 +352,9 @@ MAX_FUNCTION_LINES = 120
 #: The fused step loop must stay shorter than the 309-line ``run_lock_logic`` it replaced.
 STEP_LOOP = ("hybridsim.kernels.lock", "_step_loop")
 MAX_STEP_LOOP_LINES = 308
+#: The closure that builds the loop twice (with the hooks' code and without) holds it, and little else.
+STEP_LOOP_FACTORY = ("hybridsim.kernels.lock", "_step_loop_for")
+MAX_FACTORY_LINES_BESIDE_THE_LOOP = 20
 
 
 def function_lengths():
@@ -368,10 +371,12 @@ def function_lengths():
 def test_functions_stay_short_and_the_step_loop_shorter_than_before():
     lengths = function_lengths()
     too_long = [f"{module}.{function}: {lines} lines" for module, function, lines in lengths
-                if (module, function) != STEP_LOOP and lines > MAX_FUNCTION_LINES]
+                if (module, function) not in (STEP_LOOP, STEP_LOOP_FACTORY) and lines > MAX_FUNCTION_LINES]
     assert not too_long, report(too_long)
     loop = [lines for module, function, lines in lengths if (module, function) == STEP_LOOP]
-    assert loop and loop[0] <= MAX_STEP_LOOP_LINES, loop
+    assert len(loop) == 1 and loop[0] <= MAX_STEP_LOOP_LINES, loop
+    factory = [lines for module, function, lines in lengths if (module, function) == STEP_LOOP_FACTORY]
+    assert len(factory) == 1 and factory[0] - loop[0] <= MAX_FACTORY_LINES_BESIDE_THE_LOOP, (factory, loop)
 
 
 def test_kernel_caches_are_dropped_when_any_kernel_source_changes(tmp_path):

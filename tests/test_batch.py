@@ -122,7 +122,7 @@ def test_one_specialisation_of_each_kernel_for_single_runs_batches_and_fits():
 import numpy as np
 from hybridsim import SineMotion, SampledMotion, nominal_config, simulate
 from hybridsim.kernels.batch import squared_error_of
-from hybridsim.kernels.lock import run_lock_logic
+from hybridsim.kernels.lock import run_hooked_loop, run_lock_logic, run_seed_loop
 from hybridsim.simulation.batch import forces_at_sample_times, simulate_batch
 from hybridsim.model.inputs import FieldSchedule
 damper = nominal_config().damper()
@@ -135,10 +135,13 @@ simulate_batch([damper], motion, 2.0, duration_s=0.1, dt_s=1e-4, sample_hz=500.0
 t = np.arange(200) / 1000.0
 sampled = SampledMotion.from_samples(t, 8e-3 * np.sin(4 * np.pi * t))
 forces_at_sample_times([damper], sampled, FieldSchedule.constant(2.0), sample_times_s=t, dt_s=2.5e-4)
-print(len(run_lock_logic.signatures), len(squared_error_of.signatures))
+print(len(run_seed_loop.signatures), len(squared_error_of.signatures), len(run_hooked_loop.signatures),
+      len(run_lock_logic.signatures))
 """
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert run.stdout.split() == ["1", "1"], run.stdout + run.stderr
+    # one signature of the seed model's loop for every kind of call; the hooks' loop (and run_lock_logic,
+    # which would compile both) never compiled for runs of the seed model
+    assert run.stdout.split() == ["1", "1", "0", "0"], run.stdout + run.stderr
 
 
 @pytest.mark.parametrize("n_tasks, threads, ranges_per_thread", [(1, 2, 1), (5, 2, 1), (8, 3, 1), (37, 2, 4), (3, 2, 4)])

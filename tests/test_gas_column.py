@@ -144,7 +144,7 @@ def test_the_step_loops_are_built_without_reference_counts():
     assert "NRT_incref" in counted.inspect_llvm(counted.signatures[0])
     ir = uncounted.inspect_llvm(uncounted.signatures[0])
     assert "NRT_incref" not in ir and "NRT_decref" not in ir
-    for dispatcher in (lock._step_loop, peers.run_peer):
+    for dispatcher in (lock._seed_step_loop, lock._hooked_step_loop, peers.run_peer):
         assert dispatcher.targetoptions["_nrt"] is False, dispatcher
 
 

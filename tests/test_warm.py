@@ -1,6 +1,8 @@
 """The cold start's head start: the child's targets are the demo's own cache entries, the gate, the child's lifetime."""
 
+import itertools
 import sys
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -10,7 +12,13 @@ from hybridsim.app import warm
 from hybridsim.kernels import lock
 from hybridsim.simulation import methods
 
-JIT_ON = hasattr(lock._step_loop, "overloads")
+JIT_ON = hasattr(lock._seed_step_loop, "overloads")
+
+#: Kernels only the hooks need: the seed model's loop must be built without a call to any of them.
+HOOK_ONLY = ("general_step_start", "creep_piece", "inertia_piece", "solve_flow_general", "gas_corner",
+             "parallel_force", "discovered_at_sample", "discovered_step_end", "temperature_after_step")
+
+SEAL = {"seal_friction": {"friction_force_N": 50.0}}
 
 
 def _seed_job():
@@ -18,30 +26,75 @@ def _seed_job():
                            duration_s=0.05, dt_s=1e-5)
 
 
-def _loop_entries():
-    """Signatures of the step loop in numba's cache index."""
-    return [key[0] for key in lock._step_loop._cache._cache_file._load_index()]
+def _globals_after_pruning(loop):
+    """Names of the globals the loop's IR still refers to once numba's dead-branch pass has run."""
+    from numba.core import ir, types
+    from numba.core.analysis import dead_branch_prune
+    from numba.core.compiler import run_frontend
+
+    func_ir = run_frontend(loop.py_func)
+    # run-time arguments (not literals): only the closure constant can prune
+    dead_branch_prune(func_ir, (types.float64,) * loop.py_func.__code__.co_argcount)
+    return {statement.value.name for block in func_ir.blocks.values() for statement in block.body
+            if isinstance(statement, ir.Assign) and isinstance(statement.value, ir.Global)}
 
 
-def test_the_two_halves_are_the_lock_kernels_two_specialisations():
-    # the lock kernel's own two specialisations (the seed model, and a hook on), then the trampolines
+@pytest.mark.skipif(not JIT_ON, reason="numba's pass, on the compiled loops' sources")
+def test_the_seed_models_loop_is_built_without_the_hooks_code():
+    # the pass numba runs before typing, on the loops' own IR: the closure constant prunes every hook's block
+    seed, hooked = _globals_after_pruning(lock._seed_step_loop), _globals_after_pruning(lock._hooked_step_loop)
+    assert set(HOOK_ONLY) <= hooked
+    assert not set(HOOK_ONLY) & seed, set(HOOK_ONLY) & seed
+    assert {"solve_flow_step", "unlock_time", "locked_force_end", "record_sample"} <= seed
+
+
+def test_the_python_layer_calls_the_half_the_slots_need(monkeypatch):
+    called = []
+    for name in ("run_seed_loop", "run_hooked_loop"):
+        kernel = getattr(lock, name)
+        monkeypatch.setattr(lock, name, lambda *args, _kernel=kernel, _name=name: called.append(_name) or _kernel(*args))
+    motion = SineMotion(8e-3, 2.0)
+    seed = methods.simulate(nominal_config(), motion, 2.0, duration_s=0.05, dt_s=1e-5)
+    with_friction = methods.simulate(nominal_config(), motion, 2.0, duration_s=0.05, dt_s=1e-5, effects=SEAL)
+    zero_sized = methods.simulate(nominal_config(), motion, 2.0, duration_s=0.05, dt_s=1e-5,
+                                  effects={"seal_friction": {"friction_force_N": 0.0}})
+    # (a run calls its kernel again when its event log overflowed)
+    assert [name for name, _ in itertools.groupby(called)] == ["run_seed_loop", "run_hooked_loop", "run_seed_loop"]
+    np.testing.assert_array_equal(zero_sized.force, seed.force)  # an effect at zero size is the seed model
+    assert np.max(np.abs(with_friction.force - seed.force)) > 10.0
+    monkeypatch.undo()  # run_lock_logic must be compiled against the real kernels
+    # run_lock_logic (one kernel, choosing inside numba) chooses as the Python layer does: the same forces to the bit
+    for slots in (methods._SEED_SLOTS, _slots_of(SEAL)):
+        job = _seed_job()
+        chosen, _ = methods._lock_run(job, max_switches_per_step=8, locate_events=True, slots=slots)
+        through_the_kernel, _ = methods._lock_run(job, max_switches_per_step=8, locate_events=True, slots=slots,
+                                                  kernel=lock.run_lock_logic)
+        np.testing.assert_array_equal(chosen[4], through_the_kernel[4])
+
+
+def _slots_of(effects):
+    from hybridsim.effects import assemble
+
+    return assemble(effects, nominal_config().damper()).slots
+
+
+def test_either_half_runs_the_seed_model():
     seed = methods.simulate(nominal_config(), SineMotion(8e-3, 2.0), 2.0, duration_s=0.05, dt_s=1e-5)
-    methods.simulate(nominal_config(), SineMotion(8e-3, 2.0), 2.0, duration_s=0.05, dt_s=1e-5,
-                     effects={"seal_friction": {"friction_force_N": 50.0}})
-    for trampoline in (lock.run_seed_loop, lock.run_hooked_loop):
-        run, _ = methods._lock_run(_seed_job(), max_switches_per_step=8, locate_events=True, slots=None,
-                                   kernel=trampoline)
+    for half in (lock.run_seed_loop, lock.run_hooked_loop):
+        run, _ = methods._lock_run(_seed_job(), max_switches_per_step=8, locate_events=True, slots=None, kernel=half)
         assert run[0] == 0
         # the hooks' half with every hook off runs the seed model through the general path's branches
         np.testing.assert_allclose(run[4][:, methods.layout.OUT_FORCE], seed.force, rtol=0.0,
                                    atol=1e-9 * np.max(np.abs(seed.force)))
     if JIT_ON:
-        # whether compiled now or earlier under the same sources, each saved its call of the loop in the
-        # loop's cache index: two entries mean the halves are the two run_lock_logic looks up (a
-        # trampoline typed differently would have saved a third)
-        entries = _loop_entries()
-        assert len(entries) == 2
-        assert sum(str(entry).startswith("(Literal[bool](False), Literal[bool](False),") for entry in entries) == 1
+        # whether compiled now or earlier under the same sources, each trampoline saved its call of its loop
+        # in the loops' shared cache index (numba keys a closure's entry by its cell contents): two entries,
+        # one per loop, the seed model's with the literal False it is called with (a third would be a loop
+        # compiled a second time)
+        entries = lock._seed_step_loop._cache._cache_file._load_index()
+        assert lock._hooked_step_loop._cache._cache_file._index_path == lock._seed_step_loop._cache._cache_file._index_path
+        assert len(entries) == 2 and len({key[2][1] for key in entries}) == 2
+        assert sum(str(key[0]).startswith("(Literal[bool](False), float64,") for key in entries) == 1
 
 
 def _stage_pipe_child(code):
@@ -54,7 +107,7 @@ def _stage_pipe_child(code):
     return warm.HeadStart(process, read_fd, "test")
 
 
-def test_the_childs_program_runs_and_reports_the_seed_half():
+def test_the_childs_program_runs_and_reports_the_hooks_loop():
     # the real child program, as start() runs it (the suite's cache is warm, so it loads rather than compiles)
     import os
 
@@ -62,45 +115,74 @@ def test_the_childs_program_runs_and_reports_the_seed_half():
     process = warm.subprocess.Popen(warm.child_argv(write_fd), pass_fds=(write_fd,), stdout=warm.subprocess.DEVNULL)
     os.close(write_fd)
     child = warm.HeadStart(process, read_fd, "test")
-    assert child.wait_for_seed(timeout_s=120.0)
+    assert child.wait_for_stage(timeout_s=120.0) and child.seen == warm.STAGE
     assert child.finish(wait_s=60.0) == 0
 
 
-def test_waiting_for_the_seed_half():
-    in_two_writes = _stage_pipe_child("import time; os.write(fd, b'se'); time.sleep(0.2); os.write(fd, b'ed\\n'); time.sleep(30)")
-    assert in_two_writes.wait_for_seed(timeout_s=20.0)
+def test_waiting_for_the_stage():
+    in_two_writes = _stage_pipe_child("import time; os.write(fd, b'ho'); time.sleep(0.2); os.write(fd, b'oks\\n'); time.sleep(30)")
+    assert in_two_writes.wait_for_stage(timeout_s=20.0)
     assert in_two_writes.stop() != 0  # still sleeping: stopped
     silent = _stage_pipe_child("import time; time.sleep(30)")
     began = warm.time.monotonic()
-    assert not silent.wait_for_seed(timeout_s=0.3)
+    assert not silent.wait_for_stage(timeout_s=0.3)
     assert warm.time.monotonic() - began >= 0.3
     silent.stop()
     ended = _stage_pipe_child("pass")  # ends without the stage: no wait for the timeout
     began = warm.time.monotonic()
-    assert not ended.wait_for_seed(timeout_s=20.0)
+    assert not ended.wait_for_stage(timeout_s=20.0)
     assert warm.time.monotonic() - began < 10.0 and ended.finish() == 0
 
 
-def test_each_side_compiles_its_own_half(monkeypatch):
+def test_the_child_compiles_the_hooks_loop_and_the_demo_waits_for_it(monkeypatch):
     import os
 
     halves = []
     monkeypatch.setattr(warm, "compile_half", halves.append)
-    monkeypatch.setattr(warm, "compile_technique_2", lambda: halves.append("technique 2"))
     read_fd, write_fd = os.pipe()
     warm.compile_targets(write_fd)  # the child's side
-    assert os.read(read_fd, 64) == warm.STAGE
+    assert os.read(read_fd, 64) == warm.STAGE == b"hooks\n"
     os.close(read_fd)
-    reported = _stage_pipe_child("os.write(fd, b'seed\\n')")
-    assert reported.compile_the_other_half(wait_s=20.0)  # the demo's side
+    assert halves == ["hooks"]
+    reported = _stage_pipe_child("os.write(fd, b'hooks\\n')")
+    assert reported.wait_for_hooks(wait_s=20.0)  # the demo's side
     assert reported.finish() == 0
-    assert halves == ["seed", "hooks", "technique 2"]
+    assert reported.wait_for_hooks(wait_s=20.0)  # asked again: the answer stands, no read of a closed pipe
     # a child that never reports is waited for at most wait_s, then stopped
     silent = _stage_pipe_child("import time; time.sleep(30)")
     began = warm.time.monotonic()
-    assert not silent.compile_the_other_half(wait_s=0.5)
+    assert not silent.wait_for_hooks(wait_s=0.5)
     assert warm.time.monotonic() - began >= 0.5
     assert silent.process.returncode is not None and silent.process.returncode != 0
+    began = warm.time.monotonic()
+    assert not silent.wait_for_hooks(wait_s=20.0) and warm.time.monotonic() - began < 1.0  # stopped: no second wait
+
+
+def test_the_demo_waits_for_the_hooks_loop_before_its_recording_set(monkeypatch, tmp_path):
+    from hybridsim.app import demo
+
+    order = []
+
+    class Recorder:
+        def wait_for_hooks(self):
+            order.append("wait")
+
+    def write_set(*args, **kwargs):
+        order.append("write_set")
+        raise RuntimeError("stop here")
+
+    def compare(*args, **kwargs):
+        order.append("compare")
+        run = SimpleNamespace(loop_area_J=1.0, force=np.zeros(3), events=[], elapsed_s=1.0, steps=1)
+        return SimpleNamespace(plot=lambda path: None, reference=run, lock=run, inverse=run, loop_area_rel_diff=0.0,
+                               force_max_abs_diff_N=0.0)
+
+    monkeypatch.setattr("hybridsim.synthetic.generator.write_set", write_set)
+    monkeypatch.setattr("hybridsim.simulation.methods.compare", compare)
+    monkeypatch.setattr("hybridsim.plots.plot_damper_functions", lambda damper, path: None)
+    with pytest.raises(RuntimeError, match="stop here"):
+        demo._run_demo(tmp_path, 0.0, Recorder())
+    assert order == ["compare", "compare", "wait", "write_set"]
 
 
 @pytest.mark.parametrize("environ, cached, idle, cpus, locked, expected", [
@@ -131,11 +213,11 @@ def test_idle_cores_and_usable_cpus_are_read():
     assert 1 <= warm.usable_cpus() <= os.cpu_count()
 
 
-def test_the_lock_kernels_cache_is_seen():
-    methods.simulate(nominal_config(), SineMotion(8e-3, 2.0), 2.0, duration_s=0.01, dt_s=1e-5)
+def test_the_hooks_loops_cache_is_seen():
+    methods.simulate(nominal_config(), SineMotion(8e-3, 2.0), 2.0, duration_s=0.01, dt_s=1e-5, effects=SEAL)
     cached = warm.lock_kernel_cached()
     if JIT_ON:
-        assert cached is True  # the lock kernel has run, so its cache index exists
+        assert cached is True  # the hooks' loop has run, so its cache index exists
         # forced or not, nothing starts on a cache that holds it
         assert warm.start(environ={"HYBRIDSIM_WARM": "1"}, command=lambda fd: [sys.executable, "-c", "pass"]) is None
     else:

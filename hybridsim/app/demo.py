@@ -35,17 +35,16 @@ def run_demo(*, out="hybridsim-demo"):
     """Run the demo, write figures and ``summary.md`` into ``out``, return 0.
 
     On an empty numba cache with a core to spare, a child process compiles
-    the seed half of the lock kernel while the demo compiles the hooks' half
-    and technique 2 (:mod:`hybridsim.app.warm`).
+    the lock kernel's hooks' loop while the demo compiles and runs the seed
+    model's (:mod:`hybridsim.app.warm`); the demo waits for it before its
+    recording set, the first run with an effect on.
     """
     from hybridsim.app import warm
 
     started = time.perf_counter()
     head_start = warm.start()
     try:
-        if head_start is not None:
-            head_start.compile_the_other_half()
-        status = _run_demo(out, started)
+        status = _run_demo(out, started, head_start)
     except BaseException:
         if head_start is not None:
             head_start.stop()
@@ -55,7 +54,7 @@ def run_demo(*, out="hybridsim-demo"):
     return status
 
 
-def _run_demo(out, started):
+def _run_demo(out, started, head_start=None):
     import numpy as np
 
     from hybridsim.model.config import nominal_config
@@ -114,6 +113,8 @@ def _run_demo(out, started):
     from hybridsim.synthetic.generator import write_set
 
     recordings_dir = out / "recordings"
+    if head_start is not None:
+        head_start.wait_for_hooks()  # the set's concealed effect runs on the hooks' loop
     write_set(DEMO_EFFECT, DEMO_SEED, recordings_dir, truth_path=out / "recordings.truth.json")
     config = load_config(recordings_dir / "config.toml")
     recordings = read_recording_set(recordings_dir, config=config)

@@ -1,29 +1,27 @@
-"""A head start for a first run on an empty numba cache: a second process compiles half of it.
+"""A head start for a first run on an empty numba cache: a second process compiles the hooks' loop.
 
-On an empty cache, two thirds of a first ``hybridsim demo`` is numba compiling
+On an empty cache, most of a first ``hybridsim demo`` is numba compiling
 kernel after kernel on one core (numba compiles under one lock per process).
-Most of it is the lock kernel, whose step loop is compiled twice: the hooks'
-specialisation and the seed model's (:func:`hybridsim.kernels.lock.run_lock_logic`
-calls one or the other).  Where a second core is free, :func:`start` runs a
-child process (the same interpreter and package) that compiles the loop's seed
-specialisation into the same on-disk cache
-(:func:`hybridsim.simulation.methods.compile_lock_half`: the half is a kernel
-of its own, :func:`~hybridsim.kernels.lock.run_seed_loop`, which
-:func:`~hybridsim.kernels.lock.run_lock_logic` calls), and writes ``seed`` on
-a pipe of its own when it is saved.
+The largest is the lock kernel's step loop, built twice: the hooks' loop and
+the seed model's (:func:`hybridsim.kernels.lock.needs_hooks` says which a run
+needs, and the Python layer calls only that one).  The seed model's loop is
+built without the hooks' code, so it compiles in well under half the time of
+the hooks' loop, and the demo needs the hooks' loop only from its recording
+set on.  Where a second core is free, :func:`start` runs a child process (the
+same interpreter and package) that compiles the hooks' loop into the same
+on-disk cache (:func:`hybridsim.simulation.methods.compile_lock_half`: the
+half is a kernel of its own, :func:`~hybridsim.kernels.lock.run_hooked_loop`),
+and writes ``hooks`` on a pipe of its own when it is saved.
 
-The demo meanwhile compiles the hooks' specialisation and then technique 2
-(:meth:`HeadStart.compile_the_other_half`), and waits, at most :data:`WAIT_S`,
-for the child's ``seed``.  Its first technique-1 run then finds both halves in
-numba's cache.  The two halves take about as long (both processes compile the
-helpers they share), so technique 2 on the demo's side is the child's margin:
-without it the demo reached the seed half about when the child saved it, and
-in some runs compiled it a second time.  If the child is late or fails, the demo
-compiles what is missing itself: the same machine code either way, only the
-time differs.  numba's cache saves are serialised across processes
-(:func:`hybridsim.kernel_cache.serialise_cache_saves`).
+The demo meanwhile compiles and runs what comes first: the seed model's loop,
+technique 2, the reference, both cases.  Before its first run with an effect
+on it waits (:meth:`HeadStart.wait_for_hooks`, at most :data:`WAIT_S`) for the
+child's ``hooks``, and then finds the hooks' loop in numba's cache.  If the
+child is late or fails, the demo compiles what is missing itself: the same
+machine code either way, only the time differs.  numba's cache saves are
+serialised across processes (:func:`hybridsim.kernel_cache.serialise_cache_saves`).
 
-The gate (:func:`decision`): numba's JIT on, the lock kernel not in the cache,
+The gate (:func:`decision`): numba's JIT on, the hooks' loop not in the cache,
 the cache saves locked, two CPUs this process may use, and at least
 :data:`FREE_CORES_NEEDED` of a core idle beside the one the demo uses, read
 from ``/proc/stat`` over :data:`SAMPLE_S` (without a free core the child would
@@ -45,14 +43,15 @@ from dataclasses import dataclass
 FREE_CORES_NEEDED = 0.7
 #: How long the idle CPU time is sampled, s.
 SAMPLE_S = 0.2
-#: How long the demo waits for the child's seed half once its own half and technique 2 are compiled,
-#: s.  A half's own compilation is 7-11 CPU s (its helpers cached): a child later than this is
-#: stopped, and the demo compiles the half itself.
-WAIT_S = 8.0
+#: How long the demo waits for the child's hooks' loop before its first run with an effect, s.  The
+#: child needs about 30 CPU s for it and the demo about 25 s to get there, so the wait is short where
+#: the child has its core; a child later than this (a machine far slower or loaded) is stopped, and
+#: the demo compiles the loop itself.
+WAIT_S = 120.0
 #: How long :meth:`HeadStart.finish` waits for the child before it stops it, s.
 FINISH_WAIT_S = 10.0
-#: What the child writes on its pipe once the seed half is in the cache.
-STAGE = b"seed\n"
+#: What the child writes on its pipe once the hooks' loop is in the cache.
+STAGE = b"hooks\n"
 #: The child's program; its argument is the file descriptor of the pipe to write :data:`STAGE` on.
 CHILD_CODE = "import sys; from hybridsim.app.warm import compile_targets; compile_targets(int(sys.argv[1]))"
 
@@ -72,16 +71,9 @@ def compile_half(half):
     return compile_lock_half(*_seed_conditions(), half=half)
 
 
-def compile_technique_2():
-    """Run technique 2 for a millisecond at the seed conditions (compiling or loading its kernel)."""
-    from hybridsim.simulation.methods import simulate
-
-    simulate(*_seed_conditions(), method="inverse", duration_s=1e-3, dt_s=1e-5)
-
-
 def compile_targets(stage_fd):
-    """The child's work: the loop's seed half, then :data:`STAGE` on the file descriptor ``stage_fd``."""
-    compile_half("seed")
+    """The child's work: the hooks' loop, then :data:`STAGE` on the file descriptor ``stage_fd``."""
+    compile_half("hooks")
     os.write(stage_fd, STAGE)
     os.close(stage_fd)
 
@@ -95,8 +87,8 @@ class HeadStart:
     reason: str
     seen: bytes = b""
 
-    def wait_for_seed(self, *, timeout_s):
-        """True if the child reports its seed half within ``timeout_s`` (False at once if it ends without)."""
+    def wait_for_stage(self, *, timeout_s):
+        """True if the child reports :data:`STAGE` within ``timeout_s`` (False at once if it ends without)."""
         deadline = time.monotonic() + timeout_s
         try:
             while STAGE not in self.seen:
@@ -111,20 +103,17 @@ class HeadStart:
             return False
         return True
 
-    def compile_the_other_half(self, *, wait_s=WAIT_S):
-        """Compile the loop's hooks' half and technique 2 here, then wait up to ``wait_s`` for the child's seed half.
+    def wait_for_hooks(self, *, wait_s=WAIT_S):
+        """Wait up to ``wait_s`` for the child's hooks' loop; True if it was saved in time.
 
-        Returns True if the child's seed half was saved in time; if not, the
-        child is stopped (the first technique-1 run compiles the half itself).
-        Never raises: a failure leaves that run to compile what is missing.
+        If not, the child is stopped (the next run with an effect compiles the
+        loop itself).  Never raises; a second call answers at once.
         """
-        try:
-            compile_half("hooks")
-            compile_technique_2()
-        except Exception:  # noqa: BLE001 -- a speed-up only
-            self.stop()
+        if STAGE in self.seen:
+            return True
+        if self.stage_fd < 0:
             return False
-        if self.wait_for_seed(timeout_s=wait_s):
+        if self.wait_for_stage(timeout_s=wait_s):
             return True
         self.stop()
         return False
@@ -155,10 +144,10 @@ class HeadStart:
 
 
 def lock_kernel_cached():
-    """True if numba's cache holds the lock kernel, False if not, None if it cannot tell (no JIT, no cache)."""
-    from hybridsim.kernels.lock import run_lock_logic
+    """True if numba's cache holds the hooks' loop, False if not, None if it cannot tell (no JIT, no cache)."""
+    from hybridsim.kernels.lock import run_hooked_loop
 
-    cache_file = getattr(getattr(run_lock_logic, "_cache", None), "_cache_file", None)
+    cache_file = getattr(getattr(run_hooked_loop, "_cache", None), "_cache_file", None)
     index_path = getattr(cache_file, "_index_path", None)
     if index_path is None:
         return None

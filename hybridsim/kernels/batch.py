@@ -1,7 +1,8 @@
 """Batch runs: a range of parameter sets through technique 1, one call of the lock kernel per set.
 
-Each set runs the serial kernel :func:`~hybridsim.kernels.lock.run_lock_logic` (compiled with
-``nogil``) with its own extension slots, so a set's result is bit-identical to a single run.
+Each set runs the half of the lock kernel's loop its extension slots need
+(:func:`~hybridsim.kernels.lock.loop_for`, compiled with ``nogil``), as a single run does, so a
+set's result is bit-identical to a single run.
 Scratch arrays are allocated once per range and cleared for each set (the lock kernel writes
 them, never reads them), never inside the step loop.
 
@@ -19,7 +20,7 @@ import numpy as np
 
 from hybridsim.kernels import layout
 from hybridsim.kernels.jit import kernel
-from hybridsim.kernels.lock import run_lock_logic
+from hybridsim.kernels.lock import loop_for
 
 
 @kernel
@@ -62,7 +63,7 @@ def run_lock_batch(
         out[:] = 0.0
         events[:] = 0.0
         summary[:] = 0.0
-        code, _, n_steps, _ = run_lock_logic(
+        code, _, n_steps, _ = loop_for(slots[i])(
             t_start, dt, motion_code, params, tt, xx, vv, aa,
             stop_t, stop_code, stop_yield_force[i], stop_damping[i], yield_force_initial[i],
             damping[i], stiffness[i], mass[i], hedstrom_loss[i], transition_speed[i],

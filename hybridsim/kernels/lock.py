@@ -926,6 +926,15 @@ def discovered_start(discovered, t, x, v, mode, yield_command, slots):
     return t, t, control_lagged, 0.0, 0.0, extra
 
 
+@called_kernel
+def needs_hooks(slots):
+    """True where any hook of ``slots`` is on: the loop's hooks' half runs, else the seed model's."""
+    parallel_on, slow_on, gas_on, fluid_mass = hook_flags(slots)
+    creep_on = slots[layout.PREYIELD_VISCOSITY_RATIO] > 0.0
+    # the discovered force rides on the parallel hook's branches (its own flag inside)
+    return parallel_on or slow_on or gas_on or fluid_mass > 0.0 or creep_on or discovered_on(slots)
+
+
 @nogil_kernel
 def run_lock_logic(
     t_start, dt, motion_code, params, tt, xx, vv, aa,
@@ -981,21 +990,15 @@ def run_lock_logic(
     time : float
         Time reached (the end, or where the status arose), s.
     """
-    parallel_on, slow_on, gas_on, fluid_mass = hook_flags(slots)
     # the general path: a state-dependent spring, damping or yield force, or a fluid mass -- the step
     # start's slow states; with gas or a fluid mass the flow step solved in the force (or the velocity),
     # events on the extension; on the bilinear spring the seed's flow solve with the step's F_y and c.
-    # The loop is instantiated twice: once for any hook (the path decided at run time), once for the
-    # seed model with every hook a constant zero, so the seed path carries none of the hooks' code.
-    # The two are numba specialisations of one cached kernel: a constant argument reaches it as a
-    # literal type, which LLVM folds.  (Inlined here at numba's IR level instead, as before, the
-    # loop's IR was deep-copied block by block, each copy with the whole scope: two thirds of the
-    # cold start's compilation.)
-    creep_on = slots[layout.PREYIELD_VISCOSITY_RATIO] > 0.0
-    # the discovered force rides on the parallel hook's instantiation (its own flag inside)
-    hooked = parallel_on or slow_on or gas_on or fluid_mass > 0.0 or creep_on or discovered_on(slots)
-    # each half through its own kernel, so that a second process can compile (and cache) one half
-    # while this one compiles the other (hybridsim.app.warm)
+    # The loop is built twice from one source (_step_loop_for): once for any hook (the path decided at
+    # run time), once for the seed model, whose hook code numba drops before typing it.  Each half is
+    # a kernel of its own, so the Python layer calls the one it needs (a first run compiles only that
+    # one) and a second process can compile one half while this one compiles the other
+    # (hybridsim.app.warm).
+    hooked = needs_hooks(slots)
     if hooked:
         return run_hooked_loop(t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force,
             stop_damping, yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial,
@@ -1013,14 +1016,15 @@ def run_seed_loop(
     x1_initial, max_switches_per_step, locate_events, slots,
     out, events, summary,
 ):  # fmt: skip
-    """The seed half of :func:`run_lock_logic`: the loop's seed specialisation, every hook a constant zero.
+    """The seed half of :func:`run_lock_logic`: the loop built without the hooks' code.
 
-    :func:`run_lock_logic` calls this or :func:`run_hooked_loop`; each is its
-    own cached kernel, so that two processes can compile the two halves at once
-    (:mod:`hybridsim.app.warm`).  Called directly, the hooks are ignored: it
-    runs the seed model.
+    :func:`run_lock_logic` calls this or :func:`run_hooked_loop`, as
+    :func:`needs_hooks` says; so does the Python layer, which then compiles
+    only the half a run needs.  Each is its own cached kernel, so that two
+    processes can compile the two halves at once (:mod:`hybridsim.app.warm`).
+    Called with hooks on, it ignores them: it runs the seed model.
     """
-    return _step_loop(False, False, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,
+    return _seed_step_loop(False, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,
         yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial, max_switches_per_step,
         locate_events, slots, out, events, summary)  # fmt: skip
 
@@ -1035,316 +1039,346 @@ def run_hooked_loop(
 ):  # fmt: skip
     """The hooks' half of :func:`run_lock_logic` (see :func:`run_seed_loop`); any hooks, or none."""
     _, slow_on, gas_on, fluid_mass = hook_flags(slots)
-    return _step_loop(slow_on or gas_on or fluid_mass > 0.0, True, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,
+    return _hooked_step_loop(slow_on or gas_on or fluid_mass > 0.0, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,
         yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial, max_switches_per_step,
         locate_events, slots, out, events, summary)  # fmt: skip
 
 
-@loop_kernel
-def _step_loop(
-    general, parallel_on, t_start, dt, motion_code, params, tt, xx, vv, aa,
-    stop_t, stop_code, stop_yield_force, stop_damping, yield_force_initial,
-    damping, stiffness, mass, hedstrom_loss, transition_speed,
-    x1_initial, max_switches_per_step, locate_events, slots,
-    out, events, summary,
-):  # fmt: skip
-    """The fused step loop of :func:`run_lock_logic`.
+def loop_for(slots):
+    """The trampoline kernel a run with ``slots`` calls: :func:`run_hooked_loop` or :func:`run_seed_loop`.
 
-    ``general``: the general path; ``parallel_on``: the parallel-force hook (both the literal
-    False in the seed model's specialisation, ``parallel_on`` the literal True in the hooks').
-    Only per-step helpers where a call costs time are IR-inlined; the rest is called
-    (``jit.called_kernel``, LLVM inlines the small ones; compiled once for both specialisations).
+    Python, for the Python layer and the batch loop: they call the half a run
+    needs, so a first run compiles only that one (:func:`run_lock_logic`
+    chooses the same way, inside numba, and compiles both).
     """
-    k = stiffness
-    fy = yield_force_initial
-    fy_command = yield_force_initial
-    c = damping
-    theta = 0.0
-    _, slow_on, gas_on, fluid_mass = hook_flags(slots)
-    # on the seed path these fold to constants
-    slow_on = general and slow_on
-    gas_on = general and gas_on
-    inertia = general and fluid_mass > 0.0
-    # pre-yield flow (the locked damper creeps), on the seed's flow solver or the general one;
-    # a fluid mass keeps its own rigid stick
-    creep = parallel_on and slots[layout.PREYIELD_VISCOSITY_RATIO] > 0.0 and not inertia
-    discovered = parallel_on and discovered_on(slots)
-    x1 = x1_initial
-    t = t_start
-    x, v, a = motion_state_called(t, motion_code, params, tt, xx, vv, aa)
-    spring_a = spring_of(gas_on, x - x1, fy, k, slots)
-    v1 = 0.0
-    mode = LOCKED
-    if abs(spring_a) > fy or (fy <= 0.0 and spring_a != 0.0):
-        mode = 1 if spring_a > 0.0 else -1
-        if not inertia:  # the algebraic velocity starts consistent with the force
-            v1 = mode * flow_speed_of(creep, abs(spring_a), fy, c, hedstrom_loss, transition_speed, slots)
-    excess_guess = 0.0
-    # the last three flow solutions of full steps: a quadratic predictor (y = |F| / F_y - 1 on the
-    # seed's solve, |F| in N on the gas spring's and on a fluid mass's valve)
-    history = 0
-    y_1 = y_2 = y_3 = 0.0
-    # a fluid mass: the valve force at the last slipping piece's end, and the v1, F_y, c it was solved with;
-    # gas: the spring's extension at F_y (gas_corner), that F_y, and the column's constants (read where gas is on)
-    chi_end = chi_velocity = chi_yield_force = chi_damping = math.nan
-    corner_gas, corner_yield_force, column = 0.0, math.nan, gas_column(k, slots)
-    rotate = motion_code == MOTION_SINE
-    cos_step = math.cos(params[1] * dt) if rotate else 1.0
-    sin_step = math.sin(params[1] * dt) if rotate else 0.0
-    sin_phase = math.sin(params[1] * t + params[2]) if rotate else 0.0
-    cos_phase = math.cos(params[1] * t + params[2]) if rotate else 1.0
-    rotations = 0
-    x_a, v_a, a_a = x, v, a
-    force_a = spring_a + mass * a_a
-    parallel_a = parallel_force(x_a, v_a, slots) if parallel_on else 0.0
-    t_reversal, sample_t, control_lagged, sample_force, force_rate, extra_a = discovered_start(
-        discovered, t, x, v, mode, fy_command, slots)
-    k1_full = 0.5 * k * dt
-    lag_decay = math.exp(-dt / slots[layout.SLOW_FIELD_LAG]) if slow_on else 1.0  # a full step's (0 without a lag)
-    lag_weight = lag_start_weight(dt, slots) if slow_on else 0.0  # a full step's (an expm1: not every step)
-    inverse_k1_full = 1.0 / k1_full
-    beta_full = damping * inverse_k1_full
-    inverse_fy = 1.0 / fy if fy > 0.0 else 0.0
-    work = dissipation = peak = 0.0  # J, J, N
-    n_events = n_steps = n_samples = newton_total = flow_solves = 0
-    n_stops, next_stop, grid_index, snap, regular_tolerance = stop_cursor(stop_t, dt)
+    return run_hooked_loop if needs_hooks(slots) else run_seed_loop
 
-    while True:
-        # ---- everything at this instant: field switch first (right-continuous), then records
-        while next_stop < n_stops and stop_t[next_stop] <= t + snap:
-            code = stop_code[next_stop]
-            if code & layout.STOP_FIELD:
-                fy_command = stop_yield_force[next_stop]
-                c, damping = damping_at_switch(c, damping, stop_damping[next_stop])
-                beta_full = damping * inverse_k1_full
-            if code & layout.STOP_FIELD and not slots[layout.SLOW_FIELD_LAG] > 0.0:
-                # the algebraic state is re-solved under the new yield force (a lag moves it at step start)
-                x, v, a = motion_state_called(t, motion_code, params, tt, xx, vv, aa)
-                spring_now = spring_of(gas_on, x - x1, fy_command, k, slots)
-                new_mode, v1, restarted = state_at_field_switch(mode, v1, spring_now, fy_command, c, hedstrom_loss,
-                                                                transition_speed, inertia, creep, slots)
-                if new_mode != mode:
-                    n_events = log_event(n_events, t, x1, mode, new_mode, layout.CAUSE_FIELD_STEP, events)
-                    mode = new_mode
-                if restarted:
-                    excess_guess, history = 0.0, 0
-                fy = fy_command
-                inverse_fy = 1.0 / fy if fy > 0.0 else 0.0
-                force_a = spring_of(gas_on, x - x1, fy, k, slots) + mass * a
-            record_window(code, summary, work, dissipation)
-            if code & layout.STOP_SAMPLE:
-                x, v, a = motion_state_called(t, motion_code, params, tt, xx, vv, aa)
-                force_now = spring_of(gas_on, x - x1, fy, k, slots) + mass * a
-                if parallel_on:
-                    force_now += parallel_force(x, v, slots)
-                if discovered:
-                    force_now, sample_force, sample_t, force_rate = discovered_at_sample(
-                        t, x, v, mode, force_now, n_samples > 0, sample_force, sample_t, t_reversal, fy_command,
-                        control_lagged, slots)  # fmt: skip
-                n_samples = record_sample(out, n_samples, t, x, v, a, x1, v1, force_now, fy, mode, work, dissipation)
-            next_stop += 1
-        if next_stop >= n_stops:
-            break
 
-        # ---- the next step: to the next grid point, or to the next stop if that comes first
-        t_end, grid_index = next_step_end(t_start, dt, grid_index, stop_t[next_stop], snap)
-        n_steps += 1
-        full_step = abs(t_end - t - dt) <= regular_tolerance
-        if rotate:
-            sin_phase, cos_phase, rotations = sine_advance(
-                sin_phase, cos_phase, t_end, rotations, full_step, cos_step, sin_step, params
-            )
-            x_b, v_b, a_b = sine_state(sin_phase, cos_phase, params)
-        else:
-            x_b, v_b, a_b = sampled_state(t_end, tt, xx, vv, aa)
-        if general:
-            fy, c, spring_a, force_a, v1 = general_step_start(
-                t_end - t, lag_decay if full_step else -1.0, lag_weight if full_step else -1.0, fy, fy_command, damping,
-                theta, mode, x_a, a_a, x1, v1, force_a, k, mass, hedstrom_loss, transition_speed, slow_on, gas_on,
-                inertia, creep, slots)  # fmt: skip
-        dissipation_before = dissipation
-        v_step = v_a
+def _step_loop_for(hooked):
+    """The fused step loop of :func:`run_lock_logic`, with the hooks' code (``hooked``) or without.
 
-        # ---- one step, possibly cut into pieces by events
-        switches = 0
-        t_piece = t
-        while t_piece < t_end:
-            if mode == LOCKED:
-                if creep:
-                    # x1 creeps to the step end, or to the unlock (then taken below, at once)
-                    # (a creeping lock runs on the hooked instantiation only, where the parallel hook is on: the
-                    # literal True keeps one compiled creep_piece for both instantiations, as for inertia_piece)
-                    (t_piece, x1, v1, x_a, v_a, a_a, spring_a, force_a, parallel_a, work, dissipation) = creep_piece(
-                        t_piece, t_end, x1, x_a, v_a, a_a, spring_a, force_a, parallel_a, x_b, v_b, a_b, fy, c, k, mass,
-                        work, dissipation, locate_events, True, gas_on, slots,
-                        motion_code, params, tt, xx, vv, aa)  # fmt: skip
-                    if not (t_piece == t_piece):
-                        return EVENT_LOCATION_FAILED, n_events, n_steps, t_end
-                    if t_piece >= t_end:
-                        continue
-                if gas_on:
-                    corner_gas, corner_yield_force = gas_corner(fy, corner_yield_force, corner_gas, k, slots)
-                corner = corner_gas if gas_on else 0.5 * fy / k
-                d_end = x_b - x1
-                if (fy > 0.0 and abs(d_end) <= corner) or (fy <= 0.0 and d_end == 0.0):
-                    # locked through the rest of the step (x1 frozen): the common case
-                    force_b, history, y_1, y_2, y_3 = locked_force_end(
-                        gas_on, t_piece == t and full_step, history, y_1, y_2, y_3, d_end, spring_a, fy, k, column, mass * a_b)
-                    parallel_b = parallel_force(x_b, v_b, slots) if parallel_on else 0.0
-                    work += 0.5 * (power(force_a, parallel_a, v_a, parallel_on)
-                                   + power(force_b, parallel_b, v_b, parallel_on)) * (t_end - t_piece)
-                    t_piece = t_end
-                    x_a, v_a, a_a, force_a, parallel_a = x_b, v_b, a_b, force_b, parallel_b
-                    continue
-                direction = 1 if d_end > 0.0 else -1
-                t_event = unlock_time(general, direction, t_piece, t_end, x1, x_b, corner, k, fy, locate_events,
-                                      motion_code, params, tt, xx, vv, aa, slots)  # fmt: skip
-                if not (t_event == t_event):
-                    return EVENT_LOCATION_FAILED, n_events, n_steps, t_piece
-                if t_event > t_piece:
-                    # locked up to the unlock
-                    if t_event == t_end:
-                        x_e, v_e, a_e = x_b, v_b, a_b
-                    else:
-                        x_e, v_e, a_e = motion_state_called(t_event, motion_code, params, tt, xx, vv, aa)
-                    force_e = spring_of(gas_on, x_e - x1, fy, k, slots) + mass * a_e
-                    parallel_e = parallel_force(x_e, v_e, slots) if parallel_on else 0.0
-                    work += 0.5 * (power(force_a, parallel_a, v_a, parallel_on)
-                                   + power(force_e, parallel_e, v_e, parallel_on)) * (t_event - t_piece)
-                    t_piece = t_event
-                    x_a, v_a, a_a, force_a, parallel_a = x_e, v_e, a_e, force_e, parallel_e
-                n_events = log_event(n_events, t_piece, x1, LOCKED, direction, layout.CAUSE_UNLOCK, events)
-                mode = direction
-                v1 = direction * preyield_creep_speed(fy, c, slots) if creep else 0.0
-                excess_guess, history = 0.0, 0
-                switches += 1
-            elif inertia:
-                # chi(v1) from the last piece where nothing it depends on changed since; the end valve force
-                # from the quadratic predictor of the last full steps' (N), as on the gas spring's flow path
-                chi_start = chi_end if (v1 == chi_velocity and fy == chi_yield_force and c == chi_damping) else math.nan
-                sequential = t_piece == t and abs(t_end - t_piece - dt) <= snap
-                valve_guess = predicted(sequential, history, y_1, y_2, y_3, 0.0)
-                (iterations, t_piece, x1, v1, new_mode, spring_a, force_a, parallel_a, x_a, v_a, a_a, work_piece,
-                 dissipation_piece, stuck, chi_end) = inertia_piece(
-                    mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, v_b, a_b, fy, c, k,
-                    mass, hedstrom_loss, transition_speed, column, locate_events, chi_start, valve_guess,
-                    slots, motion_code, params, tt, xx, vv, aa)  # fmt: skip
-                chi_velocity, chi_yield_force, chi_damping = v1, fy, c
-                work += work_piece
-                dissipation += dissipation_piece
-                newton_total += iterations
-                flow_solves += 1 - stuck
-                history, y_1, y_2, y_3 = remembered(sequential and not stuck, history, y_1, y_2, y_3, abs(chi_end))
-                if stuck:
+    ``hooked`` is a closure constant, and numba prunes a branch on a closure
+    constant before it types or inlines anything: so every block a hook needs
+    sits under ``if hooked and ...`` (or ``seed_only or ...``), and the seed
+    model's loop is typed, inlined and compiled without them (12 CPU s cold
+    against 27 for the hooks' loop).  A branch on a literal-typed argument is
+    not pruned by numba, only folded by LLVM after the whole body was typed,
+    which is why the flags are not arguments.  numba keys a closure's cache
+    entry by its cell contents, so the two loops are cached apart.
+    """
+    seed_only = not hooked
+
+    @loop_kernel
+    def _step_loop(
+        general, t_start, dt, motion_code, params, tt, xx, vv, aa,
+        stop_t, stop_code, stop_yield_force, stop_damping, yield_force_initial,
+        damping, stiffness, mass, hedstrom_loss, transition_speed,
+        x1_initial, max_switches_per_step, locate_events, slots,
+        out, events, summary,
+    ):  # fmt: skip
+        """The fused step loop of :func:`run_lock_logic`.
+
+        ``general``: the general path (the literal False in the seed model's loop).  The
+        parallel-force hook is on wherever the hooks are (``hooked``).  Only per-step helpers
+        where a call costs time are IR-inlined; the rest is called (``jit.called_kernel``, LLVM
+        inlines the small ones).
+        """
+        k = stiffness
+        fy = yield_force_initial
+        fy_command = yield_force_initial
+        c = damping
+        theta = 0.0
+        _, slow_on, gas_on, fluid_mass = hook_flags(slots)
+        # on the seed path these fold to constants
+        slow_on = general and slow_on
+        gas_on = general and gas_on
+        inertia = general and fluid_mass > 0.0
+        # pre-yield flow (the locked damper creeps), on the seed's flow solver or the general one;
+        # a fluid mass keeps its own rigid stick
+        creep = hooked and slots[layout.PREYIELD_VISCOSITY_RATIO] > 0.0 and not inertia
+        discovered = hooked and discovered_on(slots)
+        x1 = x1_initial
+        t = t_start
+        x, v, a = motion_state_called(t, motion_code, params, tt, xx, vv, aa)
+        spring_a = spring_of(gas_on, x - x1, fy, k, slots)
+        v1 = 0.0
+        mode = LOCKED
+        if abs(spring_a) > fy or (fy <= 0.0 and spring_a != 0.0):
+            mode = 1 if spring_a > 0.0 else -1
+            if seed_only or not inertia:  # the algebraic velocity starts consistent with the force
+                v1 = mode * flow_speed_of(creep, abs(spring_a), fy, c, hedstrom_loss, transition_speed, slots)
+        excess_guess = 0.0
+        # the last three flow solutions of full steps: a quadratic predictor (y = |F| / F_y - 1 on the
+        # seed's solve, |F| in N on the gas spring's and on a fluid mass's valve)
+        history = 0
+        y_1 = y_2 = y_3 = 0.0
+        # a fluid mass: the valve force at the last slipping piece's end, and the v1, F_y, c it was solved with;
+        # gas: the spring's extension at F_y (gas_corner), that F_y, and the column's constants (read where gas is on)
+        chi_end = chi_velocity = chi_yield_force = chi_damping = math.nan
+        corner_gas, corner_yield_force, column = 0.0, math.nan, gas_column(k, slots)
+        rotate = motion_code == MOTION_SINE
+        cos_step = math.cos(params[1] * dt) if rotate else 1.0
+        sin_step = math.sin(params[1] * dt) if rotate else 0.0
+        sin_phase = math.sin(params[1] * t + params[2]) if rotate else 0.0
+        cos_phase = math.cos(params[1] * t + params[2]) if rotate else 1.0
+        rotations = 0
+        x_a, v_a, a_a = x, v, a
+        force_a = spring_a + mass * a_a
+        parallel_a = parallel_force(x_a, v_a, slots) if hooked else 0.0
+        t_reversal, sample_t, control_lagged, sample_force, force_rate, extra_a = discovered_start(
+            discovered, t, x, v, mode, fy_command, slots)
+        k1_full = 0.5 * k * dt
+        lag_decay = math.exp(-dt / slots[layout.SLOW_FIELD_LAG]) if hooked and slow_on else 1.0  # a full step's (0 without a lag)
+        lag_weight = lag_start_weight(dt, slots) if hooked and slow_on else 0.0  # a full step's (an expm1: not every step)
+        inverse_k1_full = 1.0 / k1_full
+        beta_full = damping * inverse_k1_full
+        inverse_fy = 1.0 / fy if fy > 0.0 else 0.0
+        work = dissipation = peak = 0.0  # J, J, N
+        n_events = n_steps = n_samples = newton_total = flow_solves = 0
+        n_stops, next_stop, grid_index, snap, regular_tolerance = stop_cursor(stop_t, dt)
+
+        while True:
+            # ---- everything at this instant: field switch first (right-continuous), then records
+            while next_stop < n_stops and stop_t[next_stop] <= t + snap:
+                code = stop_code[next_stop]
+                if code & layout.STOP_FIELD:
+                    fy_command = stop_yield_force[next_stop]
+                    c, damping = damping_at_switch(c, damping, stop_damping[next_stop])
+                    beta_full = damping * inverse_k1_full
+                if code & layout.STOP_FIELD and not slots[layout.SLOW_FIELD_LAG] > 0.0:
+                    # the algebraic state is re-solved under the new yield force (a lag moves it at step start)
+                    x, v, a = motion_state_called(t, motion_code, params, tt, xx, vv, aa)
+                    spring_now = spring_of(gas_on, x - x1, fy_command, k, slots)
+                    new_mode, v1, restarted = state_at_field_switch(mode, v1, spring_now, fy_command, c, hedstrom_loss,
+                                                                    transition_speed, inertia, creep, slots)
                     if new_mode != mode:
-                        n_events = log_event(n_events, t_piece, x1, mode, new_mode, layout.CAUSE_FLOW_REVERSAL, events)
-                    mode = new_mode
-                    switches += 1
-            else:
-                h = t_end - t_piece
-                driving = 0.0
-                magnitude = speed = 0.0
-                iterations = 0
-                creep_speed = preyield_creep_speed(fy, c, slots) if creep else 0.0
-                # a whole step, possibly stretched onto a stop: it continues the predictor's sequence
-                sequential = t_piece == t and abs(h - dt) <= snap
-                if gas_on:
-                    # the gas spring's general flow solve (with creep the Bingham part u = v1 - s v_y; x1 moves s v_y h),
-                    # from the predictor of the last full steps' forces (N on this path), else the step start's
-                    corner_gas, corner_yield_force = gas_corner(fy, corner_yield_force, corner_gas, k, slots)
-                    magnitude, speed, iterations = solve_flow_general(
-                        mode, x_b, x1 + mode * creep_speed * h, v1 - mode * creep_speed, h, fy, c, k, hedstrom_loss,
-                        transition_speed, predicted(sequential, history, y_1, y_2, y_3, mode * spring_a),
-                        corner_gas, column, slots)  # fmt: skip
-                    if iterations == -2:
-                        return SOLVE_FAILED, n_events, n_steps, t_piece
-                    flowing = iterations > 0
-                    history, y_1, y_2, y_3 = remembered(sequential and flowing, history, y_1, y_2, y_3, magnitude)
-                else:
-                    # the bilinear spring: the seed's flow solve, with the step's F_y and c (a lag, a temperature)
-                    regular = full_step and t_piece == t
-                    damping_now = c if general else damping  # equal on the seed path; c follows the temperature
-                    k1, inverse_k1, beta, inverse_yield = flow_step_constants(
-                        regular, slow_on, h, k, damping_now, fy, k1_full, inverse_k1_full, beta_full, inverse_fy)
-                    driving = mode * (k * (x_b - x1 - 0.5 * h * (v1 + mode * creep_speed if creep else v1))) + 0.5 * fy
-                    flowing = driving > fy
-                    if flowing:
-                        excess_guess = predicted(sequential, history, y_1, y_2, y_3, excess_guess)
-                        magnitude, speed, excess_guess, iterations = solve_flow_step(
-                            driving, k1, inverse_k1, beta, fy, inverse_yield, damping_now, hedstrom_loss,
-                            transition_speed, excess_guess)  # fmt: skip
-                        history, y_1, y_2, y_3 = remembered(sequential, history, y_1, y_2, y_3, excess_guess)
-                        if iterations < 0:
-                            return SOLVE_FAILED, n_events, n_steps, t_piece
-                spring_start = spring_a if general else force_a - mass * a_a
-                if flowing:
-                    newton_total += iterations
-                    flow_solves += 1
-                    v1_b = mode * (speed + creep_speed) if creep else mode * speed
-                    x1_b = x1 + 0.5 * h * (v1 + v1_b)
-                    spring_b = mode * magnitude
-                    force_b = spring_b + mass * a_b
-                    parallel_b = parallel_force(x_b, v_b, slots) if parallel_on else 0.0
-                    work += 0.5 * (power(force_a, parallel_a, v_a, parallel_on) + power(force_b, parallel_b, v_b, parallel_on)) * h
-                    dissipation += 0.5 * (spring_start * v1 + spring_b * v1_b) * h
-                    x1 = x1_b
-                    v1 = v1_b
-                    t_piece = t_end
-                    x_a, v_a, a_a, force_a, spring_a, parallel_a = x_b, v_b, a_b, force_b, spring_b, parallel_b
-                else:
-                    # ---- flow reversal inside this piece: the damper locks there
-                    t_event = t_end
-                    if locate_events != 0:
-                        kind = roots.ROOT_BAND if gas_on else roots.ROOT_REVERSAL
-                        if gas_on:
-                            # the spring's extension at F_y: this piece's flow solve has just brought it up to date
-                            args = roots.pack(mode, t_piece, x1, v1 + mode * creep_speed, corner_gas)
-                        else:
-                            args = roots.pack(mode, t_piece, x1, v1 + mode * creep_speed if creep else v1, k, fy)
-                        f_low = roots.event_residual(kind, t_piece, args, motion_code, params, tt, xx, vv, aa)
-                        if f_low <= 0.0:
-                            t_event = t_piece
-                        else:
-                            f_high = roots.position_residual(kind, x_b, t_end, args) if gas_on else driving - fy
-                            t_event = roots.locate_time(kind, t_piece, t_end, f_low, f_high, args, motion_code, params,
-                                                        tt, xx, vv, aa, slots)
-                            if not (t_event == t_event):
-                                return EVENT_LOCATION_FAILED, n_events, n_steps, t_piece
-                    h = t_event - t_piece
-                    x_e, v_e, a_e = motion_state_called(t_event, motion_code, params, tt, xx, vv, aa)
-                    x1 = x1 + 0.5 * h * (v1 + mode * creep_speed) if creep else x1 + 0.5 * h * v1
-                    spring_e = spring_of(gas_on, x_e - x1, fy, k, slots)
-                    # the seed path's work takes the lock force s F_y itself (equal to spring_e up to rounding)
-                    force_e = (spring_e if general else mode * fy) + mass * a_e
-                    parallel_e = parallel_force(x_e, v_e, slots) if parallel_on else 0.0
-                    work += 0.5 * (power(force_a, parallel_a, v_a, parallel_on) + power(force_e, parallel_e, v_e, parallel_on)) * h
-                    dissipation += 0.5 * (spring_start * v1 + fy * creep_speed) * h
-                    v1 = 0.0
-                    t_piece = t_event
-                    x_a, v_a, a_a, spring_a, parallel_a = x_e, v_e, a_e, spring_e, parallel_e
-                    force_a = spring_e + mass * a_e
-                    n_events = log_event(n_events, t_piece, x1, mode, LOCKED, layout.CAUSE_FLOW_REVERSAL, events)
-                    mode = LOCKED
-                    history = 0
-                    switches += 1
-            if switches > max_switches_per_step:
-                summary[layout.SUM_NEWTON_ITERATIONS] = newton_total
-                summary[layout.SUM_FLOW_SOLVES] = flow_solves
-                return CHATTERING, n_events, n_steps, t_piece
-        if general:
-            theta = temperature_after_step(theta, dissipation - dissipation_before, t_end - t, slots)
-        if discovered:
-            t_reversal, control_lagged, extra_a, work = discovered_step_end(
-                t, t_end, x_b, v_step, v_b, mode, t_reversal, fy_command, control_lagged, force_rate, extra_a, work, slots)
-        t = t_end
-        force_total = abs(force_a + parallel_a) if parallel_on else abs(force_a)
-        if force_total > peak:
-            peak = force_total
-        if not (x1 == x1 and v1 == v1 and abs(x1) < 1e30 and abs(v1) < 1e30 and force_a == force_a):
-            return NONFINITE, n_events, n_steps, t
+                        n_events = log_event(n_events, t, x1, mode, new_mode, layout.CAUSE_FIELD_STEP, events)
+                        mode = new_mode
+                    if restarted:
+                        excess_guess, history = 0.0, 0
+                    fy = fy_command
+                    inverse_fy = 1.0 / fy if fy > 0.0 else 0.0
+                    force_a = spring_of(gas_on, x - x1, fy, k, slots) + mass * a
+                record_window(code, summary, work, dissipation)
+                if code & layout.STOP_SAMPLE:
+                    x, v, a = motion_state_called(t, motion_code, params, tt, xx, vv, aa)
+                    force_now = spring_of(gas_on, x - x1, fy, k, slots) + mass * a
+                    if hooked:
+                        force_now += parallel_force(x, v, slots)
+                    if hooked and discovered:
+                        force_now, sample_force, sample_t, force_rate = discovered_at_sample(
+                            t, x, v, mode, force_now, n_samples > 0, sample_force, sample_t, t_reversal, fy_command,
+                            control_lagged, slots)  # fmt: skip
+                    n_samples = record_sample(out, n_samples, t, x, v, a, x1, v1, force_now, fy, mode, work, dissipation)
+                next_stop += 1
+            if next_stop >= n_stops:
+                break
 
-    summary[layout.SUM_NEWTON_ITERATIONS] = newton_total
-    summary[layout.SUM_FLOW_SOLVES] = flow_solves
-    summary[layout.SUM_PEAK_FORCE] = peak
-    summary[layout.SUM_TEMPERATURE_RISE] = theta
-    return SUCCESS, n_events, n_steps, t
+            # ---- the next step: to the next grid point, or to the next stop if that comes first
+            t_end, grid_index = next_step_end(t_start, dt, grid_index, stop_t[next_stop], snap)
+            n_steps += 1
+            full_step = abs(t_end - t - dt) <= regular_tolerance
+            if rotate:
+                sin_phase, cos_phase, rotations = sine_advance(
+                    sin_phase, cos_phase, t_end, rotations, full_step, cos_step, sin_step, params
+                )
+                x_b, v_b, a_b = sine_state(sin_phase, cos_phase, params)
+            else:
+                x_b, v_b, a_b = sampled_state(t_end, tt, xx, vv, aa)
+            if hooked and general:
+                fy, c, spring_a, force_a, v1 = general_step_start(
+                    t_end - t, lag_decay if full_step else -1.0, lag_weight if full_step else -1.0, fy, fy_command, damping,
+                    theta, mode, x_a, a_a, x1, v1, force_a, k, mass, hedstrom_loss, transition_speed, slow_on, gas_on,
+                    inertia, creep, slots)  # fmt: skip
+            dissipation_before = dissipation
+            v_step = v_a
+
+            # ---- one step, possibly cut into pieces by events
+            switches = 0
+            t_piece = t
+            while t_piece < t_end:
+                if mode == LOCKED:
+                    if hooked and creep:
+                        # x1 creeps to the step end, or to the unlock (then taken below, at once)
+                        # (a creeping lock runs on the hooked instantiation only, where the parallel hook is on: the
+                        # literal True keeps one compiled creep_piece for both instantiations, as for inertia_piece)
+                        (t_piece, x1, v1, x_a, v_a, a_a, spring_a, force_a, parallel_a, work, dissipation) = creep_piece(
+                            t_piece, t_end, x1, x_a, v_a, a_a, spring_a, force_a, parallel_a, x_b, v_b, a_b, fy, c, k, mass,
+                            work, dissipation, locate_events, True, gas_on, slots,
+                            motion_code, params, tt, xx, vv, aa)  # fmt: skip
+                        if not (t_piece == t_piece):
+                            return EVENT_LOCATION_FAILED, n_events, n_steps, t_end
+                        if t_piece >= t_end:
+                            continue
+                    if hooked and gas_on:
+                        corner_gas, corner_yield_force = gas_corner(fy, corner_yield_force, corner_gas, k, slots)
+                    corner = corner_gas if hooked and gas_on else 0.5 * fy / k
+                    d_end = x_b - x1
+                    if (fy > 0.0 and abs(d_end) <= corner) or (fy <= 0.0 and d_end == 0.0):
+                        # locked through the rest of the step (x1 frozen): the common case
+                        force_b, history, y_1, y_2, y_3 = locked_force_end(
+                            gas_on, t_piece == t and full_step, history, y_1, y_2, y_3, d_end, spring_a, fy, k, column, mass * a_b)
+                        parallel_b = parallel_force(x_b, v_b, slots) if hooked else 0.0
+                        work += 0.5 * (power(force_a, parallel_a, v_a, hooked)
+                                       + power(force_b, parallel_b, v_b, hooked)) * (t_end - t_piece)
+                        t_piece = t_end
+                        x_a, v_a, a_a, force_a, parallel_a = x_b, v_b, a_b, force_b, parallel_b
+                        continue
+                    direction = 1 if d_end > 0.0 else -1
+                    t_event = unlock_time(general, direction, t_piece, t_end, x1, x_b, corner, k, fy, locate_events,
+                                          motion_code, params, tt, xx, vv, aa, slots)  # fmt: skip
+                    if not (t_event == t_event):
+                        return EVENT_LOCATION_FAILED, n_events, n_steps, t_piece
+                    if t_event > t_piece:
+                        # locked up to the unlock
+                        if t_event == t_end:
+                            x_e, v_e, a_e = x_b, v_b, a_b
+                        else:
+                            x_e, v_e, a_e = motion_state_called(t_event, motion_code, params, tt, xx, vv, aa)
+                        force_e = spring_of(gas_on, x_e - x1, fy, k, slots) + mass * a_e
+                        parallel_e = parallel_force(x_e, v_e, slots) if hooked else 0.0
+                        work += 0.5 * (power(force_a, parallel_a, v_a, hooked)
+                                       + power(force_e, parallel_e, v_e, hooked)) * (t_event - t_piece)
+                        t_piece = t_event
+                        x_a, v_a, a_a, force_a, parallel_a = x_e, v_e, a_e, force_e, parallel_e
+                    n_events = log_event(n_events, t_piece, x1, LOCKED, direction, layout.CAUSE_UNLOCK, events)
+                    mode = direction
+                    v1 = direction * preyield_creep_speed(fy, c, slots) if hooked and creep else 0.0
+                    excess_guess, history = 0.0, 0
+                    switches += 1
+                elif hooked and inertia:
+                    # chi(v1) from the last piece where nothing it depends on changed since; the end valve force
+                    # from the quadratic predictor of the last full steps' (N), as on the gas spring's flow path
+                    chi_start = chi_end if (v1 == chi_velocity and fy == chi_yield_force and c == chi_damping) else math.nan
+                    sequential = t_piece == t and abs(t_end - t_piece - dt) <= snap
+                    valve_guess = predicted(sequential, history, y_1, y_2, y_3, 0.0)
+                    (iterations, t_piece, x1, v1, new_mode, spring_a, force_a, parallel_a, x_a, v_a, a_a, work_piece,
+                     dissipation_piece, stuck, chi_end) = inertia_piece(
+                        mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, v_b, a_b, fy, c, k,
+                        mass, hedstrom_loss, transition_speed, column, locate_events, chi_start, valve_guess,
+                        slots, motion_code, params, tt, xx, vv, aa)  # fmt: skip
+                    chi_velocity, chi_yield_force, chi_damping = v1, fy, c
+                    work += work_piece
+                    dissipation += dissipation_piece
+                    newton_total += iterations
+                    flow_solves += 1 - stuck
+                    history, y_1, y_2, y_3 = remembered(sequential and not stuck, history, y_1, y_2, y_3, abs(chi_end))
+                    if stuck:
+                        if new_mode != mode:
+                            n_events = log_event(n_events, t_piece, x1, mode, new_mode, layout.CAUSE_FLOW_REVERSAL, events)
+                        mode = new_mode
+                        switches += 1
+                else:
+                    h = t_end - t_piece
+                    driving = 0.0
+                    magnitude = speed = 0.0
+                    iterations = 0
+                    creep_speed = preyield_creep_speed(fy, c, slots) if hooked and creep else 0.0
+                    # a whole step, possibly stretched onto a stop: it continues the predictor's sequence
+                    sequential = t_piece == t and abs(h - dt) <= snap
+                    if hooked and gas_on:
+                        # the gas spring's general flow solve (with creep the Bingham part u = v1 - s v_y; x1 moves s v_y h),
+                        # from the predictor of the last full steps' forces (N on this path), else the step start's
+                        corner_gas, corner_yield_force = gas_corner(fy, corner_yield_force, corner_gas, k, slots)
+                        magnitude, speed, iterations = solve_flow_general(
+                            mode, x_b, x1 + mode * creep_speed * h, v1 - mode * creep_speed, h, fy, c, k, hedstrom_loss,
+                            transition_speed, predicted(sequential, history, y_1, y_2, y_3, mode * spring_a),
+                            corner_gas, column, slots)  # fmt: skip
+                        if iterations == -2:
+                            return SOLVE_FAILED, n_events, n_steps, t_piece
+                        flowing = iterations > 0
+                        history, y_1, y_2, y_3 = remembered(sequential and flowing, history, y_1, y_2, y_3, magnitude)
+                    else:
+                        # the bilinear spring: the seed's flow solve, with the step's F_y and c (a lag, a temperature)
+                        regular = full_step and t_piece == t
+                        damping_now = c if hooked and general else damping  # equal on the seed path; c follows the temperature
+                        k1, inverse_k1, beta, inverse_yield = flow_step_constants(
+                            regular, slow_on, h, k, damping_now, fy, k1_full, inverse_k1_full, beta_full, inverse_fy)
+                        driving = mode * (k * (x_b - x1 - 0.5 * h * (v1 + mode * creep_speed if hooked and creep else v1))) + 0.5 * fy
+                        flowing = driving > fy
+                        if flowing:
+                            excess_guess = predicted(sequential, history, y_1, y_2, y_3, excess_guess)
+                            magnitude, speed, excess_guess, iterations = solve_flow_step(
+                                driving, k1, inverse_k1, beta, fy, inverse_yield, damping_now, hedstrom_loss,
+                                transition_speed, excess_guess)  # fmt: skip
+                            history, y_1, y_2, y_3 = remembered(sequential, history, y_1, y_2, y_3, excess_guess)
+                            if iterations < 0:
+                                return SOLVE_FAILED, n_events, n_steps, t_piece
+                    spring_start = spring_a if hooked and general else force_a - mass * a_a
+                    if flowing:
+                        newton_total += iterations
+                        flow_solves += 1
+                        v1_b = mode * (speed + creep_speed) if hooked and creep else mode * speed
+                        x1_b = x1 + 0.5 * h * (v1 + v1_b)
+                        spring_b = mode * magnitude
+                        force_b = spring_b + mass * a_b
+                        parallel_b = parallel_force(x_b, v_b, slots) if hooked else 0.0
+                        work += 0.5 * (power(force_a, parallel_a, v_a, hooked) + power(force_b, parallel_b, v_b, hooked)) * h
+                        dissipation += 0.5 * (spring_start * v1 + spring_b * v1_b) * h
+                        x1 = x1_b
+                        v1 = v1_b
+                        t_piece = t_end
+                        x_a, v_a, a_a, force_a, spring_a, parallel_a = x_b, v_b, a_b, force_b, spring_b, parallel_b
+                    else:
+                        # ---- flow reversal inside this piece: the damper locks there
+                        t_event = t_end
+                        if locate_events != 0:
+                            kind = roots.ROOT_BAND if hooked and gas_on else roots.ROOT_REVERSAL
+                            if hooked and gas_on:
+                                # the spring's extension at F_y: this piece's flow solve has just brought it up to date
+                                args = roots.pack(mode, t_piece, x1, v1 + mode * creep_speed, corner_gas)
+                            else:
+                                args = roots.pack(mode, t_piece, x1, v1 + mode * creep_speed if hooked and creep else v1, k, fy)
+                            f_low = roots.event_residual(kind, t_piece, args, motion_code, params, tt, xx, vv, aa)
+                            if f_low <= 0.0:
+                                t_event = t_piece
+                            else:
+                                f_high = roots.position_residual(kind, x_b, t_end, args) if hooked and gas_on else driving - fy
+                                t_event = roots.locate_time(kind, t_piece, t_end, f_low, f_high, args, motion_code, params,
+                                                            tt, xx, vv, aa, slots)
+                                if not (t_event == t_event):
+                                    return EVENT_LOCATION_FAILED, n_events, n_steps, t_piece
+                        h = t_event - t_piece
+                        x_e, v_e, a_e = motion_state_called(t_event, motion_code, params, tt, xx, vv, aa)
+                        x1 = x1 + 0.5 * h * (v1 + mode * creep_speed) if hooked and creep else x1 + 0.5 * h * v1
+                        spring_e = spring_of(gas_on, x_e - x1, fy, k, slots)
+                        # the seed path's work takes the lock force s F_y itself (equal to spring_e up to rounding)
+                        force_e = (spring_e if hooked and general else mode * fy) + mass * a_e
+                        parallel_e = parallel_force(x_e, v_e, slots) if hooked else 0.0
+                        work += 0.5 * (power(force_a, parallel_a, v_a, hooked) + power(force_e, parallel_e, v_e, hooked)) * h
+                        dissipation += 0.5 * (spring_start * v1 + fy * creep_speed) * h
+                        v1 = 0.0
+                        t_piece = t_event
+                        x_a, v_a, a_a, spring_a, parallel_a = x_e, v_e, a_e, spring_e, parallel_e
+                        force_a = spring_e + mass * a_e
+                        n_events = log_event(n_events, t_piece, x1, mode, LOCKED, layout.CAUSE_FLOW_REVERSAL, events)
+                        mode = LOCKED
+                        history = 0
+                        switches += 1
+                if switches > max_switches_per_step:
+                    summary[layout.SUM_NEWTON_ITERATIONS] = newton_total
+                    summary[layout.SUM_FLOW_SOLVES] = flow_solves
+                    return CHATTERING, n_events, n_steps, t_piece
+            if hooked and general:
+                theta = temperature_after_step(theta, dissipation - dissipation_before, t_end - t, slots)
+            if hooked and discovered:
+                t_reversal, control_lagged, extra_a, work = discovered_step_end(
+                    t, t_end, x_b, v_step, v_b, mode, t_reversal, fy_command, control_lagged, force_rate, extra_a, work, slots)
+            t = t_end
+            force_total = abs(force_a + parallel_a) if hooked else abs(force_a)
+            if force_total > peak:
+                peak = force_total
+            if not (x1 == x1 and v1 == v1 and abs(x1) < 1e30 and abs(v1) < 1e30 and force_a == force_a):
+                return NONFINITE, n_events, n_steps, t
+
+        summary[layout.SUM_NEWTON_ITERATIONS] = newton_total
+        summary[layout.SUM_FLOW_SOLVES] = flow_solves
+        summary[layout.SUM_PEAK_FORCE] = peak
+        summary[layout.SUM_TEMPERATURE_RISE] = theta
+        return SUCCESS, n_events, n_steps, t
+
+    return _step_loop
+
+
+_seed_step_loop = _step_loop_for(False)
+_hooked_step_loop = _step_loop_for(True)

@@ -24,7 +24,7 @@ from hybridsim.effects import assemble, get
 from hybridsim.errors import InputError, NumericalError
 from hybridsim.kernels import inverse as inverse_kernel
 from hybridsim.kernels import layout
-from hybridsim.kernels.lock import run_hooked_loop, run_lock_logic, run_seed_loop
+from hybridsim.kernels.lock import loop_for, run_hooked_loop, run_seed_loop
 from hybridsim.model.inputs import SineMotion
 from hybridsim.simulation import status as codes
 from hybridsim.simulation.channels import motion_period_s, moving_average
@@ -105,12 +105,16 @@ def _result(job, method, kernel_run, *, check, newton, warnings, samples=None):
                 n_steps, elapsed, float(summary[layout.SUM_PEAK_FORCE]), newton, warnings)
 
 
-def _lock_run(job, *, max_switches_per_step, locate_events, slots, kernel=run_lock_logic):
+def _lock_run(job, *, max_switches_per_step, locate_events, slots, kernel=None):
+    """Technique 1's kernel run: ``kernel`` (a half of the loop), or the half the slots need (``loop_for``)."""
     damper = job.damper
+    slots = _SEED_SLOTS if slots is None else slots
+    if kernel is None:
+        kernel = loop_for(slots)
     tail = (job.stop_yield_force, job.stop_damping, job.yield_force_initial, job.damping_initial, damper.stiffness_N_m,
             damper.mass_kg,
             damper.hedstrom_loss, damper.hedstrom_transition_speed_m_s, job.x1_initial, int(max_switches_per_step),
-            1 if locate_events else 0, _SEED_SLOTS if slots is None else slots)
+            1 if locate_events else 0, slots)
     run = _run_kernel(job, kernel, tail)
     n_steps, summary = run[2], run[5]
     newton = float(summary[layout.SUM_NEWTON_ITERATIONS]) / n_steps if n_steps else 0.0
@@ -122,15 +126,16 @@ LOCK_HALVES = {"seed": run_seed_loop, "hooks": run_hooked_loop}
 
 
 def compile_lock_half(model, motion, field, *, half):
-    """Compile (or load from the cache) one specialisation of the lock kernel's step loop; return its status.
+    """Compile (or load from the cache) one half of the lock kernel's step loop; return its status.
 
-    ``half`` is ``"seed"`` (the seed model's) or ``"hooks"`` (the hooks'):
-    :func:`hybridsim.kernels.lock.run_lock_logic` calls one or the other
+    ``half`` is ``"seed"`` (the seed model's loop) or ``"hooks"`` (the hooks'):
+    technique 1 calls one or the other
     (:func:`~hybridsim.kernels.lock.run_seed_loop`,
-    :func:`~hybridsim.kernels.lock.run_hooked_loop`), and its first call
-    compiles both.  One millisecond of ``motion`` is run, at technique 1's
-    default step, with no effect (the hooks' half then runs the seed model on
-    its general branches).  For :mod:`hybridsim.app.warm`.
+    :func:`~hybridsim.kernels.lock.run_hooked_loop`, as
+    :func:`~hybridsim.kernels.lock.loop_for` chooses).  One millisecond of
+    ``motion`` is run, at technique 1's default step, with no effect (the
+    hooks' half then runs the seed model on its general branches).  For
+    :mod:`hybridsim.app.warm`.
     """
     if half not in LOCK_HALVES:
         raise InputError(f"unknown half {half!r} (known: {', '.join(LOCK_HALVES)})", key="half")

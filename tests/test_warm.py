@@ -303,3 +303,59 @@ def test_a_lock_that_is_not_released_delays_a_save_only_so_long(tmp_path):
         with kernel_cache._index_locked(index_path, wait_s=0.3):
             waited = warm.time.monotonic() - began
     assert 0.3 <= waited < 10.0
+
+
+def test_a_diagnosis_waits_for_the_hooks_loop_after_its_calibration(monkeypatch):
+    from hybridsim.diagnosis import pipeline
+
+    order = []
+
+    class Stop(Exception):
+        pass
+
+    def locate(*args, **kwargs):
+        order.append("locate")
+        raise Stop
+
+    monkeypatch.setattr(pipeline, "prepare_all", lambda recordings: recordings)
+    monkeypatch.setattr(pipeline, "fit_recordings", lambda *args, **kwargs: order.append("calibration") or
+                        SimpleNamespace(nrmse_fit=0.1, nrmse_holdout=0.1))
+    monkeypatch.setattr(pipeline, "locate", locate)
+    with pytest.raises(Stop):
+        pipeline.diagnose([], nominal_config(), before_effects=lambda: order.append("wait"))
+    assert order == ["calibration", "wait", "locate"]
+
+
+def test_the_diagnose_command_hands_the_wait_to_the_diagnosis(monkeypatch, tmp_path):
+    from hybridsim.app import cli
+
+    seen = []
+
+    class Started:
+        def wait_for_hooks(self):
+            seen.append("waited")
+
+        def stop(self):
+            seen.append("stopped")
+
+        def finish(self):
+            seen.append("finished")
+
+    class Stop(Exception):
+        pass
+
+    def diagnose(*args, before_effects=None, **kwargs):
+        before_effects()
+        raise Stop
+
+    monkeypatch.setattr(warm, "start", lambda environ=None: Started())
+    monkeypatch.setattr("hybridsim.diagnosis.pipeline.diagnose", diagnose)
+    monkeypatch.setattr(cli, "_read_set_and_output", lambda args: (None, [], tmp_path))
+    args = SimpleNamespace(peers="none", rounds=1, directory=tmp_path, quiet=True, stage=lambda text: None)
+    with pytest.raises(Stop):
+        cli._command_diagnose(args)
+    assert seen == ["waited", "stopped"]  # the failure stops the child at once
+    seen.clear()
+    with warm.head_start() as started:
+        started.wait_for_hooks()
+    assert seen == ["waited", "finished"]  # a block that ends waits for the child

@@ -383,6 +383,7 @@ def _command_synth(args):
 
 
 def _command_diagnose(args):
+    from hybridsim.app import warm
     from hybridsim.diagnosis.pipeline import diagnose, write_report
 
     peers = _peer_names(args.peers)  # refused before any work is done
@@ -391,7 +392,10 @@ def _command_diagnose(args):
 
     config, recordings, out = _read_set_and_output(args)
     args.stage(f"diagnosis of {args.directory}")
-    result = diagnose(recordings, config, progress=True, quiet=args.quiet, peers=peers, rounds=args.rounds)
+    # on an empty cache a second core compiles the hooks' loop while the calibration runs the seed model's
+    with warm.head_start() as head_start:
+        result = diagnose(recordings, config, progress=True, quiet=args.quiet, peers=peers, rounds=args.rounds,
+                          before_effects=None if head_start is None else head_start.wait_for_hooks)
     args.stage(f"writing the report to {out}")
     json_path, report_path = write_report(result, out)
     print(result.verdict)

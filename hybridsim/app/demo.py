@@ -42,16 +42,8 @@ def run_demo(*, out="hybridsim-demo"):
     from hybridsim.app import warm
 
     started = time.perf_counter()
-    head_start = warm.start()
-    try:
-        status = _run_demo(out, started, head_start)
-    except BaseException:
-        if head_start is not None:
-            head_start.stop()
-        raise
-    if head_start is not None:
-        head_start.finish()
-    return status
+    with warm.head_start() as head_start:
+        return _run_demo(out, started, head_start)
 
 
 def _run_demo(out, started, head_start=None):

@@ -37,6 +37,7 @@ import select
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 #: Idle share of a core needed beside the demo's own before the child is started.
@@ -265,3 +266,24 @@ def start(*, environ=None, command=None):
                 except OSError:
                     pass
         return None
+
+
+@contextmanager
+def head_start(*, environ=None):
+    """:func:`start` for the length of a ``with`` block: the :class:`HeadStart` (or None), finished at its end.
+
+    An exception in the block stops the child at once; otherwise the block's
+    end waits for it (at most :data:`FINISH_WAIT_S`).  A command that runs
+    the seed model first (the demo, a diagnosis's calibration) gains whatever
+    the child has saved by the time it needs the hooks' loop, waiting or not.
+    """
+    started = start(environ=environ)
+    try:
+        yield started
+    except BaseException:
+        if started is not None:
+            started.stop()
+        raise
+    if started is not None:
+        started.finish()
+

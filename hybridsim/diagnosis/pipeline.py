@@ -98,7 +98,7 @@ def _steps(shortlist, rounds, peers):
 
 
 def diagnose(recordings, config, *, progress=False, quiet=False, shortlist=SHORTLIST, rounds=2, peers=(),
-             discovery=True):
+             discovery=True, before_effects=None):
     """Run the whole diagnosis on a recording set (see the module docstring).
 
     Parameters
@@ -121,6 +121,10 @@ def diagnose(recordings, config, *, progress=False, quiet=False, shortlist=SHORT
         Look for a discovered term where a structured residual remains after the catalogue
         (:func:`structured_residual_remains`); ``"always"``: whatever the residual (discovery's
         cross-validation over recordings is then the only test of structure).
+    before_effects : callable, optional
+        Called (with no argument) once the seed model is calibrated, before the first run with an
+        effect on: the command line waits there for the hooks' loop a second process compiles
+        (:mod:`hybridsim.app.warm`).
 
     Returns
     -------
@@ -134,14 +138,14 @@ def diagnose(recordings, config, *, progress=False, quiet=False, shortlist=SHORT
     if progress:
         with Progress(_steps(shortlist, rounds, peers), description="diagnose", unit="steps", quiet=quiet,
                       count_lines=False) as bar:
-            result = _diagnose(recordings, config, bar, shortlist, rounds, peers, discovery)
+            result = _diagnose(recordings, config, bar, shortlist, rounds, peers, discovery, before_effects)
             bar.finish()  # a search that stopped early skipped the rest
     else:
-        result = _diagnose(recordings, config, False, shortlist, rounds, peers, discovery)
+        result = _diagnose(recordings, config, False, shortlist, rounds, peers, discovery, before_effects)
     return replace(result, elapsed_s=time.perf_counter() - started)
 
 
-def _diagnose(recordings, config, progress, shortlist, rounds, peers, discovery):
+def _diagnose(recordings, config, progress, shortlist, rounds, peers, discovery, before_effects=None):
     """:func:`diagnose`'s work; ``progress`` is false or a :class:`~hybridsim.progress.Progress`."""
     context = EffectContext.of(config)
     prepared = prepare_all(recordings)
@@ -149,6 +153,8 @@ def _diagnose(recordings, config, progress, shortlist, rounds, peers, discovery)
     baseline = fit_recordings(prepared, config)
     advance(progress)
     say(progress, f"baseline NRMSE fit {baseline.nrmse_fit:.4f}, hold-out {baseline.nrmse_holdout:.4f}")
+    if before_effects is not None:
+        before_effects()
     location = locate(baseline, prepared, progress=progress)
     advance(progress)
     selection = Selection(Refit(prepared, config, baseline.holdout), baseline, progress=progress)

@@ -348,7 +348,7 @@ def test_the_diagnose_command_hands_the_wait_to_the_diagnosis(monkeypatch, tmp_p
         before_effects()
         raise Stop
 
-    monkeypatch.setattr(warm, "start", lambda environ=None: Started())
+    monkeypatch.setattr(warm, "start", lambda environ=None, report=None: Started())
     monkeypatch.setattr("hybridsim.diagnosis.pipeline.diagnose", diagnose)
     monkeypatch.setattr(cli, "_read_set_and_output", lambda args: (None, [], tmp_path))
     args = SimpleNamespace(peers="none", rounds=1, directory=tmp_path, quiet=True, stage=lambda text: None)
@@ -359,3 +359,22 @@ def test_the_diagnose_command_hands_the_wait_to_the_diagnosis(monkeypatch, tmp_p
     with warm.head_start() as started:
         started.wait_for_hooks()
     assert seen == ["waited", "finished"]  # a block that ends waits for the child
+
+
+def test_a_first_run_says_why_it_takes_long(monkeypatch):
+    lines = []
+    monkeypatch.setattr(warm, "lock_kernel_cached", lambda: False)
+    monkeypatch.setattr(warm, "usable_cpus", lambda: 1)
+    assert warm.start(environ={"HYBRIDSIM_WARM": "1"}, report=lines.append) is None
+    assert lines == ["first run on an empty numba cache: compiling on one core (1 CPU usable)"]
+    lines.clear()
+    monkeypatch.setattr(warm, "usable_cpus", lambda: 2)
+    started = warm.start(environ={"HYBRIDSIM_WARM": "1"}, command=lambda fd: [sys.executable, "-c", "pass"],
+                         report=lines.append)
+    if started is not None:  # (no fcntl here: the gate refuses, and says why)
+        assert started.finish() == 0
+        assert lines == ["first run on an empty numba cache: a second process compiles the hooks' loop meanwhile "
+                         "(HYBRIDSIM_WARM=1)"]
+    lines.clear()
+    monkeypatch.setattr(warm, "lock_kernel_cached", lambda: True)  # a filled cache: nothing to say
+    assert warm.start(environ={}, report=lines.append) is None and lines == []

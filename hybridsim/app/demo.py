@@ -42,7 +42,8 @@ def run_demo(*, out="hybridsim-demo"):
     from hybridsim.app import warm
 
     started = time.perf_counter()
-    with warm.head_start() as head_start:
+    print("hybridsim demo: the electrorheological long-stroke damper model (Sims et al.)")
+    with warm.head_start(report=lambda line: print(f"  {line}")) as head_start:
         return _run_demo(out, started, head_start)
 
 
@@ -58,7 +59,6 @@ def _run_demo(out, started, head_start=None):
     out.mkdir(parents=True, exist_ok=True)
     config = nominal_config()
     damper = config.damper()
-    print("hybridsim demo: the electrorheological long-stroke damper model (Sims et al.)")
     print(f"  nominal rig: c = {damper.damping_N_s_m:.0f} N s/m, k = {damper.stiffness_N_m:.3g} N/m, "
           f"m = {damper.mass_kg:.2f} kg, F_y(2 kV/mm) = {float(damper.yield_force(2.0)):.0f} N")
     plot_damper_functions(damper, out / "fig10_damper_functions.png")

@@ -239,15 +239,20 @@ def child_argv(stage_fd):
     return [sys.executable, "-P", "-c", CHILD_CODE, str(stage_fd)]
 
 
-def start(*, environ=None, command=None):
+def start(*, environ=None, command=None, report=None):
     """Start the child if :func:`decision` says so; return its :class:`HeadStart`, or None.
 
     Never raises: a head start that cannot start leaves the run as it was.
-    ``command(stage_fd)`` replaces :func:`child_argv` (tests).
+    ``command(stage_fd)`` replaces :func:`child_argv` (tests).  ``report(line)``,
+    if given, is told in one line why a first run on an empty cache takes
+    long, with the child or without it (nothing where the cache is filled).
     """
     read_fd = write_fd = None
     try:
         go, reason = decision(environ=environ)
+        if report is not None and (go or lock_kernel_cached() is False):
+            how = "a second process compiles the hooks' loop meanwhile" if go else "compiling on one core"
+            report(f"first run on an empty numba cache: {how} ({reason})")
         if not go:
             return None
         read_fd, write_fd = os.pipe()
@@ -269,15 +274,15 @@ def start(*, environ=None, command=None):
 
 
 @contextmanager
-def head_start(*, environ=None):
-    """:func:`start` for the length of a ``with`` block: the :class:`HeadStart` (or None), finished at its end.
+def head_start(*, environ=None, report=None):
+    """:func:`start` (``report`` as there) for a ``with`` block: the :class:`HeadStart` (or None), finished at its end.
 
     An exception in the block stops the child at once; otherwise the block's
     end waits for it (at most :data:`FINISH_WAIT_S`).  A command that runs
     the seed model first (the demo, a diagnosis's calibration) gains whatever
     the child has saved by the time it needs the hooks' loop, waiting or not.
     """
-    started = start(environ=environ)
+    started = start(environ=environ, report=report)
     try:
         yield started
     except BaseException:

@@ -242,19 +242,37 @@ def test_startup_cold_and_warm(benchmark):
 @pytest.mark.parametrize("name", ["none", "fluid_inertia", "seal_friction", "entrained_air", "thermal_drift",
                                   "field_lag", "flow_yield_loss", "channel_skew"])
 def test_ns_per_step_with_each_extension(benchmark, name):
-    """Technique 1 per-step cost with one candidate effect switched on (2 Hz, 2 kV/mm, dt 1e-5, 1 s)."""
+    """Technique 1 per-step cost with one candidate effect switched on (2 Hz, 2 kV/mm, dt 1e-5, 1 s).
+
+    The ratio to the seed path is taken from runs of the two alternated in this test (the least of
+    each over the rounds): the machine's speed drifts between tests by more than the ratios differ.
+    """
     from hybridsim import effects as catalogue
 
     effects = None if name == "none" else {name: catalogue.get(name).generator}
-    ns = _ns_per_step(benchmark, lambda: simulate(CONFIG, MOTION, 2.0, duration_s=1.0, dt_s=1e-5, sample_hz=1000.0,
-                                                  effects=effects))
+
+    def job(chosen):
+        return lambda: simulate(CONFIG, MOTION, 2.0, duration_s=1.0, dt_s=1e-5, sample_hz=1000.0, effects=chosen)
+
+    seed_path = job(None)
+    seed_path()
+    seed_per_step = []
+
+    def with_the_seed_path_beside():
+        result = seed_path()
+        seed_per_step.append(result.elapsed_s / result.steps)
+        return job(effects)()
+
+    ns = _ns_per_step(benchmark, with_the_seed_path_beside, rounds=7)
+    ratio = ns / (min(seed_per_step) * 1e9)
     FIGURES[f"technique 1 with {name}: ns/step"] = ns
-    print(f"\n{name}: {ns:.0f} ns per step")
+    FIGURES[f"technique 1 with {name}: x the seed path beside it"] = ratio
+    print(f"\n{name}: {ns:.0f} ns per step, {ratio:.2f}x the seed path run beside it ({min(seed_per_step) * 1e9:.0f} ns)")
 
 
-def _ns_per_step(benchmark, run):
+def _ns_per_step(benchmark, run, *, rounds=3):
     """The kernel's ns per step of ``run`` (a ``simulate`` call; its ``elapsed_s`` is the wall time around
-    the kernel call), compiled first: the least over 3 rounds (one under ``--benchmark-disable``)."""
+    the kernel call), compiled first: the least over ``rounds`` rounds (one under ``--benchmark-disable``)."""
     run()
     per_step = []
 
@@ -263,7 +281,7 @@ def _ns_per_step(benchmark, run):
         per_step.append(result.elapsed_s / result.steps)
         return result
 
-    _pedantic(benchmark, timed, rounds=3)
+    _pedantic(benchmark, timed, rounds=rounds)
     ns = min(per_step) * 1e9
     benchmark.extra_info["ns_per_step"] = ns
     return ns

@@ -366,15 +366,15 @@ def test_a_first_run_says_why_it_takes_long(monkeypatch):
     monkeypatch.setattr(warm, "lock_kernel_cached", lambda: False)
     monkeypatch.setattr(warm, "usable_cpus", lambda: 1)
     assert warm.start(environ={"HYBRIDSIM_WARM": "1"}, report=lines.append) is None
-    assert lines == ["first run on an empty numba cache: compiling on one core (1 CPU usable)"]
+    assert lines == ["numba compiles the kernels on this first run, on one core (1 CPU usable)"]
     lines.clear()
     monkeypatch.setattr(warm, "usable_cpus", lambda: 2)
     started = warm.start(environ={"HYBRIDSIM_WARM": "1"}, command=lambda fd: [sys.executable, "-c", "pass"],
                          report=lines.append)
     if started is not None:  # (no fcntl here: the gate refuses, and says why)
         assert started.finish() == 0
-        assert lines == ["first run on an empty numba cache: a second process compiles the hooks' loop meanwhile "
-                         "(HYBRIDSIM_WARM=1)"]
+        assert lines == ["numba compiles the kernels on this first run; a second process takes the hooks' loop "
+                         "meanwhile (HYBRIDSIM_WARM=1)"]
     lines.clear()
     monkeypatch.setattr(warm, "lock_kernel_cached", lambda: True)  # a filled cache: nothing to say
     assert warm.start(environ={}, report=lines.append) is None and lines == []

@@ -251,8 +251,8 @@ def start(*, environ=None, command=None, report=None):
     try:
         go, reason = decision(environ=environ)
         if report is not None and (go or lock_kernel_cached() is False):
-            how = "a second process compiles the hooks' loop meanwhile" if go else "compiling on one core"
-            report(f"first run on an empty numba cache: {how} ({reason})")
+            how = "; a second process takes the hooks' loop meanwhile" if go else ", on one core"
+            report(f"numba compiles the kernels on this first run{how} ({reason})")
         if not go:
             return None
         read_fd, write_fd = os.pipe()

@@ -1200,8 +1200,7 @@ def _step_loop_for(hooked):
                 if mode == LOCKED:
                     if hooked and creep:
                         # x1 creeps to the step end, or to the unlock (then taken below, at once)
-                        # (a creeping lock runs on the hooked instantiation only, where the parallel hook is on: the
-                        # literal True keeps one compiled creep_piece for both instantiations, as for inertia_piece)
+                        # (only the hooks' loop has this block, and there the parallel hook is on: the literal True)
                         (t_piece, x1, v1, x_a, v_a, a_a, spring_a, force_a, parallel_a, work, dissipation) = creep_piece(
                             t_piece, t_end, x1, x_a, v_a, a_a, spring_a, force_a, parallel_a, x_b, v_b, a_b, fy, c, k, mass,
                             work, dissipation, locate_events, True, gas_on, slots,

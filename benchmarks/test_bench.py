@@ -29,11 +29,12 @@ MOTION = SineMotion(8e-3, 2.0)
 FIGURES = {}
 
 
-def _pedantic(benchmark, function, *, rounds, warmup_rounds=0):
+def _pedantic(benchmark, function, *, rounds, warmup_rounds=0, setup=None):
     """``benchmark.pedantic`` and the best time of a round, s -- also under ``--benchmark-disable``,
-    where pytest-benchmark calls ``function`` once and keeps no statistics (then: that call's time)."""
+    where pytest-benchmark calls ``function`` once and keeps no statistics (then: that call's time).
+    ``setup`` runs before each round, untimed."""
     started = time.perf_counter()
-    value = benchmark.pedantic(function, rounds=rounds, iterations=1, warmup_rounds=warmup_rounds)
+    value = benchmark.pedantic(function, rounds=rounds, iterations=1, warmup_rounds=warmup_rounds, setup=setup)
     elapsed = time.perf_counter() - started
     stats = getattr(benchmark, "stats", None)
     return value, (stats.stats.min if stats is not None else elapsed)
@@ -258,21 +259,22 @@ def test_ns_per_step_with_each_extension(benchmark, name):
     seed_path()
     seed_per_step = []
 
-    def with_the_seed_path_beside():
+    def seed_path_beside():
+        # before each timed round of the effect, outside pytest-benchmark's own timing
         result = seed_path()
         seed_per_step.append(result.elapsed_s / result.steps)
-        return job(effects)()
 
-    ns = _ns_per_step(benchmark, with_the_seed_path_beside, rounds=7)
+    ns = _ns_per_step(benchmark, job(effects), rounds=7, setup=seed_path_beside)
     ratio = ns / (min(seed_per_step) * 1e9)
     FIGURES[f"technique 1 with {name}: ns/step"] = ns
     FIGURES[f"technique 1 with {name}: x the seed path beside it"] = ratio
     print(f"\n{name}: {ns:.0f} ns per step, {ratio:.2f}x the seed path run beside it ({min(seed_per_step) * 1e9:.0f} ns)")
 
 
-def _ns_per_step(benchmark, run, *, rounds=3):
+def _ns_per_step(benchmark, run, *, rounds=3, setup=None):
     """The kernel's ns per step of ``run`` (a ``simulate`` call; its ``elapsed_s`` is the wall time around
-    the kernel call), compiled first: the least over ``rounds`` rounds (one under ``--benchmark-disable``)."""
+    the kernel call), compiled first: the least over ``rounds`` rounds (one under ``--benchmark-disable``).
+    ``setup`` runs before each round, untimed."""
     run()
     per_step = []
 
@@ -281,7 +283,7 @@ def _ns_per_step(benchmark, run, *, rounds=3):
         per_step.append(result.elapsed_s / result.steps)
         return result
 
-    _pedantic(benchmark, timed, rounds=rounds)
+    _pedantic(benchmark, timed, rounds=rounds, setup=setup)
     ns = min(per_step) * 1e9
     benchmark.extra_info["ns_per_step"] = ns
     return ns

@@ -16,7 +16,9 @@ JIT_ON = hasattr(lock._seed_step_loop, "overloads")
 
 #: Kernels only the hooks need: the seed model's loop must be built without a call to any of them.
 HOOK_ONLY = ("general_step_start", "creep_piece", "inertia_piece", "solve_flow_general", "gas_corner",
-             "parallel_force", "discovered_at_sample", "discovered_step_end", "temperature_after_step")
+             "parallel_force", "discovered_at_sample", "discovered_step_end", "temperature_after_step",
+             "preyield_creep_speed", "lag_start_weight",
+             "roots.position_residual", "roots.ROOT_BAND")  # the gas spring's band event
 
 SEAL = {"seal_friction": {"friction_force_N": 50.0}}
 
@@ -27,7 +29,7 @@ def _seed_job():
 
 
 def _globals_after_pruning(loop):
-    """Names of the globals the loop's IR still refers to once numba's dead-branch pass has run."""
+    """Globals (and ``roots.<attribute>``) the loop's IR still refers to once numba's dead-branch pass has run."""
     from numba.core import ir, types
     from numba.core.analysis import dead_branch_prune
     from numba.core.compiler import run_frontend
@@ -35,8 +37,19 @@ def _globals_after_pruning(loop):
     func_ir = run_frontend(loop.py_func)
     # run-time arguments (not literals): only the closure constant can prune
     dead_branch_prune(func_ir, (types.float64,) * loop.py_func.__code__.co_argcount)
-    return {statement.value.name for block in func_ir.blocks.values() for statement in block.body
-            if isinstance(statement, ir.Assign) and isinstance(statement.value, ir.Global)}
+    names = set()
+    for block in func_ir.blocks.values():
+        for statement in block.body:
+            if not isinstance(statement, ir.Assign):
+                continue
+            value = statement.value
+            if isinstance(value, ir.Global):
+                names.add(value.name)
+            elif isinstance(value, ir.Expr) and value.op == "getattr":
+                owner = func_ir.get_definition(value.value)
+                if isinstance(owner, ir.Global) and owner.name == "roots":
+                    names.add(f"roots.{value.attr}")
+    return names
 
 
 @pytest.mark.skipif(not JIT_ON, reason="numba's pass, on the compiled loops' sources")
@@ -215,7 +228,7 @@ def test_idle_cores_and_usable_cpus_are_read():
 
 def test_the_hooks_loops_cache_is_seen():
     methods.simulate(nominal_config(), SineMotion(8e-3, 2.0), 2.0, duration_s=0.01, dt_s=1e-5, effects=SEAL)
-    cached = warm.lock_kernel_cached()
+    cached = warm.hooks_loop_cached()
     if JIT_ON:
         assert cached is True  # the hooks' loop has run, so its cache index exists
         # forced or not, nothing starts on a cache that holds it
@@ -225,7 +238,7 @@ def test_the_hooks_loops_cache_is_seen():
 
 
 def test_start_never_raises(monkeypatch):
-    monkeypatch.setattr(warm, "lock_kernel_cached", lambda: False)
+    monkeypatch.setattr(warm, "hooks_loop_cached", lambda: False)
     monkeypatch.setattr(warm, "usable_cpus", lambda: 2)
     assert warm.start(environ={"HYBRIDSIM_WARM": "1"}, command=lambda fd: ["/nonexistent/program"]) is None
     ended = warm.start(environ={"HYBRIDSIM_WARM": "1"}, command=lambda fd: [sys.executable, "-c", "pass"])
@@ -363,7 +376,7 @@ def test_the_diagnose_command_hands_the_wait_to_the_diagnosis(monkeypatch, tmp_p
 
 def test_a_first_run_says_why_it_takes_long(monkeypatch):
     lines = []
-    monkeypatch.setattr(warm, "lock_kernel_cached", lambda: False)
+    monkeypatch.setattr(warm, "hooks_loop_cached", lambda: False)
     monkeypatch.setattr(warm, "usable_cpus", lambda: 1)
     assert warm.start(environ={"HYBRIDSIM_WARM": "1"}, report=lines.append) is None
     assert lines == ["numba compiles the kernels on this first run, on one core (1 CPU usable)"]
@@ -376,5 +389,43 @@ def test_a_first_run_says_why_it_takes_long(monkeypatch):
         assert lines == ["numba compiles the kernels on this first run; a second process takes the hooks' loop "
                          "meanwhile (HYBRIDSIM_WARM=1)"]
     lines.clear()
-    monkeypatch.setattr(warm, "lock_kernel_cached", lambda: True)  # a filled cache: nothing to say
+    monkeypatch.setattr(warm, "hooks_loop_cached", lambda: True)  # a filled cache: nothing to say
     assert warm.start(environ={}, report=lines.append) is None and lines == []
+
+
+def test_a_wait_that_begins_is_told_and_an_interrupt_is_passed_on():
+    import time
+
+    lines = []
+    ready = _stage_pipe_child("os.write(fd, b'hooks\\n'); import time; time.sleep(30)")
+    ready.report = lines.append
+    deadline = time.monotonic() + 20.0
+    while _stage_pending(ready, deadline):
+        pass
+    assert ready.wait_for_hooks(wait_s=20.0) and lines == []  # already there: no wait, nothing said
+    assert ready.stop() != 0
+    silent = _stage_pipe_child("import time; time.sleep(30)")
+    silent.report = lines.append
+    assert not silent.wait_for_hooks(wait_s=1.0)
+    assert lines == ["waiting for the second process's hooks' loop (at most 1 s)"]
+    # Ctrl-C while the end of a run waits for the child: the child is stopped and the interrupt goes on
+    sleeping = _stage_pipe_child("import time; time.sleep(30)")
+    real_wait = sleeping.process.wait
+
+    def interrupted(timeout=None):
+        if timeout:
+            raise KeyboardInterrupt
+        return real_wait()
+
+    sleeping.process.wait = interrupted
+    with pytest.raises(KeyboardInterrupt):
+        sleeping.finish(wait_s=5.0)
+    assert sleeping.process.returncode is not None and sleeping.stage_fd == -1
+
+
+def _stage_pending(child, deadline):
+    """True while the child's stage has not yet reached its pipe (polled without consuming it) and time is left."""
+    import select
+    import time
+
+    return not select.select([child.stage_fd], [], [], 0.05)[0] and time.monotonic() < deadline

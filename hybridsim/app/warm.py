@@ -45,10 +45,10 @@ FREE_CORES_NEEDED = 0.7
 #: How long the idle CPU time is sampled, s.
 SAMPLE_S = 0.2
 #: How long the demo waits for the child's hooks' loop before its first run with an effect, s.  The
-#: child needs about 30 CPU s for it and the demo about 25 s to get there, so the wait is short where
-#: the child has its core; a child later than this (a machine far slower or loaded) is stopped, and
-#: the demo compiles the loop itself.
-WAIT_S = 120.0
+#: child needs about 30 CPU s for it and the demo about 25 s to get there, so the wait is a few
+#: seconds where the child has its core; a child later than this (its core taken since it started)
+#: is stopped, and the demo compiles the loop itself.
+WAIT_S = 60.0
 #: How long :meth:`HeadStart.finish` waits for the child before it stops it, s.
 FINISH_WAIT_S = 10.0
 #: What the child writes on its pipe once the hooks' loop is in the cache.
@@ -87,14 +87,17 @@ class HeadStart:
     stage_fd: int
     reason: str
     seen: bytes = b""
+    #: told in one line when a wait for the child begins (:func:`start`'s ``report``), or None
+    report: object = None
 
     def wait_for_stage(self, *, timeout_s):
         """True if the child reports :data:`STAGE` within ``timeout_s`` (False at once if it ends without)."""
         deadline = time.monotonic() + timeout_s
         try:
             while STAGE not in self.seen:
-                remaining = deadline - time.monotonic()
-                if remaining <= 0.0 or not select.select([self.stage_fd], [], [], remaining)[0]:
+                # at least one look, even at a timeout of 0 (what is already on the pipe counts)
+                remaining = max(0.0, deadline - time.monotonic())
+                if not select.select([self.stage_fd], [], [], remaining)[0]:
                     return False
                 chunk = os.read(self.stage_fd, 64)
                 if not chunk:  # the child has ended (or closed its end)
@@ -114,6 +117,10 @@ class HeadStart:
             return True
         if self.stage_fd < 0:
             return False
+        if self.wait_for_stage(timeout_s=0.0):
+            return True
+        if self.report is not None:
+            self.report(f"waiting for the second process's hooks' loop (at most {wait_s:.0f} s)")
         if self.wait_for_stage(timeout_s=wait_s):
             return True
         self.stop()
@@ -132,9 +139,13 @@ class HeadStart:
         """
         try:
             return self.process.wait(timeout=wait_s)
-        except BaseException:  # the timeout, or an interrupt while waiting: never leave it running
+        except subprocess.TimeoutExpired:
             self.process.kill()
             return self.process.wait()
+        except BaseException:  # an interrupt while waiting: never leave it running, and pass it on
+            self.process.kill()
+            self.process.wait()
+            raise
         finally:
             if self.stage_fd >= 0:  # closed once only: a second close could hit a descriptor reused since
                 try:
@@ -144,7 +155,7 @@ class HeadStart:
                 self.stage_fd = -1
 
 
-def lock_kernel_cached():
+def hooks_loop_cached():
     """True if numba's cache holds the hooks' loop, False if not, None if it cannot tell (no JIT, no cache)."""
     from hybridsim.kernels.lock import run_hooked_loop
 
@@ -198,7 +209,7 @@ _READ = object()
 def decision(*, environ=None, cached=_READ, idle=_READ, cpus=_READ, locked=_READ):
     """(start the child?, why), from the environment, the cache, the CPUs and the idle cores.
 
-    ``cached``, ``idle``, ``cpus`` and ``locked`` are read (:func:`lock_kernel_cached`,
+    ``cached``, ``idle``, ``cpus`` and ``locked`` are read (:func:`hooks_loop_cached`,
     :func:`idle_cores`, :func:`usable_cpus`,
     :func:`hybridsim.kernel_cache.locks_saves`) where not given; None stands for
     "not known".
@@ -216,11 +227,11 @@ def decision(*, environ=None, cached=_READ, idle=_READ, cpus=_READ, locked=_READ
     locked = locks_saves() if locked is _READ else locked
     if not locked:
         return False, "numba's cache saves are not locked here"
-    cached = lock_kernel_cached() if cached is _READ else cached
+    cached = hooks_loop_cached() if cached is _READ else cached
     if cached is None:
         return False, "no numba cache"
     if cached:
-        return False, "the lock kernel is cached"
+        return False, "the hooks' loop is cached"
     cpus = usable_cpus() if cpus is _READ else cpus
     if cpus < 2:
         return False, f"{cpus} CPU usable"
@@ -247,10 +258,10 @@ def start(*, environ=None, command=None, report=None):
     if given, is told in one line why a first run on an empty cache takes
     long, with the child or without it (nothing where the cache is filled).
     """
-    read_fd = write_fd = None
+    read_fd = write_fd = process = None
     try:
         go, reason = decision(environ=environ)
-        if report is not None and (go or lock_kernel_cached() is False):
+        if report is not None and (go or hooks_loop_cached() is False):
             how = "; a second process takes the hooks' loop meanwhile" if go else ", on one core"
             report(f"numba compiles the kernels on this first run{how} ({reason})")
         if not go:
@@ -262,14 +273,20 @@ def start(*, environ=None, command=None, report=None):
         process = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                    pass_fds=(write_fd,), env=None if environ is None else dict(environ))
         os.close(write_fd)
-        return HeadStart(process, read_fd, reason)
-    except Exception:  # noqa: BLE001 -- a speed-up only: any failure leaves the run to compile alone
+        write_fd = None
+        return HeadStart(process, read_fd, reason, report=report)
+    except BaseException as error:  # a speed-up only: any failure leaves the run to compile alone
+        if process is not None:  # started, then interrupted: never leave it running
+            process.kill()
+            process.wait()
         for fd in (read_fd, write_fd):
             if fd is not None:
                 try:
                     os.close(fd)
                 except OSError:
                     pass
+        if not isinstance(error, Exception):
+            raise
         return None
 
 

@@ -1,8 +1,8 @@
 """Batch runs: a range of parameter sets through technique 1, one call of the lock kernel per set.
 
-Each set runs the half of the lock kernel's loop its extension slots need
-(:func:`~hybridsim.kernels.lock.loop_for`, compiled with ``nogil``), as a single run does, so a
-set's result is bit-identical to a single run.
+Each set runs the half of the lock kernel's loop its extension slots need (the trampoline
+:func:`~hybridsim.kernels.lock.loop_for` chooses, a kernel compiled with ``nogil``), as a single
+run does, so a set's result is bit-identical to a single run.
 Scratch arrays are allocated once per range and cleared for each set (the lock kernel writes
 them, never reads them), never inside the step loop.
 

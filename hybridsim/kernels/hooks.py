@@ -321,8 +321,8 @@ def gas_spring_force_of(extension, yield_force, column, near):
     """:func:`gas_spring_force_near` called, not inlined: floats only (``column`` from :func:`gas_column`).
 
     A step loop calls it where the gas spring is inverted (a locked step, a fluid mass's slip):
-    inlined, its Newton loop would be typed and lowered again in each of the loop's two
-    specialisations, the seed model's included, where it never runs.
+    inlined, its Newton loop would be typed and lowered again at each call site of the hooks'
+    loop.
     """
     return gas_spring_force_near(extension, yield_force, column, near)
 

@@ -26,7 +26,7 @@ def typed_kernel(signature):
 #: For the few per-step helpers where a call would cost the step loops time (the flow step's
 #: solve, a slow state's or a fluid mass's step, a locked step with gas, recorded motion): inlined
 #: at numba's IR level, so their callers see no call.  numba deep-copies and types the callee's IR
-#: again at every call site and in each specialisation of the loop, so everything else is a
+#: again at every call site and in each build of the loop, so everything else is a
 #: :data:`called_kernel`.
 inline_kernel = njit(cache=True, error_model="numpy", inline="always")
 

@@ -542,7 +542,7 @@ def inertia_piece(mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x
     ``chi_start``: chi(v1) (N) where the caller knows it (the last slipping piece's end, with
     the same F_y and c), else NaN (then it is solved from v1); ``valve_guess``:
     :func:`inertia_slip_newton`'s; ``column``: the gas column's constants
-    (:func:`hooks.gas_column`).  A fluid mass runs on the hooks' instantiation only, so the
+    (:func:`hooks.gas_column`).  A fluid mass runs in the hooks' loop only, so the
     parallel hook is on here (30 arguments: one more and Python 3.11 packs the call into
     ``*args``, which numba cannot inline).
 

@@ -253,8 +253,8 @@ def child_argv(stage_fd):
 def start(*, environ=None, command=None, report=None):
     """Start the child if :func:`decision` says so; return its :class:`HeadStart`, or None.
 
-    Never raises: a head start that cannot start leaves the run as it was.
-    ``command(stage_fd)`` replaces :func:`child_argv` (tests).  ``report(line)``,
+    Raises nothing of its own: a head start that cannot start leaves the run
+    as it was (an interrupt is passed on, the child killed).  ``command(stage_fd)`` replaces :func:`child_argv` (tests).  ``report(line)``,
     if given, is told in one line why a first run on an empty cache takes
     long, with the child or without it (nothing where the cache is filled).
     """

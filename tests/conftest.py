@@ -1,3 +1,4 @@
+import importlib.util
 import os
 import sys
 
@@ -9,3 +10,13 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 # and 205 s, 257 and 204 CPU s). Set here, before numpy's first import (pytest and its plugins do not
 # import it), and inherited by the subprocesses the tests start.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+if importlib.util.find_spec("xdist") is not None:
+
+    def pytest_xdist_make_scheduler(config, log):
+        # A file's tests stay in one process, so a module-scoped fixture (a whole diagnosis) runs
+        # once. Chosen here, not by `--dist loadfile` in pyproject's addopts: pytest-benchmark takes
+        # any --dist for a parallel run and would refuse the README's --benchmark-only.
+        from xdist.scheduler import LoadFileScheduling
+
+        return LoadFileScheduling(config, log)

@@ -16,7 +16,10 @@ if importlib.util.find_spec("xdist") is not None:
     def pytest_xdist_make_scheduler(config, log):
         # A file's tests stay in one process, so a module-scoped fixture (a whole diagnosis) runs
         # once. Chosen here, not by `--dist loadfile` in pyproject's addopts: pytest-benchmark takes
-        # any --dist for a parallel run and would refuse the README's --benchmark-only.
+        # any --dist for a parallel run and would refuse the README's --benchmark-only. xdist's
+        # default for -n is "load"; another --dist the user gives is left to xdist (None).
+        if config.getoption("dist") != "load":
+            return None
         from xdist.scheduler import LoadFileScheduling
 
         return LoadFileScheduling(config, log)

@@ -227,3 +227,67 @@ def test_internal_failure_in_a_subprocess_has_no_traceback(tmp_path):
     assert run.returncode == 1
     assert "Traceback" not in run.stderr and "non-finite" in run.stderr
     assert len(run.stderr.strip().splitlines()) == 1
+
+
+# --- output paths, refused before any work (round 32: a new user's sweep) --------------------
+
+
+@pytest.mark.parametrize("argv_tail, option, words", [
+    (["--csv", "{tmp}/missing/run.csv"], "--csv", "does not exist"),
+    (["--json", "{tmp}"], "--json", "is a folder"),
+    (["--plot", "{tmp}/missing/run.png"], "--plot", "does not exist"),
+])
+def test_an_output_file_that_cannot_be_written_is_bad_input(tmp_path, capsys, argv_tail, option, words):
+    argv = ["simulate", "--duration-s", "0.5", *[a.format(tmp=tmp_path) for a in argv_tail]]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"key '{option}'" in err[0] and words in err[0]
+
+
+def test_an_output_folder_that_is_a_file_is_bad_input_before_the_fit(tmp_path, capsys):
+    blocker = tmp_path / "taken"
+    blocker.write_text("a file, not a folder\n")
+    # the set is never read: the refusal comes first (a missing folder would otherwise be the error)
+    for out in (blocker, blocker / "inside"):
+        assert main(["fit", str(tmp_path / "no_such_set"), "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "key '--out'" in err[0] and "is a file" in err[0]
+
+
+def test_a_sample_rate_that_would_fill_the_memory_is_refused(capsys):
+    from hybridsim.simulation.job import MAX_OUTPUT_SAMPLES
+
+    # 0.1 s at 1e9 Hz is 1e8 samples: refused at once, not after gigabytes
+    assert 0.1 * 1e9 > MAX_OUTPUT_SAMPLES
+    assert main(["simulate", "--duration-s", "0.1", "--sample-hz", "1e9"]) == 2
+    assert "key '--sample-hz'" in capsys.readouterr().err
+
+
+def test_a_run_shorter_than_a_period_says_its_loop_area_is_not_a_cycles(tmp_path, capsys):
+    js = tmp_path / "short.json"
+    assert main(["simulate", "--duration-s", "0.2", "--frequency-hz", "2", "--json", str(js)]) == 0
+    captured = capsys.readouterr()
+    assert "(0-0.2 s)" in captured.out and "shorter than one motion period" in captured.err
+    summary = json.loads(js.read_text())
+    assert summary["loop_window_s"] == [0.0, 0.2] and any("not a closed cycle" in w for w in summary["warnings"])
+    # a whole period: the last cycle, and no warning
+    assert main(["simulate", "--duration-s", "1", "--frequency-hz", "2", "--json", str(js)]) == 0
+    assert "(0.5-1 s)" in capsys.readouterr().out and json.loads(js.read_text())["warnings"] == []
+
+
+def test_a_config_with_a_byte_order_mark_reads_as_without(tmp_path):
+    from hybridsim.model.config import load_config
+
+    source = Path(__file__).parent.parent / "hybridsim" / "data" / "mr_lumped_default.toml"
+    marked = tmp_path / "notepad.toml"
+    marked.write_bytes(b"\xef\xbb\xbf" + source.read_bytes())
+    assert load_config(marked).damper() == load_config(source).damper()
+
+
+def test_a_control_beyond_an_mr_range_is_not_told_about_er_breakdown(capsys):
+    config = Path(__file__).parent.parent / "hybridsim" / "data" / "mr_lumped_default.toml"
+    assert main(["simulate", "--config", str(config), "--field-kv-mm", "30", "--duration-s", "0.5"]) == 2
+    err = capsys.readouterr().err
+    assert "30 A is beyond" in err and "ER fluids" not in err
+    assert main(["simulate", "--field-kv-mm", "nan", "--duration-s", "0.5"]) == 2
+    assert "key '--field-kv-mm/--field-schedule'" in capsys.readouterr().err

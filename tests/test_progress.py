@@ -159,3 +159,13 @@ def test_the_commands_pass_quiet(command, target, tmp_path, monkeypatch, capsys)
         assert main(arguments + flag) == 1  # Stop is an internal error: exit 1
     capsys.readouterr()
     assert seen == [False, True]
+
+
+def test_a_progress_line_without_a_hold_out_says_so():
+    from hybridsim.diagnosis.progress import holdout_text
+
+    # a set of one recording holds nothing out: its hold-out NRMSE and gain are NaN
+    assert holdout_text(float("nan"), float("nan")) == "no hold-out"
+    assert holdout_text(float("nan")) == "no hold-out"
+    assert holdout_text(0.12345, 0.05) == "hold-out 0.1235 (+5.0%)"
+    assert holdout_text(0.1) == "hold-out 0.1000"

@@ -101,6 +101,15 @@ BAD = [
      "header is separated by ';'"),
     ("tabs", lambda L: L[:3] + [l.replace(",", "\t") for l in L[3:]], 4, 1, "header is separated by tabs"),
     ("displacement in the wrong unit", lambda L: L[:3] + ["t_s,x_m,F_kN,E_kV_per_mm"] + L[4:], 6, "x_m", "beyond the stroke"),
+    # Python's float() reads both as numbers: 6_60.1 as 660.1, Arabic-Indic digits as 0.5
+    ("digit-group underscore", lambda L: replace_cell(L, 60, 2, "6_60.1"), 61, "F_kN", "not a number"),
+    ("non-ASCII digits", lambda L: replace_cell(L, 61, 3, "\u0660.\u0665"), 62, "E_kV_per_mm", "not a number"),
+    # the metadata frequency stands in for the motion's wherever a test's frequency is needed
+    ("metadata frequency zero", lambda L: [L[0], "# frequency_Hz: 0"] + L[2:], 2, "frequency_Hz", "positive finite number"),
+    ("metadata frequency negative", lambda L: [L[0], "# frequency_Hz: -2"] + L[2:], 2, "frequency_Hz", "positive finite"),
+    ("metadata frequency nan", lambda L: [L[0], "# frequency_Hz: nan"] + L[2:], 2, "frequency_Hz", "positive finite"),
+    ("metadata frequency text", lambda L: [L[0], "# frequency_Hz: two"] + L[2:], 2, "frequency_Hz", "positive finite"),
+    ("metadata frequency above Nyquist", lambda L: [L[0], "# frequency_Hz: 2e6"] + L[2:], 2, "frequency_Hz", "Nyquist"),
 ]
 
 
@@ -114,6 +123,19 @@ def test_bad_input_names_file_line_and_column(tmp_path, name, mutate, line, colu
     assert error.file == str(path)
     assert error.line == line
     assert error.column == column
+
+
+@pytest.mark.parametrize("given, warned", [("2.0", False), ("2.3", False), ("3.0", True), ("1.5", True)])
+def test_a_metadata_frequency_the_motion_contradicts_is_used_and_reported(tmp_path, given, warned):
+    # the sine is 2 Hz; a given frequency more than 1.25x from its zero crossings' is listed by line
+    lines = good_csv()
+    path = write(tmp_path, [lines[0], f"# frequency_Hz: {given}"] + lines[2:])
+    recording = read_recording(path)
+    assert recording.frequency_Hz == float(given)
+    found = [w for w in recording.warnings if "frequency_Hz" in w]
+    assert bool(found) == warned
+    if warned:
+        assert f"{path}, line 2" in found[0] and "2 Hz" in found[0]
 
 
 def test_fewer_than_two_cycles(tmp_path):
@@ -240,3 +262,15 @@ def test_cli_fit_refuses_the_corrupt_cell_with_exit_2(tmp_path):
     assert run.returncode == 2
     assert "rec.csv" in run.stderr and "line 2000" in run.stderr and "column F_N" in run.stderr
     assert "Traceback" not in run.stderr and not (tmp_path / "out" / "fit.json").exists()
+
+
+@pytest.mark.parametrize("noise", [0.0, 1e-3, 1e-2])
+def test_zero_crossings_are_counted_once_under_displacement_noise(noise):
+    from hybridsim.fitting.recordings import count_cycles
+
+    # a 2.97 Hz sine (closed form) with white displacement noise of `noise` x the amplitude: without
+    # hysteresis the noise's dither about each crossing read 4.28 Hz at 1e-3 (the truth generator's seed 3)
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 1.7552, 1.0 / 5000.0)
+    x = 6.9e-3 * np.sin(2 * np.pi * 2.97 * t + 0.3) + noise * 6.9e-3 * rng.standard_normal(t.size)
+    assert count_cycles(t, x) / (t[-1] - t[0]) == pytest.approx(2.97, rel=2e-3)

@@ -144,7 +144,8 @@ def _command_simulate(args):
         _write_json(args.json_path, result.summary())
     if args.plot_path:
         result.plot(args.plot_path)
-    print(f"{result.method}: loop area {result.loop_area_J:.6g} J (last cycle), peak force {result.peak_force_N:.6g} N, "
+    window = result.loop_window_s
+    print(f"{result.method}: loop area {result.loop_area_J:.6g} J ({window[0]:g}-{window[1]:g} s), peak force {result.peak_force_N:.6g} N, "
           f"{len(result.events)} mode changes, {result.steps} steps in {result.elapsed_s:.3g} s")
     for warning in result.warnings:
         print(f"warning: {warning}", file=sys.stderr)
@@ -176,7 +177,7 @@ def _load_ranges(path):
     import numpy as np
 
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        text = Path(path).read_text(encoding="utf-8-sig")  # a byte-order mark is not part of the TOML
         data = tomllib.loads(text)
     except FileNotFoundError:
         raise InputError("ranges file not found", file=path) from None
@@ -507,6 +508,47 @@ def _one_line(text):
     return " ".join(str(text).split())
 
 
+#: Output options that name a file (the rest of ``--out`` name a folder)
+_OUTPUT_FILES = {"csv_path": "--csv", "json_path": "--json", "plot_path": "--plot"}
+
+
+def _nearest_existing(path):
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    return path
+
+
+def _check_output_paths(args):
+    """Refuse, before any work, an output path that cannot be written (bad input: exit 2, the option named).
+
+    A file's folder must exist (as the shell's own redirections ask); an output folder is
+    created by its command, so only its nearest existing part must be a writable folder, and
+    the folder itself must not be a file.
+    """
+    files = dict(_OUTPUT_FILES, out="--out") if args.command == "sweep" else dict(_OUTPUT_FILES)
+    for attribute, option in files.items():
+        value = getattr(args, attribute, None)
+        if not value:
+            continue
+        path = Path(value)
+        if path.is_dir():
+            raise InputError(f"{value} is a folder; give a file name", key=option)
+        if not path.parent.is_dir():
+            raise InputError(f"the folder {path.parent} does not exist", key=option)
+        if not os.access(path.parent, os.W_OK):
+            raise InputError(f"the folder {path.parent} is not writable", key=option)
+    value = getattr(args, "out", None) if args.command != "sweep" else None
+    if value:
+        path = Path(value)
+        if path.exists() and not path.is_dir():
+            raise InputError(f"{value} is a file; give a folder for the outputs", key="--out")
+        existing = _nearest_existing(path)
+        if not existing.is_dir():
+            raise InputError(f"{existing} is a file, so the folder {value} cannot be made", key="--out")
+        if not os.access(existing, os.W_OK):
+            raise InputError(f"the folder {existing} is not writable", key="--out")
+
+
 def main(argv=None):
     """Entry point of the ``hybridsim`` console script; returns the exit status.
 
@@ -522,6 +564,7 @@ def main(argv=None):
             parser.print_help()
             return 2
         stage = args.stage = Stage(args.command)
+        _check_output_paths(args)
         return args.handler(args)
     except InputError as error:
         if error.key in _OPTION_NAMES and error.file is None:

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hybridsim.diagnosis.crossval import compare
-from hybridsim.diagnosis.progress import say
+from hybridsim.diagnosis.progress import holdout_text, say
 from hybridsim.diagnosis.select import decisive, effective_bic, holdout_gain
 from hybridsim.diagnosis.sensitivity import sensitivities
 from hybridsim.effects import discovered as discovered_effect
@@ -466,8 +466,8 @@ def try_discovered(selection, proposal, *, round_number, progress=False):
              "nrmse_fit": fit.nrmse_fit, "nrmse_holdout": fit.nrmse_holdout, **evidence, "accepted": passed,
              "passed": passed}
     selection.candidates.append(entry)
-    say(progress, f"  discovered: NRMSE fit {fit.nrmse_fit:.4f}, hold-out {fit.nrmse_holdout:.4f} "
-                  f"({evidence['holdout_gain']:+.1%}), effective-sample dBIC {evidence['delta_bic']:.1f} "
+    say(progress, f"  discovered: NRMSE fit {fit.nrmse_fit:.4f}, {holdout_text(fit.nrmse_holdout, evidence['holdout_gain'])}, "
+                  f"effective-sample dBIC {evidence['delta_bic']:.1f} "
                   f"-> {'accepted' if passed else 'rejected'}")
     if passed:
         selection.accept("discovered", fit, cross_validation)

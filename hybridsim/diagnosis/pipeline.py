@@ -25,7 +25,7 @@ from dataclasses import replace
 from hybridsim.diagnosis.discovery import run_discovery
 from hybridsim.diagnosis.locate import STRUCTURE_RATIO, locate
 from hybridsim.diagnosis.noise import coloured_structure_ratio
-from hybridsim.diagnosis.progress import advance, say
+from hybridsim.diagnosis.progress import advance, holdout_text, say
 from hybridsim.diagnosis.rank import rank
 from hybridsim.diagnosis.report import Diagnosis, write_report
 from hybridsim.diagnosis.select import SHORTLIST, Refit, Selection
@@ -152,7 +152,7 @@ def _diagnose(recordings, config, progress, shortlist, rounds, peers, discovery,
     say(progress, f"baseline: calibrating the seed model on {len(prepared)} recordings")
     baseline = fit_recordings(prepared, config)
     advance(progress)
-    say(progress, f"baseline NRMSE fit {baseline.nrmse_fit:.4f}, hold-out {baseline.nrmse_holdout:.4f}")
+    say(progress, f"baseline NRMSE fit {baseline.nrmse_fit:.4f}, {holdout_text(baseline.nrmse_holdout)}")
     if before_effects is not None:
         before_effects()
     location = locate(baseline, prepared, progress=progress)
@@ -192,7 +192,7 @@ def _diagnose(recordings, config, progress, shortlist, rounds, peers, discovery,
             say(progress, f"peer {name}: {error}")
             continue
         say(progress, f"peer {name}: NRMSE fit {fitted_peers[name].nrmse_fit:.4f}, "
-                      f"hold-out {fitted_peers[name].nrmse_holdout:.4f}")
+                      f"{holdout_text(fitted_peers[name].nrmse_holdout)}")
     return Diagnosis(baseline=baseline, final=selection.current, location=location, rankings=rankings,
                      candidates=selection.candidates, missing_physics=missing, verdict=verdict, prepared=prepared,
                      elapsed_s=0.0, peers=fitted_peers, peer_errors=peer_errors,

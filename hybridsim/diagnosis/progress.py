@@ -18,6 +18,13 @@ def say(progress, text):
         print(f"diagnose: {text}", file=sys.stderr, flush=True)
 
 
+def holdout_text(nrmse_holdout, gain=None):
+    """``hold-out 0.1234`` (with `` (+5.0%)`` for a ``gain``) for a progress line; ``no hold-out`` for NaN (none held out)."""
+    if nrmse_holdout != nrmse_holdout:
+        return "no hold-out"
+    return f"hold-out {nrmse_holdout:.4f}" + ("" if gain is None else f" ({gain:+.1%})")
+
+
 def advance(progress, count=1):
     """Count ``count`` more steps of the diagnosis done (a bar moves; the lines do not change)."""
     if hasattr(progress, "update"):

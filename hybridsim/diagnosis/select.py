@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hybridsim.diagnosis.crossval import compare, cross_validate, recording_folds
-from hybridsim.diagnosis.progress import advance, say
+from hybridsim.diagnosis.progress import advance, holdout_text, say
 from hybridsim.effects import EffectContext
 from hybridsim.fitting.calibration import fit_recordings
 
@@ -393,7 +393,7 @@ class Selection:
         verdict = (f"stopped early after {fit.nfev} evaluations ({entry['stop_reason']}; optimism "
                    f"{rule.optimism:.0f}x the predicted fall) -> rejected" if stopped else
                    f"-> {'passes' if passed else 'rejected'}")
-        say(self.progress, f"  {name}: NRMSE fit {fit.nrmse_fit:.4f}, hold-out {fit.nrmse_holdout:.4f} ({gain:+.1%}), "
+        say(self.progress, f"  {name}: NRMSE fit {fit.nrmse_fit:.4f}, {holdout_text(fit.nrmse_holdout, gain)}, "
                            f"effective-sample dBIC {delta:.1f}, " + (_cv_text(test) + " " if test else "")
                            + ("" if kept is None else f"({kept:.0%} of its earlier CV gain kept) ") + verdict)
         return fit, cv, test, entry

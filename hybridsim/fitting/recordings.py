@@ -106,8 +106,9 @@ class Recording:
     cycles : float
         Number of displacement cycles (from zero crossings of the mean-removed displacement).
     warnings : tuple of str
-        Implausible but possible samples, each naming the file and line (kept
-        as recorded: the user decides).
+        Implausible but possible samples, and a metadata frequency the motion
+        contradicts, each naming the file and line (kept as recorded: the user
+        decides).
     """
 
     path: str
@@ -128,12 +129,9 @@ class Recording:
 
     @property
     def frequency_Hz(self):
-        """From metadata ``frequency_Hz`` when given, else from the zero crossings."""
+        """From metadata ``frequency_Hz`` when given (checked when read), else from the zero crossings."""
         if "frequency_Hz" in self.metadata:
-            try:
-                return float(self.metadata["frequency_Hz"])
-            except ValueError:
-                pass
+            return float(self.metadata["frequency_Hz"])
         return self.cycles / (self.t_s[-1] - self.t_s[0])
 
     @property
@@ -241,6 +239,7 @@ def read_csv(path):
     if not lines or lines[0].strip() != MAGIC:
         _fail(f"not a hybridsim recording: the first line must be {MAGIC!r}", path, 1)
     metadata = {}
+    metadata_lines = {}
     header = None
     rows = []
     numbers = []
@@ -255,6 +254,7 @@ def read_csv(path):
             if ":" in body:
                 key, value = body.split(":", 1)
                 metadata[key.strip()] = value.strip()
+                metadata_lines[key.strip()] = number
             continue
         cells = [cell.strip() for cell in line.split(",")]
         if header is None:
@@ -276,14 +276,25 @@ def read_csv(path):
         values = np.empty(len(rows))
         for r, cells in enumerate(rows):
             try:
-                value = float(cells[index])
+                value = _decimal_number(cells[index])
             except ValueError:
                 _fail(f"not a number: {cells[index]!r}", path, numbers[r], name)
             if not math.isfinite(value):
                 _fail(f"not finite: {cells[index]!r}", path, numbers[r], name)
             values[r] = value
         columns[name] = values
-    return columns, roles, names, metadata, numbers
+    return columns, roles, names, metadata, numbers, metadata_lines
+
+
+def _decimal_number(text):
+    """``float(text)`` for a plain ASCII decimal literal; ValueError for anything else.
+
+    Python's ``float`` also reads digit-group underscores (``6_60.1`` as 660.1) and
+    non-ASCII digits; in a recording those are a corrupt or mistyped cell, not a number.
+    """
+    if "_" in text or not text.isascii():
+        raise ValueError(text)
+    return float(text)
 
 
 def read_mat(path):
@@ -311,7 +322,7 @@ def read_mat(path):
             _fail(f"not finite at element {bad[0] + 1}", path, None, name)
         columns[name] = values
     numbers = list(range(1, (length or 0) + 1))  # element numbers stand in for line numbers
-    return columns, roles, names, metadata, numbers
+    return columns, roles, names, metadata, numbers, {}
 
 
 def read_recording(path, *, config=None):
@@ -330,10 +341,10 @@ def read_recording(path, *, config=None):
     """
     path = str(path)
     if path.lower().endswith(".mat"):
-        columns, roles, names, metadata, numbers = read_mat(path)
+        columns, roles, names, metadata, numbers, metadata_lines = read_mat(path)
         where = "element"
     else:
-        columns, roles, names, metadata, numbers = read_csv(path)
+        columns, roles, names, metadata, numbers, metadata_lines = read_csv(path)
         where = "line"
     scaled = {}
     for quantity, index in roles.items():
@@ -381,6 +392,8 @@ def read_recording(path, *, config=None):
     force_name = names[roles["force"]]
     _check_force_is_physical(scaled["force"], path, numbers, force_name, where)
     spikes = _force_spike_warnings(scaled["force"], path, numbers, force_name, where)
+    spikes = tuple(spikes) + tuple(_check_metadata_frequency(metadata, metadata_lines, path, cycles / (t[-1] - t[0]),
+                                                             interval))
     return Recording(
         path=path,
         t_s=np.ascontiguousarray(t),
@@ -396,6 +409,41 @@ def read_recording(path, *, config=None):
     )
 
 
+#: A metadata frequency this far from the displacement's zero-crossing frequency (ratio) is reported.
+FREQUENCY_METADATA_RATIO = 1.25
+
+
+def _check_metadata_frequency(metadata, metadata_lines, path, crossing_frequency_Hz, interval_s):
+    """Refuse a ``frequency_Hz`` metadata value that is not a positive finite number; report one the motion contradicts.
+
+    The value replaces the zero-crossing frequency wherever the fit and the diagnosis need a
+    test's frequency (the recorder filter's window, the stiffness's reversals), so a value
+    that is not a frequency, or one at or above the sampling's Nyquist frequency (a motion no
+    sample could show), is refused, naming the line and the key; one more than
+    :data:`FREQUENCY_METADATA_RATIO` from the displacement's own crossing frequency is used as
+    given and listed in the recording's warnings.
+    """
+    if "frequency_Hz" not in metadata:
+        return []
+    text = metadata["frequency_Hz"]
+    line = metadata_lines.get("frequency_Hz")
+    try:
+        value = _decimal_number(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0.0):
+        _fail(f"metadata frequency_Hz must be a positive finite number of Hz, got {text!r}", path, line, "frequency_Hz")
+    if value >= 0.5 / interval_s:
+        _fail(f"metadata frequency_Hz {value:g} Hz is at or above the sampling's Nyquist frequency "
+              f"({0.5 / interval_s:g} Hz): not the frequency of this motion", path, line, "frequency_Hz")
+    ratio = value / crossing_frequency_Hz if crossing_frequency_Hz > 0.0 else math.inf
+    if not (1.0 / FREQUENCY_METADATA_RATIO <= ratio <= FREQUENCY_METADATA_RATIO):
+        where = f"line {line}" if line is not None else "metadata"
+        return [f"{path}, {where}: frequency_Hz {value:g} Hz from the metadata, the displacement's zero crossings give "
+                f"{crossing_frequency_Hz:.4g} Hz; the metadata's value is used"]
+    return []
+
+
 def _check_force_is_physical(force_N, path, numbers, column, where):
     """Refuse the first force sample that physics rules out (see the module docstring)."""
     scale = max(float(np.median(np.abs(force_N))), FORCE_SCALE_FLOOR_N)
@@ -403,10 +451,10 @@ def _check_force_is_physical(force_N, path, numbers, column, where):
     beyond = np.flatnonzero(np.abs(force_N) > limit)
     if beyond.size:
         i = int(beyond[0])
-        _fail(f"force {force_N[i]:.6g} N is not a physical sample: beyond {limit:.3g} N "
-              f"({FORCE_LIMIT_FACTOR:g} x the recording's median |F| of {scale:.4g} N, at most "
-              f"{FORCE_FLOAT_LIMIT_N:g} N); a corrupt cell or a unit slip?",
-              path, numbers[i], column)
+        why = (f"{FORCE_LIMIT_FACTOR:g} x the recording's median |F| of {scale:.4g} N" if limit < FORCE_FLOAT_LIMIT_N
+               else "the largest force whose square a fit can sum")
+        _fail(f"force {force_N[i]:.6g} N is not a physical sample: beyond {limit:.3g} N ({why}); "
+              "a corrupt cell or a unit slip?", path, numbers[i], column)
 
 
 def _force_spike_warnings(force_N, path, numbers, column, where):
@@ -447,21 +495,44 @@ def _force_spike_warnings(force_N, path, numbers, column, where):
     return tuple(warnings)
 
 
+#: Half-width of the band a displacement must cross to count as a zero crossing, as a share of
+#: its half range (1st to 99th percentile): sensor noise dithering about zero is not a crossing.
+CROSSING_BAND = 0.1
+
+
 def count_cycles(t, x):
     """Displacement cycles in a test: duration times the zero-crossing frequency.
 
-    The frequency is taken between the first and last crossings of the
-    mean-removed displacement (linearly interpolated), so a test that starts at
-    a crossing is not over-counted.
+    A crossing is counted with hysteresis (a Schmitt trigger): the mean-removed
+    displacement must pass from below ``-b`` to above ``+b`` or back, ``b`` being
+    :data:`CROSSING_BAND` of its half range, so noise that dithers about zero near
+    a crossing counts once (without the band, a 3 Hz test with 0.1 % displacement noise
+    read 4.3 Hz).  The frequency is taken between the first and last crossings of each
+    direction (each crossing time interpolated where the signal passes its band's edge),
+    so a test that starts at a crossing is not over-counted.
     """
     centred = x - np.mean(x)
-    index = np.flatnonzero(np.signbit(centred[1:]) != np.signbit(centred[:-1]))
-    if index.size < 2:
-        return index.size / 2.0
-    fraction = centred[index] / (centred[index] - centred[index + 1])
-    times = t[index] + fraction * (t[index + 1] - t[index])
-    frequency = (times.size - 1) / (2.0 * (times[-1] - times[0]))
-    return float(frequency * (t[-1] - t[0]))
+    band = CROSSING_BAND * 0.5 * float(np.percentile(centred, 99) - np.percentile(centred, 1))
+    outside = np.flatnonzero(np.abs(centred) > band)
+    if outside.size < 2:
+        return 0.0
+    side = np.sign(centred[outside])
+    flips = outside[1:][side[1:] != side[:-1]]  # first sample beyond the band on the new side
+    if flips.size < 2:
+        return flips.size / 2.0
+    edge = np.sign(centred[flips]) * band
+    before = flips - 1
+    times = t[before] + (edge - centred[before]) / (centred[flips] - centred[before]) * (t[flips] - t[before])
+    rising = centred[flips] > 0.0
+    periods, spans = 0, 0.0
+    for direction in (rising, ~rising):
+        chosen = times[direction]
+        if chosen.size >= 2:
+            periods += chosen.size - 1
+            spans += float(chosen[-1] - chosen[0])
+    if periods == 0:  # one crossing each way: half a cycle apart
+        return flips.size / 2.0
+    return float(periods / spans * (t[-1] - t[0]))
 
 
 def read_recording_set(folder, *, config=None):

@@ -206,7 +206,8 @@ def load_config(path=None):
         return nominal_config()
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        # utf-8-sig: a leading byte-order mark (Windows editors write one) is not part of the TOML
+        text = path.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         raise InputError("config file not found", file=path) from None
     except (OSError, UnicodeDecodeError) as error:

@@ -369,11 +369,11 @@ class FieldSchedule:
         times = np.asarray(times_s, dtype=float)
         values = np.asarray(values, dtype=float)
         if times.ndim != 1 or times.size == 0 or times.shape != values.shape:
-            raise InputError("a field schedule needs as many values as times, at least one")
+            raise InputError("a field schedule needs as many values as times, at least one", key="field")
         if not (np.all(np.isfinite(times)) and np.all(np.isfinite(values))):
-            raise InputError("field schedule times and values must be finite")
+            raise InputError("field schedule times and values must be finite", key="field")
         if np.any(np.diff(times) <= 0.0):
-            raise InputError("field schedule times must be strictly increasing")
+            raise InputError("field schedule times must be strictly increasing", key="field")
         self.times_s = times
         self.values = values
         self.recorded = recorded

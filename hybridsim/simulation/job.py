@@ -27,6 +27,9 @@ METHOD_NAMES = ("lock", "inverse", "reference")
 RK4_STABILITY_LIMIT = 2.5
 #: Fewest steps per motion period a fixed-step method may take.
 MIN_STEPS_PER_PERIOD = 50
+#: Most output samples a run at a sample rate keeps (each a row of ``layout.N_OUT`` floats): a
+#: ten-minute test at 30 kHz is 1.8e7; a rate typed in error (1e9 Hz) would fill the memory first.
+MAX_OUTPUT_SAMPLES = 50_000_000
 #: Times closer than this fraction of the step are one time: the kernels merge such stops, so
 #: sample times must be further apart, and model times of a delayed channel are merged first.
 SAMPLE_TOLERANCE = 1e-9
@@ -151,7 +154,8 @@ def prepare(model, motion, field_input, *, duration_s=None, t_start_s=0.0, dt_s=
         unit = damper.control_unit.replace("_per_", "/")
         raise InputError(
             f"control {bad:g} {unit} is beyond the fluid's rated range (|u| <= {damper.control_max:g} {unit}); "
-            "the yield law is not valid there (ER fluids break down electrically near 10 kV/mm)",
+            "the yield law is not valid there" + (" (ER fluids break down electrically near 10 kV/mm)"
+                                                  if damper.control_unit == "kV_per_mm" else ""),
             key="field",
         )
     check_unique_inverse(damper, schedule.max_abs_value)
@@ -169,28 +173,8 @@ def prepare(model, motion, field_input, *, duration_s=None, t_start_s=0.0, dt_s=
                 f"field switches {gaps.min():g} s apart are shorter than 4 steps of {dt:g} s", key="dt"
             )
 
-    if sample_times_s is None:
-        if not (math.isfinite(sample_hz) and sample_hz > 0):
-            raise InputError(f"sample rate must be > 0, got {sample_hz}", key="sample_hz")
-        n = int(math.floor(duration * sample_hz + 1e-9)) + 1
-        sample_times = t_start + np.arange(n, dtype=np.float64) / float(sample_hz)
-    else:
-        sample_times = np.ascontiguousarray(sample_times_s, dtype=np.float64)
-        if sample_times.ndim != 1 or sample_times.size == 0 or (sample_times.size > 1 and np.any(np.diff(sample_times) <= SAMPLE_TOLERANCE * dt)):
-            raise InputError(f"sample times must be a strictly increasing 1-D array, spaced more than {SAMPLE_TOLERANCE * dt:.3g} s",
-                             key="sample_times_s")
-        if float(sample_times[0]) < t_start - 1e-12 or float(sample_times[-1]) > t_end + 1e-12:
-            raise InputError("sample times must lie within the simulated interval", key="sample_times_s")
-
-    if loop_window_s is None:
-        if period is not None and duration >= period * (1 - 1e-12):
-            window = (t_end - period, t_end)
-        else:
-            window = (t_start, t_end)
-    else:
-        window = (float(loop_window_s[0]), float(loop_window_s[1]))
-        if not (t_start <= window[0] < window[1] <= t_end + 1e-12):
-            raise InputError(f"loop window {window} must lie within {t_start}..{t_end} s", key="loop_window_s")
+    sample_times = _sample_times(sample_times_s, sample_hz, t_start, t_end, duration, dt)
+    window = _loop_window(loop_window_s, period, t_start, t_end, duration, warnings)
 
     # stops: samples, field switches, window ends, end time -- merged where they coincide
     stop_t, stop_code, stop_control, stop_yield_force = merge_stops(
@@ -208,6 +192,41 @@ def prepare(model, motion, field_input, *, duration_s=None, t_start_s=0.0, dt_s=
                stop_control, yield_force_initial, control_initial, stop_damping, damping_initial,
                float(x1_initial_m), tuple(warnings))
 
+
+
+def _sample_times(sample_times_s, sample_hz, t_start, t_end, duration, dt):
+    """The output sample times (s): ``sample_times_s`` checked, or ``sample_hz`` from ``t_start``."""
+    if sample_times_s is None:
+        if not (math.isfinite(sample_hz) and sample_hz > 0):
+            raise InputError(f"sample rate must be > 0, got {sample_hz}", key="sample_hz")
+        n = int(math.floor(duration * sample_hz + 1e-9)) + 1
+        if n > MAX_OUTPUT_SAMPLES:
+            raise InputError(f"{duration:g} s at {sample_hz:g} Hz is {n:.3g} output samples, more than the "
+                             f"{MAX_OUTPUT_SAMPLES:.0e} a run keeps in memory", key="sample_hz")
+        return t_start + np.arange(n, dtype=np.float64) / float(sample_hz)
+    sample_times = np.ascontiguousarray(sample_times_s, dtype=np.float64)
+    if sample_times.ndim != 1 or sample_times.size == 0 or (sample_times.size > 1 and np.any(np.diff(sample_times) <= SAMPLE_TOLERANCE * dt)):
+        raise InputError(f"sample times must be a strictly increasing 1-D array, spaced more than {SAMPLE_TOLERANCE * dt:.3g} s",
+                         key="sample_times_s")
+    if float(sample_times[0]) < t_start - 1e-12 or float(sample_times[-1]) > t_end + 1e-12:
+        raise InputError("sample times must lie within the simulated interval", key="sample_times_s")
+    return sample_times
+
+
+def _loop_window(loop_window_s, period, t_start, t_end, duration, warnings):
+    """The loop-area window (s): the last motion period by default, else the whole run (said in ``warnings``)."""
+    if loop_window_s is None:
+        if period is not None and duration >= period * (1 - 1e-12):
+            return (t_end - period, t_end)
+        if period is not None:
+            # a loop area is a closed cycle's; over less than one it is only the work done so far
+            warnings.append(f"the run ({duration:g} s) is shorter than one motion period ({period:g} s): "
+                            "the loop area is the work over the whole run, not a closed cycle's")
+        return (t_start, t_end)
+    window = (float(loop_window_s[0]), float(loop_window_s[1]))
+    if not (t_start <= window[0] < window[1] <= t_end + 1e-12):
+        raise InputError(f"loop window {window} must lie within {t_start}..{t_end} s", key="loop_window_s")
+    return window
 
 def control_damping(damper, stop_control, control_initial):
     """``(stop_damping, damping_initial)``: the damping at each stop's control and at the start, N s/m.

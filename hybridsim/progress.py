@@ -23,7 +23,8 @@ from __future__ import annotations
 import sys
 
 
-def _terminal(stream):
+def is_terminal(stream):
+    """True where ``stream`` is a terminal (progress drawn or rewritten in place), False for a file, a pipe or a closed stream."""
     isatty = getattr(stream, "isatty", None)
     try:
         return bool(isatty and isatty())
@@ -59,7 +60,7 @@ class Progress:
         self.count_lines = count_lines
         self.stream = sys.stderr if stream is None else stream
         self._bar = None
-        if not quiet and _terminal(self.stream):
+        if not quiet and is_terminal(self.stream):
             try:
                 from tqdm import tqdm
             except ImportError:  # the plain lines are the fallback, never an error

@@ -112,7 +112,15 @@ def test_fit_shows_a_bar_only_in_a_terminal_without_quiet(one_recording, monkeyp
     result = fit_recordings(one_recording, nominal_config(), holdout=[], progress=True, quiet=quiet, max_nfev=4)
     text = stream.getvalue()
     assert ("evaluations" in text) == bar  # the bar's unit
-    assert ("\rfit: evaluation 1, cost" in text) == (not bar)  # the line rewritten in place, as before
+    if terminal and not bar:
+        assert "\rfit: evaluation 1, cost" in text  # the line rewritten in place, as before
+    if not terminal:
+        # a log: one line per residual evaluation, none for a Jacobian's base point (the same cost)
+        evaluations = [line for line in text.splitlines() if line.startswith("fit: evaluation")]
+        assert evaluations and "\r" not in text
+        costs = [line.split("cost ")[1] for line in evaluations]
+        # the Jacobian's line repeated the residual's cost just before it
+        assert all(a != b for a, b in zip(costs, costs[1:])), evaluations
     assert ("fit: step 2, stiffness" in text) == (not bar)  # the updating procedure's lines
     # the report changes nothing of the fit
     silent = fit_recordings(one_recording, nominal_config(), holdout=[], max_nfev=4)

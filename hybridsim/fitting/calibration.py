@@ -38,7 +38,7 @@ from hybridsim.fitting.preparation import (
     split_holdout,
 )
 from hybridsim.fitting.result import FULL_KEYS, FitResult, config_with_damper
-from hybridsim.progress import Progress
+from hybridsim.progress import Progress, is_terminal
 from hybridsim.fitting.scan import SCAN_RETUNED, scan_start
 from hybridsim.fitting.updating import (
     stiffness_from_flow_reversal,
@@ -116,7 +116,7 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
     with Progress(max_nfev, description="fit", unit="evaluations", quiet=quiet, count_lines=False) as bar:
         result = _fit(recordings, config, free, holdout, start, updating, threads, bar if bar.shows_bar else True,
                       max_nfev, effects, force_offsets, stop, memo)
-    if not bar.shows_bar:
+    if not bar.shows_bar and is_terminal(sys.stderr):
         print(file=sys.stderr)  # ends the evaluation line rewritten in place
     return result
 

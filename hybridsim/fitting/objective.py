@@ -23,6 +23,7 @@ from hybridsim.effects import assemble
 from hybridsim.errors import InputError
 from hybridsim.fitting.parameters import model_of
 from hybridsim.model.valve import damper_function_is_increasing
+from hybridsim.progress import is_terminal
 
 #: Residual scale of a point outside the model (a valve force that falls with speed), relative to the start.
 WALL_FACTOR = 10.0
@@ -162,8 +163,13 @@ class Objective:
         if hasattr(self.progress, "update"):  # a bar (hybridsim.progress.Progress) of max_nfev residuals
             # the optimiser's max_nfev counts residual evaluations; a Jacobian only moves the note
             self.progress.update(0 if with_jacobian else 1, status=f"cost {0.5 * residual @ residual:.6g}")
-        elif self.progress:
-            print(f"\rfit: evaluation {self.nfev}, cost {0.5 * residual @ residual:.6g}   ", end="", file=sys.stderr, flush=True)
+        elif self.progress and not with_jacobian:
+            # a Jacobian's base point is the last residual's: the same cost, so no line of its own
+            text = f"fit: evaluation {self.nfev}, cost {0.5 * residual @ residual:.6g}"
+            if is_terminal(sys.stderr):
+                print(f"\r{text}   ", end="", file=sys.stderr, flush=True)  # rewritten in place
+            else:
+                print(text, file=sys.stderr, flush=True)  # a log: one line each
         return residual, jacobian
 
     def _difference_point(self, vector, j):
@@ -178,3 +184,4 @@ class Objective:
             if sign == 0.0 or self.inside(shifted):
                 break
         return sign, shifted
+

@@ -17,7 +17,8 @@ if importlib.util.find_spec("xdist") is not None:
         # A file's tests stay in one process, so a module-scoped fixture (a whole diagnosis) runs
         # once. Chosen here, not by `--dist loadfile` in pyproject's addopts: pytest-benchmark takes
         # any --dist for a parallel run and would refuse the README's --benchmark-only. xdist's
-        # default for -n is "load"; another --dist the user gives is left to xdist (None).
+        # default for -n is "load" (so an explicit --dist load reads the same and is taken too);
+        # another --dist the user gives is left to xdist (None).
         if config.getoption("dist") != "load":
             return None
         from xdist.scheduler import LoadFileScheduling

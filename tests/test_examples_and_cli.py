@@ -261,6 +261,14 @@ def test_a_sample_rate_that_would_fill_the_memory_is_refused(capsys):
     assert 0.1 * 1e9 > MAX_OUTPUT_SAMPLES
     assert main(["simulate", "--duration-s", "0.1", "--sample-hz", "1e9"]) == 2
     assert "key '--sample-hz'" in capsys.readouterr().err
+    # 1e308 Hz: the count is infinite before it is an integer (it once exited 1 converting it)
+    assert main(["simulate", "--duration-s", "10", "--sample-hz", "1e308"]) == 2
+    assert "key '--sample-hz'" in capsys.readouterr().err
+
+
+def test_an_existing_writable_file_outside_a_writable_folder_is_an_output(capsys):
+    # /dev/null exists and is writable wherever /dev itself is not
+    assert main(["simulate", "--duration-s", "0.5", "--json", "/dev/null"]) == 0
 
 
 def test_a_run_shorter_than_a_period_says_its_loop_area_is_not_a_cycles(tmp_path, capsys):

@@ -118,9 +118,9 @@ def test_fit_shows_a_bar_only_in_a_terminal_without_quiet(one_recording, monkeyp
         # a log: one line per residual evaluation, none for a Jacobian's base point (the same cost)
         evaluations = [line for line in text.splitlines() if line.startswith("fit: evaluation")]
         assert evaluations and "\r" not in text
-        costs = [line.split("cost ")[1] for line in evaluations]
-        # the Jacobian's line repeated the residual's cost just before it
-        assert all(a != b for a, b in zip(costs, costs[1:])), evaluations
+        # numbered 1, 2, 3, ...: a Jacobian's base point (it repeated the cost just before it) has no line
+        numbers = [int(line.split(",")[0].split()[-1]) for line in evaluations]
+        assert numbers == list(range(1, len(numbers) + 1)), evaluations
     assert ("fit: step 2, stiffness" in text) == (not bar)  # the updating procedure's lines
     # the report changes nothing of the fit
     silent = fit_recordings(one_recording, nominal_config(), holdout=[], max_nfev=4)

@@ -105,11 +105,11 @@ BAD = [
     ("digit-group underscore", lambda L: replace_cell(L, 60, 2, "6_60.1"), 61, "F_kN", "not a number"),
     ("non-ASCII digits", lambda L: replace_cell(L, 61, 3, "\u0660.\u0665"), 62, "E_kV_per_mm", "not a number"),
     # the metadata frequency stands in for the motion's wherever a test's frequency is needed
-    ("metadata frequency zero", lambda L: [L[0], "# frequency_Hz: 0"] + L[2:], 2, "frequency_Hz", "positive finite number"),
-    ("metadata frequency negative", lambda L: [L[0], "# frequency_Hz: -2"] + L[2:], 2, "frequency_Hz", "positive finite"),
-    ("metadata frequency nan", lambda L: [L[0], "# frequency_Hz: nan"] + L[2:], 2, "frequency_Hz", "positive finite"),
-    ("metadata frequency text", lambda L: [L[0], "# frequency_Hz: two"] + L[2:], 2, "frequency_Hz", "positive finite"),
-    ("metadata frequency above Nyquist", lambda L: [L[0], "# frequency_Hz: 2e6"] + L[2:], 2, "frequency_Hz", "Nyquist"),
+    ("metadata frequency zero", lambda L: [L[0], "# frequency_Hz: 0"] + L[2:], 2, None, "positive finite number"),
+    ("metadata frequency negative", lambda L: [L[0], "# frequency_Hz: -2"] + L[2:], 2, None, "positive finite"),
+    ("metadata frequency nan", lambda L: [L[0], "# frequency_Hz: nan"] + L[2:], 2, None, "positive finite"),
+    ("metadata frequency text", lambda L: [L[0], "# frequency_Hz: two"] + L[2:], 2, None, "positive finite"),
+    ("metadata frequency above Nyquist", lambda L: [L[0], "# frequency_Hz: 2e6"] + L[2:], 2, None, "Nyquist"),
 ]
 
 
@@ -123,6 +123,15 @@ def test_bad_input_names_file_line_and_column(tmp_path, name, mutate, line, colu
     assert error.file == str(path)
     assert error.line == line
     assert error.column == column
+
+
+def test_a_metadata_frequency_is_named_as_a_key_and_may_carry_its_unit(tmp_path):
+    lines = good_csv()
+    with pytest.raises(InputError) as caught:
+        read_recording(write(tmp_path, [lines[0], "# frequency_Hz: 0"] + lines[2:], name="zero.csv"))
+    assert caught.value.key == "frequency_Hz" and caught.value.line == 2 and "key 'frequency_Hz'" in str(caught.value)
+    # the key's own unit written out is the same number
+    assert read_recording(write(tmp_path, [lines[0], "# frequency_Hz: 2 Hz"] + lines[2:], name="unit.csv")).frequency_Hz == 2.0
 
 
 @pytest.mark.parametrize("given, warned", [("2.0", False), ("2.3", False), ("3.0", True), ("1.5", True)])

@@ -521,32 +521,44 @@ def _nearest_existing(path):
 def _check_output_paths(args):
     """Refuse, before any work, an output path that cannot be written (bad input: exit 2, the option named).
 
-    A file's folder must exist (as the shell's own redirections ask); an output folder is
-    created by its command, so only its nearest existing part must be a writable folder, and
-    the folder itself must not be a file.
+    A file's folder must exist (as the shell's own redirections ask), and the file be writable
+    where it exists (``/dev/stdout`` is); an output folder is created by its command, so only
+    its nearest existing part must be a writable folder, and the folder itself not a file.
     """
     files = dict(_OUTPUT_FILES, out="--out") if args.command == "sweep" else dict(_OUTPUT_FILES)
-    for attribute, option in files.items():
-        value = getattr(args, attribute, None)
+    checks = [(getattr(args, attribute, None), option, _output_file_problem) for attribute, option in files.items()]
+    if args.command != "sweep":
+        checks.append((getattr(args, "out", None), "--out", _output_folder_problem))
+    for value, option, problem_of in checks:
         if not value:
             continue
-        path = Path(value)
-        if path.is_dir():
-            raise InputError(f"{value} is a folder; give a file name", key=option)
-        if not path.parent.is_dir():
-            raise InputError(f"the folder {path.parent} does not exist", key=option)
-        if not os.access(path.parent, os.W_OK):
-            raise InputError(f"the folder {path.parent} is not writable", key=option)
-    value = getattr(args, "out", None) if args.command != "sweep" else None
-    if value:
-        path = Path(value)
-        if path.exists() and not path.is_dir():
-            raise InputError(f"{value} is a file; give a folder for the outputs", key="--out")
-        existing = _nearest_existing(path)
-        if not existing.is_dir():
-            raise InputError(f"{existing} is a file, so the folder {value} cannot be made", key="--out")
-        if not os.access(existing, os.W_OK):
-            raise InputError(f"the folder {existing} is not writable", key="--out")
+        try:
+            problem = problem_of(value)
+        except OSError as error:  # a folder on the way that cannot be searched
+            problem = f"cannot be reached: {error.strerror or error}"
+        if problem:
+            raise InputError(problem, key=option)
+
+
+def _output_file_problem(value):
+    path = Path(value)
+    if path.is_dir():
+        return f"{value} is a folder; give a file name"
+    if path.exists():
+        return None if os.access(path, os.W_OK) else f"{value} is not writable"
+    if not path.parent.is_dir():
+        return f"the folder {path.parent} does not exist"
+    return None if os.access(path.parent, os.W_OK) else f"the folder {path.parent} is not writable"
+
+
+def _output_folder_problem(value):
+    path = Path(value)
+    if path.exists() and not path.is_dir():
+        return f"{value} is a file; give a folder for the outputs"
+    existing = _nearest_existing(path)
+    if not existing.is_dir():
+        return f"{existing} is a file, so the folder {value} cannot be made"
+    return None if os.access(existing, os.W_OK) else f"the folder {existing} is not writable"
 
 
 def main(argv=None):

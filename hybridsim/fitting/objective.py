@@ -88,6 +88,7 @@ class Objective:
         self.weights = [p.residual_weight for p in self.fit_set]
         self.steps = parameters.steps(start)
         self.nfev = 0
+        self.residual_evaluations = 0  # nfev without the Jacobians' base points: the count the progress shows
         self._last = (None, None, None)
         self._point_forces = None  # per recording, the model force at the last point simulated
         self.memo = memo
@@ -154,6 +155,7 @@ class Objective:
                                            for j in range(vector.size)])
                 jacobian_parts.append(centred(columns, self.force_offsets))
         self.nfev += 1
+        self.residual_evaluations += 0 if with_jacobian else 1
         residual = np.concatenate(residual_parts)
         jacobian = np.vstack(jacobian_parts) if with_jacobian else None
         self._last = (key, residual, jacobian)
@@ -165,7 +167,7 @@ class Objective:
             self.progress.update(0 if with_jacobian else 1, status=f"cost {0.5 * residual @ residual:.6g}")
         elif self.progress and not with_jacobian:
             # a Jacobian's base point is the last residual's: the same cost, so no line of its own
-            text = f"fit: evaluation {self.nfev}, cost {0.5 * residual @ residual:.6g}"
+            text = f"fit: evaluation {self.residual_evaluations}, cost {0.5 * residual @ residual:.6g}"
             if is_terminal(sys.stderr):
                 print(f"\r{text}   ", end="", file=sys.stderr, flush=True)  # rewritten in place
             else:

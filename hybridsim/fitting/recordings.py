@@ -131,7 +131,7 @@ class Recording:
     def frequency_Hz(self):
         """From metadata ``frequency_Hz`` when given (checked when read), else from the zero crossings."""
         if "frequency_Hz" in self.metadata:
-            return float(self.metadata["frequency_Hz"])
+            return metadata_frequency(self.metadata["frequency_Hz"])
         return self.cycles / (self.t_s[-1] - self.t_s[0])
 
     @property
@@ -413,6 +413,15 @@ def read_recording(path, *, config=None):
 FREQUENCY_METADATA_RATIO = 1.25
 
 
+def metadata_frequency(text):
+    """The number of a ``frequency_Hz`` metadata value (``"2.5"``, or ``"2.5 Hz"`` with the key's own unit), Hz; NaN if none."""
+    number = text[:-2].rstrip() if text.endswith("Hz") else text
+    try:
+        return _decimal_number(number)
+    except ValueError:
+        return math.nan
+
+
 def _check_metadata_frequency(metadata, metadata_lines, path, crossing_frequency_Hz, interval_s):
     """Refuse a ``frequency_Hz`` metadata value that is not a positive finite number; report one the motion contradicts.
 
@@ -427,15 +436,14 @@ def _check_metadata_frequency(metadata, metadata_lines, path, crossing_frequency
         return []
     text = metadata["frequency_Hz"]
     line = metadata_lines.get("frequency_Hz")
-    try:
-        value = _decimal_number(text)
-    except ValueError:
-        value = math.nan
+    value = metadata_frequency(text)
     if not (math.isfinite(value) and value > 0.0):
-        _fail(f"metadata frequency_Hz must be a positive finite number of Hz, got {text!r}", path, line, "frequency_Hz")
+        raise InputError(f"metadata frequency_Hz must be a positive finite number of Hz, got {text!r}",
+                         file=path, line=line, key="frequency_Hz")
     if value >= 0.5 / interval_s:
-        _fail(f"metadata frequency_Hz {value:g} Hz is at or above the sampling's Nyquist frequency "
-              f"({0.5 / interval_s:g} Hz): not the frequency of this motion", path, line, "frequency_Hz")
+        raise InputError(f"metadata frequency_Hz {value:g} Hz is at or above the sampling's Nyquist frequency "
+                         f"({0.5 / interval_s:g} Hz): not the frequency of this motion", file=path, line=line,
+                         key="frequency_Hz")
     ratio = value / crossing_frequency_Hz if crossing_frequency_Hz > 0.0 else math.inf
     if not (1.0 / FREQUENCY_METADATA_RATIO <= ratio <= FREQUENCY_METADATA_RATIO):
         where = f"line {line}" if line is not None else "metadata"

@@ -199,10 +199,11 @@ def _sample_times(sample_times_s, sample_hz, t_start, t_end, duration, dt):
     if sample_times_s is None:
         if not (math.isfinite(sample_hz) and sample_hz > 0):
             raise InputError(f"sample rate must be > 0, got {sample_hz}", key="sample_hz")
-        n = int(math.floor(duration * sample_hz + 1e-9)) + 1
-        if n > MAX_OUTPUT_SAMPLES:
-            raise InputError(f"{duration:g} s at {sample_hz:g} Hz is {n:.3g} output samples, more than the "
+        span = duration * sample_hz  # compared as a float: 1e308 Hz is inf here, which math.floor cannot take
+        if not span < MAX_OUTPUT_SAMPLES:
+            raise InputError(f"{duration:g} s at {sample_hz:g} Hz is {span + 1:.3g} output samples, more than the "
                              f"{MAX_OUTPUT_SAMPLES:.0e} a run keeps in memory", key="sample_hz")
+        n = int(math.floor(span + 1e-9)) + 1
         return t_start + np.arange(n, dtype=np.float64) / float(sample_hz)
     sample_times = np.ascontiguousarray(sample_times_s, dtype=np.float64)
     if sample_times.ndim != 1 or sample_times.size == 0 or (sample_times.size > 1 and np.any(np.diff(sample_times) <= SAMPLE_TOLERANCE * dt)):

@@ -48,7 +48,7 @@ def synthetic_recording(damper, *, frequency_Hz, amplitude_m, field, duration_s,
     cycles = count_cycles(result.t, x)
     return Recording(
         path=name, t_s=result.t.copy(), x_m=x, force_N=force, control=control, control_unit=damper.control_unit,
-        temperature_K=None, metadata={"frequency_Hz": repr(frequency_Hz)}, sample_interval_s=1.0 / sample_hz,
+        temperature_K=None, metadata={"frequency_Hz": repr(float(frequency_Hz))}, sample_interval_s=1.0 / sample_hz,
         cycles=float(cycles),
     )
 

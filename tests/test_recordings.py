@@ -180,6 +180,19 @@ def test_empty_folder_and_stray_files(tmp_path):
         read_recording_set(tmp_path / "absent")
 
 
+def test_a_subfolder_of_recordings_is_refused_and_other_subfolders_and_hidden_files_skipped(tmp_path):
+    write(tmp_path, good_csv())
+    (tmp_path / "figures").mkdir()
+    (tmp_path / "figures" / "loop.png").write_bytes(b"\x89PNG")
+    (tmp_path / ".DS_Store").write_bytes(b"\x00")
+    assert [r.name for r in read_recording_set(tmp_path)] == ["rec.csv"]
+    (tmp_path / "day2").mkdir()
+    write(tmp_path / "day2", good_csv(), name="second.csv")
+    with pytest.raises(InputError, match="subfolder holding recordings") as caught:
+        read_recording_set(tmp_path)
+    assert caught.value.file.endswith("day2") and "second.csv" in str(caught.value)
+
+
 def test_cli_exit_2_on_bad_recording(tmp_path):
     folder = tmp_path / "set"
     folder.mkdir()

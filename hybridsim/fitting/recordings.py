@@ -550,8 +550,10 @@ def read_recording_set(folder, *, config=None):
     ------
     InputError
         An empty folder, a folder that does not exist, or any bad file (its
-        own message); other files in the folder are refused too, so nothing is
-        silently left out.
+        own message); other files in the folder are refused too, and so is a
+        subfolder holding ``.csv`` or ``.mat`` files, so nothing is silently left
+        out (hidden files, such as ``.DS_Store``, and other subfolders, such as
+        an output's ``figures/``, are skipped).
     """
     folder = Path(folder)
     if not folder.is_dir():
@@ -560,6 +562,12 @@ def read_recording_set(folder, *, config=None):
     recordings = []
     for path in files:
         if path.is_dir():
+            # an output folder (figures/) is skipped; one holding recordings would be left out unseen
+            held = sorted(q.name for q in path.iterdir() if q.suffix.lower() in (".csv", ".mat") and not q.name.startswith("."))
+            if held:
+                raise InputError(f"a subfolder holding recordings ({', '.join(held[:3])}{', ...' if len(held) > 3 else ''}): "
+                                 "a set is read from one folder, so these would be left out; move them up, or give "
+                                 "the subfolder as the set", file=path)
             continue
         if path.suffix.lower() not in (".csv", ".mat"):
             if path.name in ("LICENSE", "README.md", "README", "config.toml"):

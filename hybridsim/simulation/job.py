@@ -193,7 +193,6 @@ def prepare(model, motion, field_input, *, duration_s=None, t_start_s=0.0, dt_s=
                float(x1_initial_m), tuple(warnings))
 
 
-
 def _sample_times(sample_times_s, sample_hz, t_start, t_end, duration, dt):
     """The output sample times (s): ``sample_times_s`` checked, or ``sample_hz`` from ``t_start``."""
     if sample_times_s is None:
@@ -228,6 +227,7 @@ def _loop_window(loop_window_s, period, t_start, t_end, duration, warnings):
     if not (t_start <= window[0] < window[1] <= t_end + 1e-12):
         raise InputError(f"loop window {window} must lie within {t_start}..{t_end} s", key="loop_window_s")
     return window
+
 
 def control_damping(damper, stop_control, control_initial):
     """``(stop_damping, damping_initial)``: the damping at each stop's control and at the start, N s/m.

@@ -299,3 +299,11 @@ def test_a_control_beyond_an_mr_range_is_not_told_about_er_breakdown(capsys):
     assert "30 A is beyond" in err and "ER fluids" not in err
     assert main(["simulate", "--field-kv-mm", "nan", "--duration-s", "0.5"]) == 2
     assert "key '--field-kv-mm/--field-schedule'" in capsys.readouterr().err
+
+
+def test_an_amplitude_beyond_the_stroke_is_bad_input(capsys):
+    # 1e300 mm once ran into the integrator and exited 1 as a numerical instability
+    for amplitude in ("1e300", "600"):
+        assert main(["simulate", "--amplitude-mm", amplitude, "--duration-s", "0.5"]) == 2
+        assert "key '--amplitude-mm'" in capsys.readouterr().err
+    assert main(["simulate", "--amplitude-mm", "50", "--frequency-hz", "0.5", "--duration-s", "2"]) == 0

@@ -73,6 +73,7 @@ def _add_quiet_option(parser):
 
 
 def _inputs(args):
+    from hybridsim.fitting.recordings import DEFAULT_STROKE_M
     from hybridsim.model.config import load_config
     from hybridsim.model.inputs import FieldSchedule, SineMotion
 
@@ -86,6 +87,10 @@ def _inputs(args):
         value = getattr(args, name)
         if not math.isfinite(value):
             raise InputError(f"must be finite, got {value}", key="--" + name.replace("_", "-"))
+    if abs(args.amplitude_mm) * 1e-3 > DEFAULT_STROKE_M:
+        # the stroke a recording is held to: beyond it the run is a unit slip, not a damper test
+        raise InputError(f"{args.amplitude_mm:g} mm is beyond the stroke (|x| <= {DEFAULT_STROKE_M * 1e3:g} mm) "
+                         "that recordings are held to: wrong unit?", key="--amplitude-mm")
     return config, motion, field
 
 

@@ -266,8 +266,8 @@ def test_a_sample_rate_that_would_fill_the_memory_is_refused(capsys):
     assert "key '--sample-hz'" in capsys.readouterr().err
 
 
-def test_an_existing_writable_file_outside_a_writable_folder_is_an_output(capsys):
-    # /dev/null exists and is writable wherever /dev itself is not
+def test_an_existing_writable_file_is_an_output_whatever_its_folder(capsys):
+    # /dev/null: the file itself is checked (for a user other than root its folder /dev is not writable)
     assert main(["simulate", "--duration-s", "0.5", "--json", "/dev/null"]) == 0
 
 

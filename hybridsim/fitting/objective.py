@@ -186,4 +186,3 @@ class Objective:
             if sign == 0.0 or self.inside(shifted):
                 break
         return sign, shifted
-

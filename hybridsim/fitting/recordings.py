@@ -514,8 +514,8 @@ def count_cycles(t, x):
     A crossing is counted with hysteresis (a Schmitt trigger): the mean-removed
     displacement must pass from below ``-b`` to above ``+b`` or back, ``b`` being
     :data:`CROSSING_BAND` of its half range, so noise that dithers about zero near
-    a crossing counts once (without the band, a 3 Hz test with 0.1 % displacement noise
-    read 4.3 Hz).  The frequency is taken between the first and last crossings of each
+    a crossing counts once (without the band, a 2.97 Hz test of the truth generator, its
+    displacement noise 0.1-0.3 % of the amplitude, read 4.28 Hz).  The frequency is taken between the first and last crossings of each
     direction (each crossing time interpolated where the signal passes its band's edge),
     so a test that starts at a crossing is not over-counted.
     """
@@ -543,6 +543,10 @@ def count_cycles(t, x):
     return float(periods / spans * (t[-1] - t[0]))
 
 
+#: The files a recording set is read from.
+RECORDING_SUFFIXES = (".csv", ".mat")
+
+
 def read_recording_set(folder, *, config=None):
     """Read every ``*.csv`` and ``*.mat`` in ``folder`` (sorted by name).
 
@@ -563,13 +567,13 @@ def read_recording_set(folder, *, config=None):
     for path in files:
         if path.is_dir():
             # an output folder (figures/) is skipped; one holding recordings would be left out unseen
-            held = sorted(q.name for q in path.iterdir() if q.suffix.lower() in (".csv", ".mat") and not q.name.startswith("."))
+            held = sorted(q.name for q in path.iterdir() if q.suffix.lower() in RECORDING_SUFFIXES and not q.name.startswith("."))
             if held:
                 raise InputError(f"a subfolder holding recordings ({', '.join(held[:3])}{', ...' if len(held) > 3 else ''}): "
                                  "a set is read from one folder, so these would be left out; move them up, or give "
                                  "the subfolder as the set", file=path)
             continue
-        if path.suffix.lower() not in (".csv", ".mat"):
+        if path.suffix.lower() not in RECORDING_SUFFIXES:
             if path.name in ("LICENSE", "README.md", "README", "config.toml"):
                 continue
             raise InputError("not a recording (expected .csv or .mat)", file=path)

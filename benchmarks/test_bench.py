@@ -240,8 +240,12 @@ def test_startup_cold_and_warm(benchmark):
     print(f"\nhybridsim simulate: cold numba cache {cold:.2f} s, warm {warm:.2f} s (wall, including Python start-up)")
 
 
-@pytest.mark.parametrize("name", ["none", "fluid_inertia", "seal_friction", "entrained_air", "thermal_drift",
-                                  "field_lag", "flow_yield_loss", "channel_skew"])
+#: fluid_inertia's second form: the generator's 2 kg behind a joint holding 0.4 of the locked compliance
+JOINT = {"fluid_inertia": {"fluid_mass_kg": 2.0, "joint_compliance_share": 0.4}}
+
+
+@pytest.mark.parametrize("name", ["none", "fluid_inertia", "fluid_inertia_behind_a_joint", "seal_friction",
+                                  "entrained_air", "thermal_drift", "field_lag", "flow_yield_loss", "channel_skew"])
 def test_ns_per_step_with_each_extension(benchmark, name):
     """Technique 1 per-step cost with one candidate effect switched on (2 Hz, 2 kV/mm, dt 1e-5, 1 s).
 
@@ -250,7 +254,8 @@ def test_ns_per_step_with_each_extension(benchmark, name):
     """
     from hybridsim import effects as catalogue
 
-    effects = None if name == "none" else {name: catalogue.get(name).generator}
+    effects = JOINT if name == "fluid_inertia_behind_a_joint" else None if name == "none" else {
+        name: catalogue.get(name).generator}
 
     def job(chosen):
         return lambda: simulate(CONFIG, MOTION, 2.0, duration_s=1.0, dt_s=1e-5, sample_hz=1000.0, effects=chosen)

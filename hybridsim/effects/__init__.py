@@ -17,6 +17,9 @@ False
 from __future__ import annotations
 
 from hybridsim.effects._base import (
+    JOINT_MAX_SUBSTEPS,
+    JOINT_STEP_LIMIT,
+    JOINT_STEP_RATE,
     REGISTRY,
     Assembly,
     Effect,
@@ -49,5 +52,5 @@ for _module in (fluid_inertia, seal_friction, entrained_air, thermal_drift, fiel
 # the open vocabulary's term: registered, but not a catalogue candidate (Effect.catalogue)
 register(discovered.EFFECT)
 
-__all__ = ["Assembly", "assemble", "Effect", "EffectContext", "Parameter", "REGISTRY", "catalogue_names", "get", "names",
+__all__ = ["JOINT_MAX_SUBSTEPS", "JOINT_STEP_LIMIT", "JOINT_STEP_RATE", "Assembly", "assemble", "Effect", "EffectContext", "Parameter", "REGISTRY", "catalogue_names", "get", "names",
            "register"]

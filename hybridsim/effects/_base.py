@@ -14,11 +14,21 @@ function that turns active effects into what a simulation runs, for all routes.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from hybridsim.kernels import layout
+
+#: Radians of a fluid joint's ringing per step that a fit's step keeps to (the trapezoidal rule's
+#: error at 0.15: about 0.1 % of the peak force, against an RK4 reference, docs/design.md).
+JOINT_STEP_RATE = 0.15
+#: Sub-steps a fit cuts its step into at most for a fluid joint's ringing.
+JOINT_MAX_SUBSTEPS = 16
+#: Radians of a fluid joint's ringing per step beyond which a simulation is refused: the trapezoidal
+#: rule stays stable, but the ringing's phase is lost.
+JOINT_STEP_LIMIT = 1.0
 
 
 @dataclass(frozen=True)
@@ -44,6 +54,11 @@ class Parameter:
     typical_size : float
         A typical non-zero size in the parameter's units, which sets a fit's finite-difference
         step where ``start`` is zero (0: the step scales with ``start``).
+    scan_partners : tuple of str
+        Other parameters of the same effect scanned together with this one: each scan value is
+        then a tuple ``(this value, partners' values...)``, so one scan compares forms that differ
+        in several parameters at once (a fluid mass at the valve, or a mass behind a joint, which
+        rings only where the joint is compliant: neither parameter shows alone).
     """
 
     name: str
@@ -55,6 +70,7 @@ class Parameter:
     fit: bool = True
     scan: tuple = ()
     typical_size: float = 0.0
+    scan_partners: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -232,6 +248,27 @@ class Assembly:
     channel_delay_s: float = 0.0
     channel_filter_periods: float = 0.0
     hysteresis: tuple = ()
+
+    @property
+    def joint_ring_rate_rad_s(self):
+        """Angular frequency (rad/s) of a fluid mass behind a compliant joint ringing against the joint and the
+        locked columns, ``sqrt((k_j + 2 k_c) / m_f)`` with ``k_j = 2 k / s``, ``k_c = k / (1 - s)``; 0 without
+        one (a fluid mass at the valve, or a massless joint, does not ring so)."""
+        mass = self.slots[layout.INERTIA_FLUID_MASS]
+        share = self.slots[layout.INERTIA_JOINT_SHARE]
+        if not (mass > 0.0 and share > layout.JOINT_RIGID_SHARE):
+            return 0.0
+        stiffness = self.damper.stiffness_N_m
+        return float(np.sqrt(2.0 * stiffness / (share * (1.0 - share) * mass)))
+
+    def fit_step_s(self, dt_s):
+        """The step a fit takes for this model where its recording asks for ``dt_s`` (s): ``dt_s`` cut into
+        whole sub-steps until a joint's ringing has at most :data:`JOINT_STEP_RATE` rad per step (at most
+        :data:`JOINT_MAX_SUBSTEPS` of them: a very light mass rings too fast to follow, and too weakly to matter)."""
+        rate = self.joint_ring_rate_rad_s
+        if rate * dt_s <= JOINT_STEP_RATE:
+            return dt_s
+        return dt_s / min(math.ceil(rate * dt_s / JOINT_STEP_RATE - 1e-9), JOINT_MAX_SUBSTEPS)
 
 
 #: name -> Effect, in catalogue order (filled by :func:`register`).

@@ -70,6 +70,9 @@ class Parameter:
     relative_step : float
     scan : tuple of float
         Start values tried before the fit (optimiser units; see :mod:`hybridsim.fitting.scan`).
+    scan_partners : tuple of str
+        Names of parameters of the same effect scanned with this one; ``scan`` then holds
+        ``(this value, partners' values...)`` tuples.
     """
 
     name: str
@@ -82,6 +85,7 @@ class Parameter:
     step_floor: float = 1.0
     relative_step: float = RELATIVE_FD_STEP
     scan: tuple = ()
+    scan_partners: tuple = ()
 
     def __post_init__(self):
         if self.transform not in TRANSFORMS:
@@ -199,7 +203,8 @@ def effect_parameters(effect, values):
     """
     return [Parameter(p.name, values[p.name], p.lower, p.upper, vary=p.fit and (not effect.sparse or values[p.name] != 0.0),
                       effect=effect.name,
-                      step_floor=abs(p.start) or p.typical_size, relative_step=EFFECT_RELATIVE_FD_STEP, scan=tuple(p.scan))
+                      step_floor=abs(p.start) or p.typical_size, relative_step=EFFECT_RELATIVE_FD_STEP, scan=tuple(p.scan),
+                      scan_partners=tuple(p.scan_partners))
             for p in effect.parameters]
 
 

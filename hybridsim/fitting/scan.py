@@ -49,13 +49,30 @@ def scan_start(objective, start, bounds, *, say=None):
     return start
 
 
+def _partner_indices(varying, j):
+    """Positions of parameter ``j``'s scan partners among the varying parameters (empty: scanned alone)."""
+    positions = []
+    for name in varying[j].scan_partners:
+        found = [i for i, p in enumerate(varying) if p.effect == varying[j].effect and p.name == name]
+        if not found:
+            raise ValueError(f"{varying[j].effect}.{varying[j].name}: scan partner {name!r} does not vary")
+        positions.append(found[0])
+    return positions
+
+
 def _best_scan_value(objective, start, j, bounds, base, base_jacobian):
     """``start`` with parameter ``j`` at its best scan value (the base re-tuned where that is better)."""
     lower, upper = bounds
     projector = np.linalg.qr(base_jacobian)[0] if base_jacobian is not None else None
+    varying = objective.parameters.varying
+    partners = _partner_indices(varying, j)
     candidates = []
-    for value in objective.parameters.varying[j].scan:
+    for value in varying[j].scan:
         trial = start.copy()
+        if partners:  # a tuple: (this parameter's value, its partners' values...)
+            value, *partner_values = value
+            for i, partner_value in zip(partners, partner_values, strict=True):
+                trial[i] = min(max(partner_value, lower[i]), upper[i])
         trial[j] = min(max(value, lower[j]), upper[j])
         residual = objective.residual(trial)
         predicted = residual - projector @ (projector.T @ residual) if projector is not None else residual

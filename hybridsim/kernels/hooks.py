@@ -47,12 +47,17 @@ MAX_ITER = 200
 
 @called_kernel
 def hook_flags(slots):
-    """(parallel on, slow states on, gas spring on, fluid mass kg) of an extension array."""
+    """(parallel on, slow states on, gas spring on, fluid mass at the valve kg) of an extension array.
+
+    A fluid mass behind a compliant joint (``inertia.joint_compliance_share`` above
+    :data:`layout.JOINT_RIGID_SHARE`) is not at the valve: 0 here (the step loop reads it apart).
+    """
     parallel = (slots[layout.PARALLEL_COULOMB_FORCE] > 0.0 or slots[layout.PARALLEL_BREAKAWAY_FORCE] > 0.0
                 or slots[layout.PARALLEL_VISCOUS] != 0.0
                 or slots[layout.PARALLEL_PRELOAD] != 0.0 or slots[layout.PARALLEL_GAS_STIFFNESS] != 0.0)
     slow = slots[layout.SLOW_FIELD_LAG] > 0.0 or slots[layout.SLOW_THERMAL_COEFF] > 0.0
-    return parallel, slow, slots[layout.SPRING_GAS_FRACTION] > 0.0, slots[layout.INERTIA_FLUID_MASS]
+    valve_mass = slots[layout.INERTIA_FLUID_MASS] if slots[layout.INERTIA_JOINT_SHARE] <= layout.JOINT_RIGID_SHARE else 0.0
+    return parallel, slow, slots[layout.SPRING_GAS_FRACTION] > 0.0, valve_mass
 
 
 # --- parallel piston forces ---------------------------------------------------------------------

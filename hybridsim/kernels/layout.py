@@ -97,7 +97,9 @@ DISCOVERED_CONSTANTS = ("yield_coeff_N", "yield_exponent", "control_lag_s", "rev
 #: with a Stribeck breakaway excess) plus a polytropic gas spring on the piston position; ``slow``:
 #: slow states stepped at step start (lagged yield force, fluid
 #: temperature); ``spring``: the gas-laden fluid column; ``inertia``: the fluid mass between spring
-#: and valve (its own flow-step solve); ``preyield``: a finite pre-yield viscosity (the locked
+#: and valve (its own flow-step solve), or, where the joint's compliance share is above
+#: :data:`JOINT_RIGID_SHARE`, behind that share of the column's compliance on the piston's side, driving
+#: the column spring (the valve then massless; the joint's loss as a damping ratio); ``preyield``: a finite pre-yield viscosity (the locked
 #: damper creeps, the biviscous Bingham beyond yield).
 SLOT_BLOCKS = (
     ("parallel", ("coulomb_force_N", "coulomb_speed_m_s", "viscous_N_s_m", "preload_N",
@@ -106,7 +108,7 @@ SLOT_BLOCKS = (
     ("slow", ("field_lag_s", "thermal_coeff_per_K", "heat_capacity_J_per_K", "cooling_W_per_K",
               "field_slew_time_s_per_kN")),
     ("spring", ("gas_fraction", "gas_pressure_Pa", "area_m2", "column_m3", "polytropic_index")),
-    ("inertia", ("fluid_mass_kg",)),
+    ("inertia", ("fluid_mass_kg", "joint_compliance_share", "joint_damping_ratio")),
     ("preyield", ("viscosity_ratio",)),
     ("discovered", DISCOVERED_TERMS + DISCOVERED_CONSTANTS),
 )
@@ -146,6 +148,11 @@ SPRING_AREA = SLOT["spring.area_m2"]
 SPRING_COLUMN = SLOT["spring.column_m3"]
 SPRING_POLYTROPIC = SLOT["spring.polytropic_index"]
 INERTIA_FLUID_MASS = SLOT["inertia.fluid_mass_kg"]
+INERTIA_JOINT_SHARE = SLOT["inertia.joint_compliance_share"]
+INERTIA_JOINT_DAMPING_RATIO = SLOT["inertia.joint_damping_ratio"]
+#: A fluid joint's compliance share at or below this is none: the fluid mass sits at the valve (a fit's
+#: start just inside the share's lower bound of 0 is that form).
+JOINT_RIGID_SHARE = 1e-9
 PREYIELD_VISCOSITY_RATIO = SLOT["preyield.viscosity_ratio"]
 DISCOVERED_FIRST = SLOT["discovered." + DISCOVERED_TERMS[0]]
 N_DISCOVERED = len(DISCOVERED_TERMS)

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import types
 
 from hybridsim.kernels import layout, roots
@@ -76,7 +77,8 @@ from hybridsim.kernels.hooks import (
 )
 from hybridsim.kernels.jit import called_kernel, inline_kernel, kernel, loop_kernel, nogil_kernel, typed_called_kernel
 from hybridsim.kernels.layout import CHATTERING, EVENT_LOCATION_FAILED, LOCKED, NONFINITE, SOLVE_FAILED, SUCCESS
-from hybridsim.kernels.motion import MOTION_SINE, motion_state_called, sampled_state, sine_advance, sine_state
+from hybridsim.kernels.motion import (JOINT_MOTION, MOTION_JOINT, MOTION_SINE, N_MOTION_PARAMS, motion_state_called,
+                                      sampled_state, sine_advance, sine_state)
 from hybridsim.kernels.steps import log_event, next_step_end, record_sample, record_window, stop_cursor
 from hybridsim.kernels.valve import damper_force, damper_speed_newton, damper_velocity_exact, spring_force
 
@@ -914,6 +916,113 @@ def general_step_start(h, lag_decay, lag_weight, yield_force, yield_command, dam
     return yield_force, damping, spring_a, spring_a + mass * a_a, v1
 
 
+@called_kernel
+def joint_drive_end(h, locked, y_a, vy_a, rod_x_a, rod_v_a, rod_x_b, rod_v_b, spring_a, v1, spring_tangent, damping,
+                    joint_mass, joint_stiffness, joint_damping, column_stiffness):  # fmt: skip
+    """(y m, y' m/s) at a step's end of the fluid mass behind a compliant joint.
+
+    ``m_j y'' = k_j (x - y) + c_j (x' - y') - kappa``: the theta method over the step of ``h`` s,
+    implicit in the joint's own terms and in the column's force taken linear in ``y`` over the
+    step: locked (x1 frozen), ``kappa_b = kappa_a + kappa' dy``; flowing, the spring in series with
+    the valve's damping over the step, ``kappa_b = kappa_a + S (dy - h x1')`` with
+    ``S = kappa' / (1 + kappa' h / 2 c)``.  The step's flow solve then meets the column's actual force
+    with the valve's own nonlinearity (the linearisation's error is second order in ``h``, and the
+    next step starts from the actual force).  ``theta`` is the trapezoidal rule's 1/2 wherever the
+    ringing (``omega = sqrt((k_j + 2 k_c) / m_j)``) has at most a radian per step, and rises toward
+    backward Euler's 1 beyond, ``1 - 1 / (2 omega h)``: a ringing the step cannot follow is damped
+    rather than left to alternate undamped with the linearisation's error (which grows without
+    bound for a light, undamped mass: a fit's point at 1 g went non-finite).  ``spring_tangent``:
+    kappa' at the step start (N/m); ``damping``: c (N s/m); ``joint_mass`` (kg, > 0),
+    ``joint_stiffness`` (N/m), ``joint_damping`` (N s/m), ``column_stiffness`` k_c (N/m); the rod's
+    position and velocity at both ends.
+    """
+    if locked:
+        slope = spring_tangent
+        drift = 0.0
+    else:
+        slope = spring_tangent / (1.0 + 0.5 * spring_tangent * h / damping)
+        drift = slope * h * v1
+    ring_step = math.sqrt((joint_stiffness + 2.0 * column_stiffness) / joint_mass) * h
+    theta = 0.5 if ring_step <= 1.0 else 1.0 - 0.5 / ring_step
+    # y' at the end is linear in the step dy: alpha dy + beta
+    alpha = 1.0 / (theta * h)
+    beta = -(1.0 - theta) / theta * vy_a
+    imbalance_a = joint_stiffness * (rod_x_a - y_a) + joint_damping * (rod_v_a - vy_a) - spring_a
+    driving = joint_stiffness * (rod_x_b - y_a) + joint_damping * rod_v_b - spring_a + drift
+    delta = ((h * (1.0 - theta) * imbalance_a + h * theta * (driving - joint_damping * beta) - joint_mass * (beta - vy_a))
+             / (joint_mass * alpha + h * theta * (joint_stiffness + slope + joint_damping * alpha)))
+    return y_a + delta, alpha * delta + beta
+
+
+@called_kernel
+def field_switch_state(t, mode, x1, v1, x, a, yield_command, damping, mass, stiffness, hedstrom_loss, transition_speed,
+                       gas_on, inertia, creep, n_events, events, slots):  # fmt: skip
+    """(mode, v1, events logged, restarted, piston force N) after a field switch without a lag.
+
+    The algebraic state re-solved under the new yield force (:func:`state_at_field_switch`), a mode
+    change logged as a field step; ``x``, ``a``: the spring's driven end (m, m/s^2).
+    """
+    spring_now = spring_of(gas_on, x - x1, yield_command, stiffness, slots)
+    new_mode, v1, restarted = state_at_field_switch(mode, v1, spring_now, yield_command, damping, hedstrom_loss,
+                                                    transition_speed, inertia, creep, slots)  # fmt: skip
+    if new_mode != mode:
+        n_events = log_event(n_events, t, x1, mode, new_mode, layout.CAUSE_FIELD_STEP, events)
+    return new_mode, v1, n_events, restarted, spring_now + mass * a
+
+
+@called_kernel
+def joint_constants(general, stiffness, slots):
+    """(on, m_f kg, k_j N/m, c_j N s/m, column k N/m) of a fluid mass behind a compliant joint (the general path).
+
+    The joint holds the share s of the locked damper's compliance 1 / 2k and the columns the rest,
+    so the static locked stiffness stays 2k: ``k_j = 2 k / s``, each column ``k / (1 - s)``; ``c_j`` from
+    the damping ratio of the ringing against the locked columns.  Off (the column ``k`` itself) for a
+    share at or below ``layout.JOINT_RIGID_SHARE`` (the mass at the valve) or a massless joint (the seed).
+    """
+    share = slots[layout.INERTIA_JOINT_SHARE]
+    mass = slots[layout.INERTIA_FLUID_MASS]
+    if not (general and share > layout.JOINT_RIGID_SHARE and mass > 0.0):
+        return False, 0.0, 0.0, 0.0, stiffness
+    joint_stiffness = 2.0 * stiffness / share
+    column = stiffness / (1.0 - share)
+    damping = 2.0 * slots[layout.INERTIA_JOINT_DAMPING_RATIO] * math.sqrt((joint_stiffness + 2.0 * column) * mass)
+    return True, mass, joint_stiffness, damping, column
+
+
+@called_kernel
+def joint_step(t, t_end, mode, y_a, vy_a, ay_a, rod_x_a, rod_v_a, rod_x_b, rod_v_b, force_a, mass, x1, v1, yield_force,
+               stiffness, damping, gas_on, column, joint_mass, joint_stiffness, joint_damping, params):  # fmt: skip
+    """The joint's mass at the step end (y, y', y''), its motion over the step written into ``params``.
+
+    ``params[JOINT_MOTION:]`` becomes the motion of the step from ``t`` to ``t_end`` (a cubic Hermite
+    through both ends, ``motion.MOTION_JOINT``), which the step's pieces and event searches then read
+    in place of the piston's.  ``force_a`` is the step start's column force plus ``mass * ay_a``.
+    """
+    h = t_end - t
+    spring_start = force_a - mass * ay_a
+    tangent = spring_tangent_of(gas_on, y_a - x1, spring_start, yield_force, stiffness, column)
+    y_b, vy_b = joint_drive_end(h, mode == LOCKED, y_a, vy_a, rod_x_a, rod_v_a, rod_x_b, rod_v_b, spring_start, v1,
+                                tangent, damping, joint_mass, joint_stiffness, joint_damping, stiffness)  # fmt: skip
+    acceleration = (vy_b - vy_a) / h
+    params[JOINT_MOTION], params[JOINT_MOTION + 1], params[JOINT_MOTION + 2], params[JOINT_MOTION + 3] = t, t_end, y_a, y_b
+    params[JOINT_MOTION + 4], params[JOINT_MOTION + 5], params[JOINT_MOTION + 6] = vy_a, vy_b, acceleration
+    return y_b, vy_b, acceleration
+
+
+@called_kernel
+def joint_rod_work(work_before, h, rod_x_a, rod_v_a, rod_a_a, rod_x_b, rod_v_b, rod_a_b, y_a, vy_a, y_b, vy_b, mass,
+                   joint_stiffness, joint_damping, slots):  # fmt: skip
+    """(work J, |rod force| N at the end) after a step of ``h`` s with a compliant fluid joint: the rod's trapezoid.
+
+    The rod carries the piston mass's force, the joint's ``k_j (x - y) + c_j (x' - y')`` and the parallel forces.
+    """
+    force_a = (mass * rod_a_a + joint_stiffness * (rod_x_a - y_a) + joint_damping * (rod_v_a - vy_a)
+               + parallel_force(rod_x_a, rod_v_a, slots))
+    force_b = (mass * rod_a_b + joint_stiffness * (rod_x_b - y_b) + joint_damping * (rod_v_b - vy_b)
+               + parallel_force(rod_x_b, rod_v_b, slots))
+    return work_before + 0.5 * (force_a * rod_v_a + force_b * rod_v_b) * h, abs(force_b)
+
+
 @kernel
 def discovered_start(discovered, t, x, v, mode, yield_command, slots):
     """The discovered force's state at the start (which counts as a piston reversal).
@@ -932,7 +1041,8 @@ def needs_hooks(slots):
     parallel_on, slow_on, gas_on, fluid_mass = hook_flags(slots)
     creep_on = slots[layout.PREYIELD_VISCOSITY_RATIO] > 0.0
     # the discovered force rides on the parallel hook's branches (its own flag inside)
-    return parallel_on or slow_on or gas_on or fluid_mass > 0.0 or creep_on or discovered_on(slots)
+    joint_on = slots[layout.INERTIA_JOINT_SHARE] > layout.JOINT_RIGID_SHARE and slots[layout.INERTIA_FLUID_MASS] > 0.0
+    return parallel_on or slow_on or gas_on or fluid_mass > 0.0 or creep_on or joint_on or discovered_on(slots)
 
 
 @nogil_kernel
@@ -1039,7 +1149,11 @@ def run_hooked_loop(
 ):  # fmt: skip
     """The hooks' half of :func:`run_lock_logic` (see :func:`run_seed_loop`); any hooks, or none."""
     _, slow_on, gas_on, fluid_mass = hook_flags(slots)
-    return _hooked_step_loop(slow_on or gas_on or fluid_mass > 0.0, t_start, dt, motion_code, params, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,
+    general = (slow_on or gas_on or fluid_mass > 0.0
+               or (slots[layout.INERTIA_JOINT_SHARE] > layout.JOINT_RIGID_SHARE and slots[layout.INERTIA_FLUID_MASS] > 0.0))
+    motion = np.zeros(N_MOTION_PARAMS)  # the caller's motion, with room for a compliant fluid joint's step
+    motion[:params.size] = params
+    return _hooked_step_loop(general, t_start, dt, motion_code, motion, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,
         yield_force_initial, damping, stiffness, mass, hedstrom_loss, transition_speed, x1_initial, max_switches_per_step,
         locate_events, slots, out, events, summary)  # fmt: skip
 
@@ -1079,11 +1193,11 @@ def _step_loop_for(hooked):
         """The fused step loop of :func:`run_lock_logic`.
 
         ``general``: the general path (the literal False in the seed model's loop).  The
-        parallel-force hook is on wherever the hooks are (``hooked``).  Only per-step helpers
+        parallel-force hook is on wherever the hooks are (``hooked``).  ``params`` (the hooks' loop's) has
+        room for a compliant fluid joint's step (``motion.N_MOTION_PARAMS``).  Only per-step helpers
         where a call costs time are IR-inlined; the rest is called (``jit.called_kernel``, LLVM
         inlines the small ones).
         """
-        k = stiffness
         fy = yield_force_initial
         fy_command = yield_force_initial
         c = damping
@@ -1097,6 +1211,9 @@ def _step_loop_for(hooked):
         # a fluid mass keeps its own rigid stick
         creep = hooked and slots[layout.PREYIELD_VISCOSITY_RATIO] > 0.0 and not inertia
         discovered = hooked and discovered_on(slots)
+        # with a fluid mass behind a compliant joint, x_a, v_a, a_a (and x_b, v_b, a_b) are that mass's, rod_* the piston's
+        joint, joint_mass, joint_stiffness, joint_damping, k = (
+            joint_constants(general, stiffness, slots) if hooked else (False, 0.0, 0.0, 0.0, stiffness))
         x1 = x1_initial
         t = t_start
         x, v, a = motion_state_called(t, motion_code, params, tt, xx, vv, aa)
@@ -1122,7 +1239,7 @@ def _step_loop_for(hooked):
         sin_phase = math.sin(params[1] * t + params[2]) if rotate else 0.0
         cos_phase = math.cos(params[1] * t + params[2]) if rotate else 1.0
         rotations = 0
-        x_a, v_a, a_a = x, v, a
+        x_a, v_a, a_a = rod_x, rod_v, rod_a = x, v, a  # a joint starts relaxed, its mass moving with the piston
         force_a = spring_a + mass * a_a
         parallel_a = parallel_force(x_a, v_a, slots) if hooked else 0.0
         t_reversal, sample_t, control_lagged, sample_force, force_rate, extra_a = discovered_start(
@@ -1148,23 +1265,18 @@ def _step_loop_for(hooked):
                 if code & layout.STOP_FIELD and not slots[layout.SLOW_FIELD_LAG] > 0.0:
                     # the algebraic state is re-solved under the new yield force (a lag moves it at step start)
                     x, v, a = motion_state_called(t, motion_code, params, tt, xx, vv, aa)
-                    spring_now = spring_of(gas_on, x - x1, fy_command, k, slots)
-                    new_mode, v1, restarted = state_at_field_switch(mode, v1, spring_now, fy_command, c, hedstrom_loss,
-                                                                    transition_speed, inertia, creep, slots)
-                    if new_mode != mode:
-                        n_events = log_event(n_events, t, x1, mode, new_mode, layout.CAUSE_FIELD_STEP, events)
-                        mode = new_mode
-                    if restarted:
-                        excess_guess, history = 0.0, 0
-                    fy = fy_command
-                    inverse_fy = 1.0 / fy if fy > 0.0 else 0.0
-                    force_a = spring_of(gas_on, x - x1, fy, k, slots) + mass * a
+                    x, a = (x_a, a_a) if hooked and joint else (x, a)  # the spring's end: the joint's mass
+                    mode, v1, n_events, restarted, force_a = field_switch_state(
+                        t, mode, x1, v1, x, a, fy_command, c, mass, k, hedstrom_loss, transition_speed, gas_on, inertia,
+                        creep, n_events, events, slots)  # fmt: skip
+                    excess_guess, history = (0.0, 0) if restarted else (excess_guess, history)
+                    fy, inverse_fy = fy_command, (1.0 / fy_command if fy_command > 0.0 else 0.0)
                 record_window(code, summary, work, dissipation)
                 if code & layout.STOP_SAMPLE:
                     x, v, a = motion_state_called(t, motion_code, params, tt, xx, vv, aa)
-                    force_now = spring_of(gas_on, x - x1, fy, k, slots) + mass * a
-                    if hooked:
-                        force_now += parallel_force(x, v, slots)
+                    force_now = (mass * a + joint_stiffness * (x - x_a) + joint_damping * (v - v_a) if hooked and joint
+                                 else spring_of(gas_on, x - x1, fy, k, slots) + mass * a)
+                    force_now += parallel_force(x, v, slots) if hooked else 0.0
                     if hooked and discovered:
                         force_now, sample_force, sample_t, force_rate = discovered_at_sample(
                             t, x, v, mode, force_now, n_samples > 0, sample_force, sample_t, t_reversal, fy_command,
@@ -1191,7 +1303,11 @@ def _step_loop_for(hooked):
                     theta, mode, x_a, a_a, x1, v1, force_a, k, mass, hedstrom_loss, transition_speed, slow_on, gas_on,
                     inertia, creep, slots)  # fmt: skip
             dissipation_before = dissipation
-            v_step = v_a
+            v_step, rod_x_b, rod_v_b, rod_a_b, work_before = rod_v, x_b, v_b, a_b, work
+            if hooked and joint:  # the joint's mass steps first; the step then runs on its motion
+                x_b, v_b, a_b = joint_step(t, t_end, mode, x_a, v_a, a_a, rod_x, rod_v, x_b, v_b, force_a, mass, x1, v1, fy,
+                    k, c, gas_on, column, joint_mass, joint_stiffness, joint_damping, params)  # fmt: skip
+            step_code = MOTION_JOINT if hooked and joint else motion_code  # (the arrays stay: a phi of them costs 2x)
 
             # ---- one step, possibly cut into pieces by events
             switches = 0
@@ -1204,7 +1320,7 @@ def _step_loop_for(hooked):
                         (t_piece, x1, v1, x_a, v_a, a_a, spring_a, force_a, parallel_a, work, dissipation) = creep_piece(
                             t_piece, t_end, x1, x_a, v_a, a_a, spring_a, force_a, parallel_a, x_b, v_b, a_b, fy, c, k, mass,
                             work, dissipation, locate_events, True, gas_on, slots,
-                            motion_code, params, tt, xx, vv, aa)  # fmt: skip
+                            step_code, params, tt, xx, vv, aa)  # fmt: skip
                         if not (t_piece == t_piece):
                             return EVENT_LOCATION_FAILED, n_events, n_steps, t_end
                         if t_piece >= t_end:
@@ -1225,15 +1341,13 @@ def _step_loop_for(hooked):
                         continue
                     direction = 1 if d_end > 0.0 else -1
                     t_event = unlock_time(general, direction, t_piece, t_end, x1, x_b, corner, k, fy, locate_events,
-                                          motion_code, params, tt, xx, vv, aa, slots)  # fmt: skip
+                                          step_code, params, tt, xx, vv, aa, slots)  # fmt: skip
                     if not (t_event == t_event):
                         return EVENT_LOCATION_FAILED, n_events, n_steps, t_piece
                     if t_event > t_piece:
                         # locked up to the unlock
-                        if t_event == t_end:
-                            x_e, v_e, a_e = x_b, v_b, a_b
-                        else:
-                            x_e, v_e, a_e = motion_state_called(t_event, motion_code, params, tt, xx, vv, aa)
+                        x_e, v_e, a_e = ((x_b, v_b, a_b) if t_event == t_end else
+                                         motion_state_called(t_event, step_code, params, tt, xx, vv, aa))
                         force_e = spring_of(gas_on, x_e - x1, fy, k, slots) + mass * a_e
                         parallel_e = parallel_force(x_e, v_e, slots) if hooked else 0.0
                         work += 0.5 * (power(force_a, parallel_a, v_a, hooked)
@@ -1255,7 +1369,7 @@ def _step_loop_for(hooked):
                      dissipation_piece, stuck, chi_end) = inertia_piece(
                         mode, t_piece, t_end, x1, v1, spring_a, force_a, parallel_a, x_a, v_a, x_b, v_b, a_b, fy, c, k,
                         mass, hedstrom_loss, transition_speed, column, locate_events, chi_start, valve_guess,
-                        slots, motion_code, params, tt, xx, vv, aa)  # fmt: skip
+                        slots, step_code, params, tt, xx, vv, aa)  # fmt: skip
                     chi_velocity, chi_yield_force, chi_damping = v1, fy, c
                     work += work_piece
                     dissipation += dissipation_piece
@@ -1314,9 +1428,7 @@ def _step_loop_for(hooked):
                         parallel_b = parallel_force(x_b, v_b, slots) if hooked else 0.0
                         work += 0.5 * (power(force_a, parallel_a, v_a, hooked) + power(force_b, parallel_b, v_b, hooked)) * h
                         dissipation += 0.5 * (spring_start * v1 + spring_b * v1_b) * h
-                        x1 = x1_b
-                        v1 = v1_b
-                        t_piece = t_end
+                        x1, v1, t_piece = x1_b, v1_b, t_end
                         x_a, v_a, a_a, force_a, spring_a, parallel_a = x_b, v_b, a_b, force_b, spring_b, parallel_b
                     else:
                         # ---- flow reversal inside this piece: the damper locks there
@@ -1328,17 +1440,17 @@ def _step_loop_for(hooked):
                                 args = roots.pack(mode, t_piece, x1, v1 + mode * creep_speed, corner_gas)
                             else:
                                 args = roots.pack(mode, t_piece, x1, v1 + mode * creep_speed if hooked and creep else v1, k, fy)
-                            f_low = roots.event_residual(kind, t_piece, args, motion_code, params, tt, xx, vv, aa)
+                            f_low = roots.event_residual(kind, t_piece, args, step_code, params, tt, xx, vv, aa)
                             if f_low <= 0.0:
                                 t_event = t_piece
                             else:
                                 f_high = roots.position_residual(kind, x_b, t_end, args) if hooked and gas_on else driving - fy
-                                t_event = roots.locate_time(kind, t_piece, t_end, f_low, f_high, args, motion_code, params,
+                                t_event = roots.locate_time(kind, t_piece, t_end, f_low, f_high, args, step_code, params,
                                                             tt, xx, vv, aa, slots)
                                 if not (t_event == t_event):
                                     return EVENT_LOCATION_FAILED, n_events, n_steps, t_piece
                         h = t_event - t_piece
-                        x_e, v_e, a_e = motion_state_called(t_event, motion_code, params, tt, xx, vv, aa)
+                        x_e, v_e, a_e = motion_state_called(t_event, step_code, params, tt, xx, vv, aa)
                         x1 = x1 + 0.5 * h * (v1 + mode * creep_speed) if hooked and creep else x1 + 0.5 * h * v1
                         spring_e = spring_of(gas_on, x_e - x1, fy, k, slots)
                         # the seed path's work takes the lock force s F_y itself (equal to spring_e up to rounding)
@@ -1346,13 +1458,11 @@ def _step_loop_for(hooked):
                         parallel_e = parallel_force(x_e, v_e, slots) if hooked else 0.0
                         work += 0.5 * (power(force_a, parallel_a, v_a, hooked) + power(force_e, parallel_e, v_e, hooked)) * h
                         dissipation += 0.5 * (spring_start * v1 + fy * creep_speed) * h
-                        v1 = 0.0
-                        t_piece = t_event
+                        v1, t_piece = 0.0, t_event
                         x_a, v_a, a_a, spring_a, parallel_a = x_e, v_e, a_e, spring_e, parallel_e
                         force_a = spring_e + mass * a_e
                         n_events = log_event(n_events, t_piece, x1, mode, LOCKED, layout.CAUSE_FLOW_REVERSAL, events)
-                        mode = LOCKED
-                        history = 0
+                        mode, history = LOCKED, 0
                         switches += 1
                 if switches > max_switches_per_step:
                     summary[layout.SUM_NEWTON_ITERATIONS] = newton_total
@@ -1360,11 +1470,15 @@ def _step_loop_for(hooked):
                     return CHATTERING, n_events, n_steps, t_piece
             if hooked and general:
                 theta = temperature_after_step(theta, dissipation - dissipation_before, t_end - t, slots)
+            force_total = abs(force_a + parallel_a) if hooked else abs(force_a)
+            if hooked and joint:  # the rod's work (the pieces' was the column's, at the joint's mass)
+                work, force_total = joint_rod_work(work_before, t_end - t, rod_x, rod_v, rod_a, rod_x_b, rod_v_b, rod_a_b,
+                    params[JOINT_MOTION + 2], params[JOINT_MOTION + 4], x_a, v_a, mass, joint_stiffness, joint_damping, slots)  # fmt: skip
             if hooked and discovered:
                 t_reversal, control_lagged, extra_a, work = discovered_step_end(
-                    t, t_end, x_b, v_step, v_b, mode, t_reversal, fy_command, control_lagged, force_rate, extra_a, work, slots)
+                    t, t_end, rod_x_b, v_step, rod_v_b, mode, t_reversal, fy_command, control_lagged, force_rate, extra_a, work, slots)
+            rod_x, rod_v, rod_a = rod_x_b, rod_v_b, rod_a_b
             t = t_end
-            force_total = abs(force_a + parallel_a) if hooked else abs(force_a)
             if force_total > peak:
                 peak = force_total
             if not (x1 == x1 and v1 == v1 and abs(x1) < 1e30 and abs(v1) < 1e30 and force_a == force_a):

@@ -10,6 +10,13 @@ from hybridsim.kernels.jit import called_kernel, inline_kernel, kernel
 
 MOTION_SINE = 0
 MOTION_SAMPLED = 1
+#: The motion over one step of a fluid mass behind a compliant joint, which the step loop writes into
+#: ``params[JOINT_MOTION:]``: ``t_a, t_b, y_a, y_b, v_a, v_b, a`` (a cubic Hermite, the acceleration held).
+#: In ``params``, not in the tables, so that a step's calls see the same arrays whatever the motion.
+MOTION_JOINT = 2
+JOINT_MOTION = 4
+#: The length of ``params`` with room for a joint's step (the sinusoid's four, then the step's seven).
+N_MOTION_PARAMS = JOINT_MOTION + 7
 
 
 @kernel
@@ -79,13 +86,32 @@ def sampled_state(t, table_t, table_x, table_v, table_a):
     return x, v, a
 
 
+@kernel
+def joint_step_state(t, params):
+    """The cubic Hermite of one step's motion in ``params[JOINT_MOTION:]`` at ``t`` (m, m/s, m/s^2)."""
+    t0, t1 = params[JOINT_MOTION], params[JOINT_MOTION + 1]
+    h = t1 - t0
+    u = (t - t0) / h
+    m0 = params[JOINT_MOTION + 4] * h
+    m1 = params[JOINT_MOTION + 5] * h
+    u2 = u * u
+    u3 = u2 * u
+    x0, x1 = params[JOINT_MOTION + 2], params[JOINT_MOTION + 3]
+    x = (2 * u3 - 3 * u2 + 1) * x0 + (u3 - 2 * u2 + u) * m0 + (-2 * u3 + 3 * u2) * x1 + (u3 - u2) * m1
+    v = ((6 * u2 - 6 * u) * x0 + (3 * u2 - 4 * u + 1) * m0 + (-6 * u2 + 6 * u) * x1 + (3 * u2 - 2 * u) * m1) / h
+    return x, v, params[JOINT_MOTION + 6]
+
+
 @inline_kernel
 def motion_state(t, code, params, table_t, table_x, table_v, table_a):
     """Piston displacement (m), velocity (m/s) and acceleration (m/s^2) at time ``t``.
 
     ``code`` MOTION_SINE: ``params = [X, omega, phase, offset]``.
     ``code`` MOTION_SAMPLED: :func:`sampled_state`.
+    ``code`` MOTION_JOINT: the step of a fluid joint's mass in ``params[JOINT_MOTION:]``.
     """
+    if code == MOTION_JOINT:
+        return joint_step_state(t, params)
     if code == MOTION_SINE:
         amplitude = params[0]
         omega = params[1]

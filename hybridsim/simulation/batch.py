@@ -164,7 +164,8 @@ def forces_at_sample_times(models, motion, schedule, *, sample_times_s, dt_s, x1
     sample_times_s : ndarray, shape (n,)
         Where the forces are wanted, s; the simulation runs from the first to the last.
     dt_s : float
-        Fixed step, s.
+        Fixed step, s (a model with a fluid mass behind a compliant joint cuts it into sub-steps:
+        :meth:`hybridsim.effects.Assembly.fit_step_s`).
     x1_initial_m : float
         Damper displacement at the first sample, m.
     context : EffectContext, optional
@@ -190,11 +191,13 @@ def forces_at_sample_times(models, motion, schedule, *, sample_times_s, dt_s, x1
         assemblies.append(assemble(active or {}, damper, context))
     forces = np.empty((len(assemblies), sample_times.size))
     t0, t1 = sample_times[0], sample_times[-1]
-    for delay in sorted({a.channel_delay_s for a in assemblies}):
-        rows = [i for i, a in enumerate(assemblies) if a.channel_delay_s == delay]
+    # a fluid mass behind a compliant joint rings faster than a recording's step may follow: its model steps finer
+    steps = [a.fit_step_s(dt_s) for a in assemblies]
+    for delay, step in sorted({(a.channel_delay_s, s) for a, s in zip(assemblies, steps)}):
+        rows = [i for i, a in enumerate(assemblies) if a.channel_delay_s == delay and steps[i] == step]
         times, index = skewed_times(sample_times, delay, t0, t1, SAMPLE_TOLERANCE * dt_s) if delay else (sample_times, None)
         result = simulate_batch(
-            [assemblies[i].damper for i in rows], motion, schedule, duration_s=t1 - t0, t_start_s=t0, dt_s=dt_s,
+            [assemblies[i].damper for i in rows], motion, schedule, duration_s=t1 - t0, t_start_s=t0, dt_s=step,
             sample_times_s=times, x1_initial_m=x1_initial_m, traces=True, threads=threads,
             extensions=np.vstack([assemblies[i].slots for i in rows]),
         )

@@ -20,7 +20,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from hybridsim.effects import assemble, get
+from hybridsim.effects import JOINT_STEP_LIMIT, JOINT_STEP_RATE, assemble, get
 from hybridsim.errors import InputError, NumericalError
 from hybridsim.kernels import inverse as inverse_kernel
 from hybridsim.kernels import layout
@@ -266,6 +266,7 @@ def simulate(model, motion, field=0.0, *, method="lock", duration_s=None, t_star
     slots = None
     if assembly is not None:
         model, slots = assembly.damper, assembly.slots
+        _check_joint_step(assembly, dt_s)
     options = dict(duration_s=duration_s, t_start_s=t_start_s, dt_s=dt_s, sample_hz=sample_hz,
                    sample_times_s=sample_times_s, loop_window_s=loop_window_s, x1_initial_m=x1_initial_m)
     run_options = dict(check=check, max_switches_per_step=max_switches_per_step, locate_events=locate_events,
@@ -307,6 +308,19 @@ def _with_hysteresis(result, motion, assembly):
     loop = float(np.sum(0.5 * (force[inside][1:] + force[inside][:-1]) * np.diff(displacement_at(motion, grid[inside]))))
     return replace(result, samples=samples, loop_area_J=result.loop_area_J + loop,
                    peak_force_N=float(np.max(np.abs(samples[:, layout.OUT_FORCE]))))
+
+
+def _check_joint_step(assembly, dt_s):
+    """Refuse a step too coarse for a fluid mass behind a compliant joint to ring on (``fluid_inertia``)."""
+    rate = assembly.joint_ring_rate_rad_s
+    try:
+        too_coarse = rate * float(dt_s) > JOINT_STEP_LIMIT
+    except (TypeError, ValueError):
+        return  # prepare() names a step that is not a number
+    if too_coarse:
+        raise InputError(f"the fluid mass behind the joint rings at {rate / (2.0 * math.pi):.4g} Hz; a step of "
+                         f"{float(dt_s):.4g} s cannot follow it (at most {JOINT_STEP_LIMIT / rate:.3g} s, "
+                         f"{JOINT_STEP_RATE / rate:.3g} s for about 0.1 % of the peak force)", key="dt_s")
 
 
 def _positive_period(period_s):

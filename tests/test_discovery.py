@@ -213,3 +213,29 @@ def test_the_projection_basis_has_no_direction_a_zero_column_would_add():
     reference = np.linalg.qr(np.column_stack([a, b]))[0]
     np.testing.assert_allclose(basis @ (basis.T @ feature), reference @ (reference.T @ feature), atol=1e-10)
     assert orthonormal_basis(np.zeros((400, 2))).shape == (400, 0)
+
+
+def test_discovery_steps_a_fluid_mass_behind_a_joint_as_the_fit_does(tmp_path):
+    """The discovery's simulation of the current model takes the fit's step (``Assembly.fit_step_s``): a
+    joint ringing at about 500 Hz on 1 kHz samples is more than a radian per recording step, which
+    ``simulate`` refuses (a proof set's diagnosis stopped there, exit 1), and its forces are the fit's."""
+    from types import SimpleNamespace
+
+    from hybridsim import effects
+    from hybridsim.diagnosis.discovery import recording_data
+    from hybridsim.fitting.calibration import prepare_recording
+    from hybridsim.fitting.recordings import read_recording
+    from hybridsim.model.config import nominal_config
+    from hybridsim.synthetic.generator import write_set
+
+    root = tmp_path / "set"
+    write_set("none", 0, root)
+    config = nominal_config()
+    p = prepare_recording(read_recording(root / "field_steps_4Hz.csv", config=config))
+    damper = config.damper()
+    active = {"fluid_inertia": effects.get("fluid_inertia").complete({"fluid_mass_kg": 2.0, "joint_compliance_share": 0.4})}
+    ring = effects.assemble(active, damper).joint_ring_rate_rad_s
+    assert ring * p.dt_s > effects.JOINT_STEP_LIMIT  # the recording's step alone is refused
+    fit = SimpleNamespace(damper=damper, free=["damping_N_s_m"], force_offsets_N={})
+    data = recording_data(p, fit, active, None, control_lag_s=0.05)
+    assert data is not None

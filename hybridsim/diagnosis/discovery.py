@@ -192,7 +192,11 @@ def recording_data(p, fit, active, context, *, control_lag_s):
     offsets = bool(fit.force_offsets_N)
     weight = p.residual_weight
     t = p.recording.t_s
-    result = simulate(fit.damper, p.motion, p.schedule, duration_s=t[-1] - t[0], t_start_s=t[0], dt_s=p.dt_s,
+    # the fit's own step for the model (a fluid mass behind a joint steps finer than the recording asks)
+    from hybridsim import effects as registry
+
+    step = registry.assemble(active or {}, fit.damper, context).fit_step_s(p.dt_s)
+    result = simulate(fit.damper, p.motion, p.schedule, duration_s=t[-1] - t[0], t_start_s=t[0], dt_s=step,
                       sample_times_s=t, x1_initial_m=float(p.motion.x_m[0]), effects=active or None,
                       effect_context=context, channel_period_s=1.0 / p.recording.frequency_Hz)
     directions = [found.parameters[name] for name in fit.free] + _effect_directions(p, fit.damper, active, context)

@@ -218,7 +218,8 @@ def test_the_projection_basis_has_no_direction_a_zero_column_would_add():
 def test_discovery_steps_a_fluid_mass_behind_a_joint_as_the_fit_does(tmp_path):
     """The discovery's simulation of the current model takes the fit's step (``Assembly.fit_step_s``): a
     joint ringing at about 500 Hz on 1 kHz samples is more than a radian per recording step, which
-    ``simulate`` refuses (a proof set's diagnosis stopped there, exit 1), and its forces are the fit's."""
+    ``simulate`` refused in this round's first form (a proof set's diagnosis stopped there, exit 1);
+    the discovery's data are then built from a simulation that follows the ringing."""
     from types import SimpleNamespace
 
     from hybridsim import effects

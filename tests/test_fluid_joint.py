@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from hybridsim import FieldSchedule, SineMotion, effects, nominal_config, simulate
-from hybridsim.errors import InputError
 from hybridsim.kernels import layout
 from hybridsim.synthetic import truth
 
@@ -130,10 +129,13 @@ def test_no_compliance_is_the_mass_at_the_valve_to_the_bit():
     assert np.max(np.abs(behind.force - plain.force)) > 0.05 * np.max(np.abs(plain.force))
 
 
-def test_a_step_too_coarse_for_the_joints_ringing_is_refused():
-    with pytest.raises(InputError) as caught:
-        simulate(DAMPER, SineMotion(8e-3, 2.0), 2.0, duration_s=0.1, dt_s=1.5 / RING, effects=_joint())
-    assert caught.value.key == "dt_s" and "rings at" in str(caught.value)
+def test_a_step_too_coarse_for_the_joints_ringing_is_reported():
+    """Past a radian per step the ringing is damped, not followed: the result says so, with the step that
+    would follow it; at a step that follows it, no warning."""
+    coarse = simulate(DAMPER, SineMotion(8e-3, 2.0), 2.0, duration_s=0.1, dt_s=1.5 / RING, effects=_joint())
+    assert coarse.status == 0 and any("rings at" in w and "damped, not followed" in w for w in coarse.warnings)
+    fine = simulate(DAMPER, SineMotion(8e-3, 2.0), 2.0, duration_s=0.1, dt_s=0.5 / RING, effects=_joint())
+    assert not any("rings at" in w for w in fine.warnings)
 
 
 def test_a_fit_cuts_its_step_for_the_joints_ringing():

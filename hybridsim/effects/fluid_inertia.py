@@ -19,7 +19,7 @@ EFFECT = Effect(
         "k_j = 2k / s, each column k / (1 - s), and c_j = 2 zeta sqrt((k_j + 2 k_c) m_f).  That mass "
         "drives the column spring, the valve is massless "
         "and the rod carries the joint's force.  It rings while the valve holds as well (against the "
-        "joint and the locked column, 2 k), lightly damped, where a mass at the valve is frozen by the "
+        "joint and the locked columns, 2 k_c), lightly damped, where a mass at the valve is frozen by the "
         "lock.  A share of 0 is the mass at the valve."
     ),
     signature="ringing of the force after field steps and unlocks (a few hundred Hz), at every field; "

@@ -266,7 +266,6 @@ def simulate(model, motion, field=0.0, *, method="lock", duration_s=None, t_star
     slots = None
     if assembly is not None:
         model, slots = assembly.damper, assembly.slots
-        _check_joint_step(assembly, dt_s)
     options = dict(duration_s=duration_s, t_start_s=t_start_s, dt_s=dt_s, sample_hz=sample_hz,
                    sample_times_s=sample_times_s, loop_window_s=loop_window_s, x1_initial_m=x1_initial_m)
     run_options = dict(check=check, max_switches_per_step=max_switches_per_step, locate_events=locate_events,
@@ -281,6 +280,8 @@ def simulate(model, motion, field=0.0, *, method="lock", duration_s=None, t_star
     if assembly is not None and assembly.channel_filter_periods > 0.0:
         period = motion_period_s(motion) if channel_period_s is None else channel_period_s
         result = _recorded_channels(result, assembly.channel_filter_periods * period)
+    if assembly is not None:
+        result = _with_joint_step_warning(result, assembly, dt_s)
     return result
 
 
@@ -310,17 +311,19 @@ def _with_hysteresis(result, motion, assembly):
                    peak_force_N=float(np.max(np.abs(samples[:, layout.OUT_FORCE]))))
 
 
-def _check_joint_step(assembly, dt_s):
-    """Refuse a step too coarse for a fluid mass behind a compliant joint to ring on (``fluid_inertia``)."""
+def _with_joint_step_warning(result, assembly, dt_s):
+    """``result`` with a warning where the step is too coarse for a fluid mass behind a joint to ring on.
+
+    Past :data:`JOINT_STEP_LIMIT` rad per step the kernel damps the ringing it cannot follow (stable,
+    the quasi-static force kept); the ringing itself is then not in the result, and the user is told.
+    """
     rate = assembly.joint_ring_rate_rad_s
-    try:
-        too_coarse = rate * float(dt_s) > JOINT_STEP_LIMIT
-    except (TypeError, ValueError):
-        return  # prepare() names a step that is not a number
-    if too_coarse:
-        raise InputError(f"the fluid mass behind the joint rings at {rate / (2.0 * math.pi):.4g} Hz; a step of "
-                         f"{float(dt_s):.4g} s cannot follow it (at most {JOINT_STEP_LIMIT / rate:.3g} s, "
-                         f"{JOINT_STEP_RATE / rate:.3g} s for about 0.1 % of the peak force)", key="dt_s")
+    if not rate * float(dt_s) > JOINT_STEP_LIMIT:
+        return result
+    warning = (f"the fluid mass behind the joint rings at {rate / (2.0 * math.pi):.4g} Hz, {rate * float(dt_s):.3g} rad "
+               f"per step of {float(dt_s):.4g} s: its ringing is damped, not followed (a step of at most "
+               f"{JOINT_STEP_LIMIT / rate:.3g} s follows it, {JOINT_STEP_RATE / rate:.3g} s to about 0.1 % of the peak force)")
+    return replace(result, warnings=tuple(result.warnings) + (warning,))
 
 
 def _positive_period(period_s):

@@ -20,14 +20,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hybridsim.kernels import layout
+from hybridsim.kernels.hooks import joint_on
 
 #: Radians of a fluid joint's ringing per step that a fit's step keeps to (the trapezoidal rule's
 #: error at 0.15: about 0.1 % of the peak force, against an RK4 reference, docs/design.md).
 JOINT_STEP_RATE = 0.15
 #: Sub-steps a fit cuts its step into at most for a fluid joint's ringing.
 JOINT_MAX_SUBSTEPS = 16
-#: Radians of a fluid joint's ringing per step beyond which a simulation is refused: the trapezoidal
-#: rule stays stable, but the ringing's phase is lost.
+#: Radians of a fluid joint's ringing per step beyond which the kernel damps the ringing it cannot follow
+#: (the theta method) and a simulation warns.
 JOINT_STEP_LIMIT = 1.0
 
 
@@ -254,10 +255,10 @@ class Assembly:
         """Angular frequency (rad/s) of a fluid mass behind a compliant joint ringing against the joint and the
         locked columns, ``sqrt((k_j + 2 k_c) / m_f)`` with ``k_j = 2 k / s``, ``k_c = k / (1 - s)``; 0 without
         one (a fluid mass at the valve, or a massless joint, does not ring so)."""
+        if not joint_on(self.slots):
+            return 0.0
         mass = self.slots[layout.INERTIA_FLUID_MASS]
         share = self.slots[layout.INERTIA_JOINT_SHARE]
-        if not (mass > 0.0 and share > layout.JOINT_RIGID_SHARE):
-            return 0.0
         stiffness = self.damper.stiffness_N_m
         return float(np.sqrt(2.0 * stiffness / (share * (1.0 - share) * mass)))
 

@@ -60,6 +60,13 @@ def hook_flags(slots):
     return parallel, slow, slots[layout.SPRING_GAS_FRACTION] > 0.0, valve_mass
 
 
+@called_kernel
+def joint_on(slots):
+    """Whether ``slots`` put a fluid mass behind a compliant joint (a share above ``layout.JOINT_RIGID_SHARE``
+    and a mass: a massless joint is none, the effect's size 0 the seed model)."""
+    return slots[layout.INERTIA_JOINT_SHARE] > layout.JOINT_RIGID_SHARE and slots[layout.INERTIA_FLUID_MASS] > 0.0
+
+
 # --- parallel piston forces ---------------------------------------------------------------------
 
 

@@ -61,6 +61,7 @@ from hybridsim.kernels.hooks import (
     gas_column,
     gas_spring_force_of,
     hook_flags,
+    joint_on,
     inertia_residual,
     lag_start_weight,
     parallel_force,
@@ -979,10 +980,10 @@ def joint_constants(general, stiffness, slots):
     the damping ratio of the ringing against the locked columns.  Off (the column ``k`` itself) for a
     share at or below ``layout.JOINT_RIGID_SHARE`` (the mass at the valve) or a massless joint (the seed).
     """
+    if not (general and joint_on(slots)):
+        return False, 0.0, 0.0, 0.0, stiffness
     share = slots[layout.INERTIA_JOINT_SHARE]
     mass = slots[layout.INERTIA_FLUID_MASS]
-    if not (general and share > layout.JOINT_RIGID_SHARE and mass > 0.0):
-        return False, 0.0, 0.0, 0.0, stiffness
     joint_stiffness = 2.0 * stiffness / share
     column = stiffness / (1.0 - share)
     damping = 2.0 * slots[layout.INERTIA_JOINT_DAMPING_RATIO] * math.sqrt((joint_stiffness + 2.0 * column) * mass)
@@ -1041,8 +1042,7 @@ def needs_hooks(slots):
     parallel_on, slow_on, gas_on, fluid_mass = hook_flags(slots)
     creep_on = slots[layout.PREYIELD_VISCOSITY_RATIO] > 0.0
     # the discovered force rides on the parallel hook's branches (its own flag inside)
-    joint_on = slots[layout.INERTIA_JOINT_SHARE] > layout.JOINT_RIGID_SHARE and slots[layout.INERTIA_FLUID_MASS] > 0.0
-    return parallel_on or slow_on or gas_on or fluid_mass > 0.0 or creep_on or joint_on or discovered_on(slots)
+    return parallel_on or slow_on or gas_on or fluid_mass > 0.0 or creep_on or joint_on(slots) or discovered_on(slots)
 
 
 @nogil_kernel
@@ -1149,8 +1149,7 @@ def run_hooked_loop(
 ):  # fmt: skip
     """The hooks' half of :func:`run_lock_logic` (see :func:`run_seed_loop`); any hooks, or none."""
     _, slow_on, gas_on, fluid_mass = hook_flags(slots)
-    general = (slow_on or gas_on or fluid_mass > 0.0
-               or (slots[layout.INERTIA_JOINT_SHARE] > layout.JOINT_RIGID_SHARE and slots[layout.INERTIA_FLUID_MASS] > 0.0))
+    general = slow_on or gas_on or fluid_mass > 0.0 or joint_on(slots)
     motion = np.zeros(N_MOTION_PARAMS)  # the caller's motion, with room for a compliant fluid joint's step
     motion[:params.size] = params
     return _hooked_step_loop(general, t_start, dt, motion_code, motion, tt, xx, vv, aa, stop_t, stop_code, stop_yield_force, stop_damping,

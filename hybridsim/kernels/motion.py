@@ -63,6 +63,19 @@ def _find_interval(table_t, t):
 
 
 @inline_kernel
+def hermite(u, h, x0, x1, v0, v1):
+    """The cubic Hermite through ``(x0, v0)`` and ``(x1, v1)`` over an interval of ``h`` s, at its fraction ``u``:
+    displacement (m) and velocity (m/s)."""
+    m0 = v0 * h
+    m1 = v1 * h
+    u2 = u * u
+    u3 = u2 * u
+    x = (2 * u3 - 3 * u2 + 1) * x0 + (u3 - 2 * u2 + u) * m0 + (-2 * u3 + 3 * u2) * x1 + (u3 - u2) * m1
+    v = ((6 * u2 - 6 * u) * x0 + (3 * u2 - 4 * u + 1) * m0 + (-6 * u2 + 6 * u) * x1 + (3 * u2 - 2 * u) * m1) / h
+    return x, v
+
+
+@inline_kernel
 def sampled_state(t, table_t, table_x, table_v, table_a):
     """Recorded motion at ``t``: cubic Hermite through ``(table_x, table_v)``, acceleration linear in ``table_a``.
 
@@ -74,14 +87,7 @@ def sampled_state(t, table_t, table_x, table_v, table_a):
     t0 = table_t[i]
     h = table_t[i + 1] - t0
     u = (t - t0) / h
-    x0 = table_x[i]
-    x1 = table_x[i + 1]
-    m0 = table_v[i] * h
-    m1 = table_v[i + 1] * h
-    u2 = u * u
-    u3 = u2 * u
-    x = (2 * u3 - 3 * u2 + 1) * x0 + (u3 - 2 * u2 + u) * m0 + (-2 * u3 + 3 * u2) * x1 + (u3 - u2) * m1
-    v = ((6 * u2 - 6 * u) * x0 + (3 * u2 - 4 * u + 1) * m0 + (-6 * u2 + 6 * u) * x1 + (3 * u2 - 2 * u) * m1) / h
+    x, v = hermite(u, h, table_x[i], table_x[i + 1], table_v[i], table_v[i + 1])
     a = table_a[i] + u * (table_a[i + 1] - table_a[i])
     return x, v, a
 
@@ -89,16 +95,10 @@ def sampled_state(t, table_t, table_x, table_v, table_a):
 @kernel
 def joint_step_state(t, params):
     """The cubic Hermite of one step's motion in ``params[JOINT_MOTION:]`` at ``t`` (m, m/s, m/s^2)."""
-    t0, t1 = params[JOINT_MOTION], params[JOINT_MOTION + 1]
-    h = t1 - t0
-    u = (t - t0) / h
-    m0 = params[JOINT_MOTION + 4] * h
-    m1 = params[JOINT_MOTION + 5] * h
-    u2 = u * u
-    u3 = u2 * u
-    x0, x1 = params[JOINT_MOTION + 2], params[JOINT_MOTION + 3]
-    x = (2 * u3 - 3 * u2 + 1) * x0 + (u3 - 2 * u2 + u) * m0 + (-2 * u3 + 3 * u2) * x1 + (u3 - u2) * m1
-    v = ((6 * u2 - 6 * u) * x0 + (3 * u2 - 4 * u + 1) * m0 + (-6 * u2 + 6 * u) * x1 + (3 * u2 - 2 * u) * m1) / h
+    t0 = params[JOINT_MOTION]
+    h = params[JOINT_MOTION + 1] - t0
+    x, v = hermite((t - t0) / h, h, params[JOINT_MOTION + 2], params[JOINT_MOTION + 3], params[JOINT_MOTION + 4],
+                   params[JOINT_MOTION + 5])
     return x, v, params[JOINT_MOTION + 6]
 
 

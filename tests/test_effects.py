@@ -649,6 +649,16 @@ def test_effect_recovered_with_the_base_parameters_free(effect_set):
         assert getattr(fitted.damper, base) == pytest.approx(getattr(TRUTH, base), rel=0.03)
     assert fitted.bic < baseline.bic - 10
     assert fitted.nrmse_holdout <= baseline.nrmse_holdout * 1.001
+    effect = effects.get(name)
+    # what the fit freed is what it reports a standard error for, and what its BIC counts
+    assert set(fitted.effect_stderr[name]) == set(effect.free_parameters(fitted.effects[name]))
+    assert fitted.n_varying == len(fitted.free) + len(fitted.effect_stderr[name])
+    if name == "fluid_inertia":
+        # the truth's mass sits at the valve: the scan chose that form (share 0), and the fit held the
+        # joint's share and damping ratio there, which that form does not use
+        assert fitted.effects[name]["joint_compliance_share"] == 0.0
+        assert effect.held_by_form(fitted.effects[name]) == ("joint_compliance_share", "joint_damping_ratio")
+        assert set(fitted.effect_stderr[name]) == {"fluid_mass_kg"}
     if name == "flow_yield_loss":
         # the scan tries losses of 0.3 and 0.5 at the start's u_c = 0.05 m/s, beyond the wall where
         # chi falls with speed (see test_a_falling_valve_function_is_refused): the fit must come back

@@ -181,6 +181,35 @@ def test_the_scan_sets_a_parameter_and_its_partners_together():
     assert (1.0, 0.5) in objective.seen and (0.0, 0.0) in objective.seen
 
 
+def test_a_fit_holds_what_the_form_its_scan_chose_does_not_use():
+    """The mass at the valve (share 0) leaves the joint's share and damping ratio acting on nothing: a fit
+    that starts there holds both (a difference in the share would step into the other form, and neither
+    counts in an information criterion); a mass behind a joint frees all three; a scan frees all three."""
+    from hybridsim.fitting.parameters import held_to_form, model_parameters
+
+    effect = effects.get("fluid_inertia")
+    at_valve = effect.complete({"fluid_mass_kg": 2.0})
+    behind_joint = _joint()["fluid_inertia"]
+    assert effect.held_by_form(at_valve) == ("joint_compliance_share", "joint_damping_ratio")
+    assert effect.free_parameters(at_valve) == ("fluid_mass_kg",)
+    assert effect.free_parameters(at_valve, forms_open=True) == tuple(p.name for p in effect.parameters)
+    assert effect.held_by_form(behind_joint) == () and len(effect.free_parameters(behind_joint)) == 3
+    # the share the kernel takes for none is the share a fit holds
+    assert effect.held_by_form({**behind_joint, "joint_compliance_share": layout.JOINT_RIGID_SHARE})
+    assert not effect.held_by_form({**behind_joint, "joint_compliance_share": 2 * layout.JOINT_RIGID_SHARE})
+
+    for values, kept_names in ((at_valve, ["damping_N_s_m", "fluid_mass_kg"]),
+                               (behind_joint, ["damping_N_s_m", *(p.name for p in effect.parameters)])):
+        scanned = model_parameters(DAMPER, ["damping_N_s_m"], {"fluid_inertia": values}, forms_open=True)
+        assert len(scanned.varying) == 4
+        held, kept = held_to_form(scanned)
+        assert [p.name for p in held.varying] == kept_names
+        assert [scanned.varying[j].name for j in kept] == kept_names
+        assert held["fluid_inertia", "joint_compliance_share"].value == values["joint_compliance_share"]
+        assert [p.name for p in model_parameters(DAMPER, ["damping_N_s_m"], {"fluid_inertia": values}).varying] \
+            == kept_names
+
+
 @pytest.mark.parametrize("share", [0.1, 0.32])
 def test_a_light_joint_at_a_step_it_cannot_follow_is_damped_to_its_resolved_solution(share):
     """A fit may try a 1 g joint mass (its bounds allow it).  Its ringing (40-50 kHz) is far beyond the

@@ -171,8 +171,9 @@ def _effect_directions(prepared, damper, active, context):
     for name, values in active.items():
         effect = registry.get(name)
         complete = effect.complete(values)
+        free = effect.free_parameters(complete)
         for parameter in effect.parameters:
-            if not parameter.fit or (effect.sparse and complete[parameter.name] == 0.0):
+            if parameter.name not in free:
                 continue
             step = EFFECT_RELATIVE_FD_STEP * max(abs(complete[parameter.name]), abs(parameter.start),
                                                  parameter.typical_size, 1e-12)

@@ -4,7 +4,9 @@ For every catalogue effect not yet in the model, its force sensitivity at zero
 size (:mod:`hybridsim.diagnosis.sensitivity`), with the directions of the base
 parameters projected out (a refit would absorb them) and, when load-cell
 offsets are fitted, each recording's constant too; the score is the fraction of
-the residual energy that direction explains (docs/design.md, diagnosis).
+the residual energy that direction explains (docs/design.md, diagnosis).  An effect
+with other forms (:attr:`hybridsim.effects.Effect.ranked_forms`) is scored at each,
+and ranks by its best.
 """
 
 from __future__ import annotations
@@ -40,25 +42,31 @@ def rank(fit, prepared, *, context=None, active=None, progress=False):
     free = list(fit.free)
     # the per-recording force offsets are fitted too: project the constants out with the base directions
     offsets = bool(fit.force_offsets_N)
-    residual_parts, base_parts, candidate_parts = [], [], {n: [] for n in names}
+    # each candidate's directions: its derivative at size 0, then the secant of each of its ranked forms
+    residual_parts, base_parts = [], []
+    candidate_parts = {n: [[] for _ in range(1 + len(registry.get(n).ranked_forms))] for n in names}
     for p in prepared:
         if p.name in fit.holdout:
             continue
         weight = p.residual_weight
-        found = sensitivities(p, fit.damper, effects=names, parameters=free, active=active, context=context)
+        found = sensitivities(p, fit.damper, effects=names, parameters=free, active=active, context=context, forms=True)
         residual_parts.append(centred(p.residual_N(found.base_N) * weight, offsets))
         base_parts.append(centred(np.column_stack([found.parameters[name][p.mask] * weight for name in free]), offsets))
         for name in names:
-            candidate_parts[name].append(centred(found.effects[name][p.mask] * weight, offsets))
+            for parts, direction in zip(candidate_parts[name], [found.effects[name], *found.forms.get(name, [])]):
+                parts.append(centred(direction[p.mask] * weight, offsets))
     basis, _ = np.linalg.qr(np.vstack(base_parts))
     residual = np.concatenate(residual_parts)
     residual = residual - basis @ (basis.T @ residual)
-    scores = {}
-    for name in names:
-        direction = np.concatenate(candidate_parts[name])
-        direction = direction - basis @ (basis.T @ direction)
-        norm = float(direction @ direction)
-        scores[name] = float((direction @ residual) ** 2 / (norm * float(residual @ residual))) if norm > 0 else 0.0
+    scores = {name: max(_score(np.concatenate(parts), basis, residual) for parts in candidate_parts[name])
+              for name in names}
     ranking = sorted(scores.items(), key=lambda item: -item[1])
     say(progress, "ranking: " + ", ".join(f"{n} {s:.3f}" for n, s in ranking))
     return ranking
+
+
+def _score(direction, basis, residual):
+    """The fraction of ``residual``'s energy (the base directions ``basis`` projected out) ``direction`` explains."""
+    direction = direction - basis @ (basis.T @ direction)
+    norm = float(direction @ direction)
+    return float((direction @ residual) ** 2 / (norm * float(residual @ residual))) if norm > 0 else 0.0

@@ -193,7 +193,9 @@ def _missing_lines(missing, final):
     for name in missing:
         effect = registry.get(name)
         errors = final.effect_stderr.get(name, {})
-        values = ", ".join(_fitted_value(k, v, errors) for k, v in final.effects[name].items()
+        held = effect.held_by_form(final.effects[name])
+        values = ", ".join(f"{k} = {v:.4g} (held: the form fitted does not use it)" if k in held
+                           else _fitted_value(k, v, errors) for k, v in final.effects[name].items()
                            if not effect.sparse or k in errors)
         lines += [f"**{name}** -- {effect.physics}", "", f"Fitted: {values}.", f"Expected signature: {effect.signature}.", ""]
     return lines

@@ -36,11 +36,15 @@ class Sensitivities:
         ``{effect name: dF/d(size)}``, N per unit of size.
     parameters : dict
         ``{base parameter: dF/d ln(value)}`` (``dF/d(value)`` for the yield exponent), N.
+    forms : dict
+        ``{effect name: [secant per ranked form]}``: ``(F(form) - F(base)) / size``, N per unit of
+        size, for each of the effect's :attr:`hybridsim.effects.Effect.ranked_forms` (when asked for).
     """
 
     base_N: object
     effects: dict
     parameters: dict
+    forms: dict = None
 
 
 #: Relative step of a base-parameter direction (absolute for the yield exponent).
@@ -65,7 +69,7 @@ def _inside(damper, active, control_peak, context):
 
 
 def sensitivities(prepared, damper, *, effects=(), parameters=(), active=None, sizes=None, base_force=None,
-                  context=None, threads=None):
+                  context=None, threads=None, forms=False):
     """Sensitivities of one recording's force, every model in one batch per channel delay.
 
     Parameters
@@ -83,6 +87,8 @@ def sensitivities(prepared, damper, *, effects=(), parameters=(), active=None, s
         ``{name: size}`` used for an effect's difference (default: its size parameter's start).
     base_force : ndarray, optional
         The base model's force at the samples (simulated when omitted).
+    forms : bool
+        Also the secants of the ranked forms of each of ``effects`` (:attr:`Sensitivities.forms`).
 
     Returns
     -------
@@ -113,12 +119,27 @@ def sensitivities(prepared, damper, *, effects=(), parameters=(), active=None, s
                 step = values[effect.size.name]
                 break
         steps.append(step)
+    form_owners = []
+    for name in effects if forms else ():
+        effect = registry.get(name)
+        for form in effect.ranked_forms:
+            values = effect.complete(form)
+            inside = _inside(damper, {**active, name: values}, control_peak, context)
+            if inside:
+                models.append((damper, {**active, name: values}))
+            steps.append(values[effect.size.name] if inside else None)
+            form_owners.append(name)
     forces = prepared.simulate_forces(models, threads=threads, context=context) if models else []
     base = forces[0] if base_force is None else base_force
     simulated = iter(forces[1:] if base_force is None else forces)
     quotients = [np.zeros_like(base) if step is None else (next(simulated) - base) / step for step in steps]
+    n_named = len(parameters) + len(effects)
+    secants = {}
+    for name, quotient in zip(form_owners, quotients[n_named:]):
+        secants.setdefault(name, []).append(quotient)
     return Sensitivities(base_N=base, parameters=dict(zip(parameters, quotients[:len(parameters)])),
-                         effects=dict(zip(effects, quotients[len(parameters):])))
+                         effects=dict(zip(effects, quotients[len(parameters):n_named])),
+                         forms=secants if forms else None)
 
 
 def effect_sensitivity(prepared, damper, name, *, context=None, base_force=None, step=None, threads=None):

@@ -60,6 +60,15 @@ class Parameter:
         then a tuple ``(this value, partners' values...)``, so one scan compares forms that differ
         in several parameters at once (a fluid mass at the valve, or a mass behind a joint, which
         rings only where the joint is compliant: neither parameter shows alone).
+    form_switch : float or None
+        At or below this value the parameter selects the effect's other form (``fluid_inertia``'s
+        share 0: the mass at the valve), in which it and :attr:`form_parameters` act on nothing.
+        A fit whose scan chose that form holds them there: a finite difference from it would
+        span two forms (no derivative), and parameters that act on nothing are no free
+        parameters of an information criterion.  None: the effect has one form.
+    form_parameters : tuple of str
+        Other parameters of the same effect that act only in the form this one selects above
+        :attr:`form_switch`.
     """
 
     name: str
@@ -72,6 +81,12 @@ class Parameter:
     scan: tuple = ()
     typical_size: float = 0.0
     scan_partners: tuple = ()
+    form_switch: float | None = None
+    form_parameters: tuple = ()
+
+    def selects_other_form(self, value):
+        """Whether ``value`` of this parameter selects its effect's other form (:attr:`form_switch`)."""
+        return self.form_switch is not None and value <= self.form_switch
 
 
 @dataclass(frozen=True)
@@ -139,6 +154,11 @@ class Effect:
     sparse : bool
         A fit frees only the parameters given a non-zero value (the others stay zero): the
         discovered term's library, of which a fit frees the selected terms alone.
+    ranked_forms : tuple of dict
+        Other forms the diagnosis's ranking scores beside the one at the start values, each
+        ``{parameter: value}`` at a typical size.  A form whose size-0 limit has no derivative
+        (a fluid mass behind a joint: the joint vanishes with the mass, not continuously) is
+        scored by the secant from the base model to that point.  The effect ranks by its best form.
     """
 
     name: str
@@ -154,6 +174,7 @@ class Effect:
     generator: dict = field(default_factory=dict)
     catalogue: bool = True
     sparse: bool = False
+    ranked_forms: tuple = ()
 
     @property
     def size(self):
@@ -176,6 +197,26 @@ class Effect:
         if unknown:
             raise KeyError(f"{self.name} has no parameter {sorted(unknown)[0]!r} (known: {', '.join(sorted(known))})")
         return {**self.defaults(), **values}
+
+    def held_by_form(self, values):
+        """Names of the parameters that act on nothing in the form ``values`` select (:attr:`Parameter.form_switch`)."""
+        complete = self.complete(values)
+        held = set()
+        for parameter in self.parameters:
+            if parameter.selects_other_form(complete[parameter.name]):
+                held |= {parameter.name, *parameter.form_parameters}
+        return tuple(p.name for p in self.parameters if p.name in held)
+
+    def free_parameters(self, values, *, forms_open=False):
+        """Names of the parameters a fit frees at ``values``, in the effect's order.
+
+        Those a fit may move (:attr:`Parameter.fit`); of a sparse effect, the non-zero ones; and not
+        those :meth:`held_by_form` names, unless ``forms_open`` (a scan, which chooses the form).
+        """
+        complete = self.complete(values)
+        held = () if forms_open else self.held_by_form(complete)
+        return tuple(p.name for p in self.parameters
+                     if p.fit and not (self.sparse and complete[p.name] == 0.0) and p.name not in held)
 
     def check_values(self, values):
         """Refuse user-given ``values`` the physics rules out, by key; where user values come in only.

@@ -1,6 +1,7 @@
 """fluid_inertia: the fluid in the valve has mass -- an extra degree of freedom and true stick-slip."""
 
 from hybridsim.effects._base import Effect, Parameter
+from hybridsim.kernels import layout
 
 
 EFFECT = Effect(
@@ -35,7 +36,9 @@ EFFECT = Effect(
                   scan_partners=("joint_compliance_share",)),
         Parameter("joint_compliance_share", "1", 0.0, 0.95, 0.0,
                   "share s of the locked damper's compliance in the joint before the fluid mass, k_j = 2k / s, "
-                  "each column k / (1 - s) (0: the mass at the valve)", typical_size=0.4),
+                  "each column k / (1 - s) (0: the mass at the valve)", typical_size=0.4,
+                  # the kernel's own test of the form, so a fit holds exactly what the kernel ignores
+                  form_switch=layout.JOINT_RIGID_SHARE, form_parameters=("joint_damping_ratio",)),
         Parameter("joint_damping_ratio", "1", 0.0, 1.0, 0.1, "damping ratio of the joint's ringing against the locked columns",
                   typical_size=0.1),
     ),
@@ -43,4 +46,6 @@ EFFECT = Effect(
     slots={"inertia.fluid_mass_kg": "fluid_mass_kg", "inertia.joint_compliance_share": "joint_compliance_share",
            "inertia.joint_damping_ratio": "joint_damping_ratio"},
     generator={"fluid_mass_kg": 2.0},
+    # a mass behind a joint rings through the locked phase, where the valve's mass is frozen: a shape of its own
+    ranked_forms=({"fluid_mass_kg": 2.0, "joint_compliance_share": 0.4},),
 )

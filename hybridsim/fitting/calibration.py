@@ -26,7 +26,8 @@ from hybridsim import effects as registry
 from hybridsim.effects import EffectContext
 from hybridsim.fitting.least_squares import solve
 from hybridsim.fitting.objective import WALL_FACTOR, Objective
-from hybridsim.fitting.parameters import LUMPED_KEYS, RELATIVE_FD_STEP, check_free, default_free, model_parameters
+from hybridsim.fitting.parameters import (LUMPED_KEYS, RELATIVE_FD_STEP, check_free, default_free, held_to_form,
+                                          model_parameters)
 from hybridsim.fitting.preparation import (
     MAX_STEP_S,
     PreparedRecording,
@@ -141,14 +142,24 @@ def _fit(recordings, config, free, holdout, start, updating, threads, progress, 
         effect = registry.get(name)
         effect.check_values(values)  # the caller's starts; the fit's own points are not checked
         active[name] = effect.complete(values)
-    parameters = model_parameters(damper, free, active)
+    # the scan chooses an effect's form (every form's parameters varying); the fit then holds what that form does not use
+    parameters = model_parameters(damper, free, active, forms_open=True)
     lower, upper = parameters.bounds()
     margin = BOUND_MARGIN * (upper - lower)
     vector = np.clip(parameters.vector(), lower + margin, upper - margin)
-    objective = Objective(fit_set, parameters, damper, vector, context=context,
-                          control_peak=max(p.schedule.max_abs_value for p in prepared),
-                          force_offsets=force_offsets, threads=threads, progress=progress, memo=memo)
+
+    def objective_of(parameter_set, start_vector):
+        return Objective(fit_set, parameter_set, damper, start_vector, context=context,
+                         control_peak=max(p.schedule.max_abs_value for p in prepared),
+                         force_offsets=force_offsets, threads=threads, progress=progress, memo=memo)
+
+    objective = objective_of(parameters, vector)
     vector = scan_start(objective, vector, (lower, upper), say=say)
+    parameters, kept = held_to_form(parameters.with_vector(vector))
+    if len(kept) < vector.size:
+        vector, lower, upper = vector[kept], lower[kept], upper[kept]
+        scanned, objective = objective, objective_of(parameters, vector)
+        objective.nfev, objective.residual_evaluations = scanned.nfev, scanned.residual_evaluations  # one count per fit
     solution = solve(objective, vector, (lower, upper), max_nfev=max_nfev, stop=stop)
     result = FitResult.from_solution(solution, parameters, damper, config=config, prepared=prepared, holdout=holdout,
                                      force_offsets=force_offsets, free=free, steps=steps, threads=threads,

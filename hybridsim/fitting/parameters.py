@@ -196,19 +196,21 @@ def base_parameter(damper, name):
     return Parameter(name, value, log_value - log_range, log_value + log_range, transform="log")
 
 
-def effect_parameters(effect, values):
+def effect_parameters(effect, values, *, forms_open=False):
     """The fit parameters of ``effect`` (an :class:`hybridsim.effects.Effect`) at ``values`` (complete).
 
-    A sparse effect's parameter varies only where its value is non-zero (:attr:`Effect.sparse`).
+    Those :meth:`hybridsim.effects.Effect.free_parameters` names vary: a sparse effect's only where
+    non-zero, and not those of a form ``values`` do not select unless ``forms_open`` (a scan's set).
     """
-    return [Parameter(p.name, values[p.name], p.lower, p.upper, vary=p.fit and (not effect.sparse or values[p.name] != 0.0),
+    free = effect.free_parameters(values, forms_open=forms_open)
+    return [Parameter(p.name, values[p.name], p.lower, p.upper, vary=p.name in free,
                       effect=effect.name,
                       step_floor=abs(p.start) or p.typical_size, relative_step=EFFECT_RELATIVE_FD_STEP, scan=tuple(p.scan),
                       scan_partners=tuple(p.scan_partners))
             for p in effect.parameters]
 
 
-def model_parameters(damper, free, active):
+def model_parameters(damper, free, active, *, forms_open=False):
     """The calibration's parameter set: the free base parameters, then every parameter of each active effect.
 
     Parameters
@@ -219,7 +221,10 @@ def model_parameters(damper, free, active):
         Base parameters to vary (:data:`LUMPED_KEYS` names).
     active : dict
         ``{effect name: {parameter: value}}``, complete; an effect parameter varies when
-        its :attr:`hybridsim.effects.Parameter.fit` says so.
+        its :attr:`hybridsim.effects.Parameter.fit` says so and the form its values select uses it.
+    forms_open : bool
+        Vary the parameters of every form too (the scan's set, which chooses the form:
+        :func:`held_to_form` then gives the fit's).
 
     Returns
     -------
@@ -227,8 +232,28 @@ def model_parameters(damper, free, active):
     """
     parameters = [base_parameter(damper, name) for name in free]
     for name, values in active.items():
-        parameters += effect_parameters(registry.get(name), values)
+        parameters += effect_parameters(registry.get(name), values, forms_open=forms_open)
     return Parameters(parameters)
+
+
+def held_to_form(parameters):
+    """``parameters`` (a scan's set, forms open) with what the chosen forms do not use held.
+
+    Returns
+    -------
+    held : Parameters
+    kept : list of int
+        Positions in ``parameters``' vector of the parameters still varying in ``held``'s.
+    """
+    values = {}
+    for p in parameters:
+        if p.effect is not None:
+            values.setdefault(p.effect, {})[p.name] = p.value
+    unused = {(effect, name) for effect, effect_values in values.items()
+              for name in registry.get(effect).held_by_form(effect_values)}
+    held = Parameters(replace(p, vary=False) if p.key in unused else p for p in parameters)
+    kept = [j for j, p in enumerate(parameters.varying) if p.key not in unused]
+    return held, kept
 
 
 def model_of(parameters, damper):

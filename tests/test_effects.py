@@ -650,9 +650,13 @@ def test_effect_recovered_with_the_base_parameters_free(effect_set):
     assert fitted.bic < baseline.bic - 10
     assert fitted.nrmse_holdout <= baseline.nrmse_holdout * 1.001
     effect = effects.get(name)
-    # what the fit freed is what it reports a standard error for, and what its BIC counts
-    assert set(fitted.effect_stderr[name]) == set(effect.free_parameters(fitted.effects[name]))
-    assert fitted.n_varying == len(fitted.free) + len(fitted.effect_stderr[name])
+    # what the form fitted uses is what has a standard error and what the BIC counts (BIC's definition:
+    # n ln(SSR / n) + p ln n, p the free parameters and one load-cell offset per fitted recording)
+    free = effect.free_parameters(fitted.effects[name])
+    assert set(fitted.effect_stderr[name]) == set(free)
+    counted = len(fitted.free) + len(free) + len(recordings) - len(fitted.holdout)
+    n = fitted.n_samples
+    assert fitted.bic - n * math.log(fitted.ssr / n) == pytest.approx(counted * math.log(n), rel=1e-9)
     if name == "fluid_inertia":
         # the truth's mass sits at the valve: the scan chose that form (share 0), and the fit held the
         # joint's share and damping ratio there, which that form does not use

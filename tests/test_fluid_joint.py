@@ -205,9 +205,48 @@ def test_a_fit_holds_what_the_form_its_scan_chose_does_not_use():
         held, kept = held_to_form(scanned)
         assert [p.name for p in held.varying] == kept_names
         assert [scanned.varying[j].name for j in kept] == kept_names
-        assert held["fluid_inertia", "joint_compliance_share"].value == values["joint_compliance_share"]
-        assert [p.name for p in model_parameters(DAMPER, ["damping_N_s_m"], {"fluid_inertia": values}).varying] \
-            == kept_names
+        # the set the fold refits build from the fitted values is the fit's own
+        fold_set = model_parameters(DAMPER, ["damping_N_s_m"], {"fluid_inertia": values})
+        assert [(p.name, p.lower, p.upper) for p in fold_set.varying] == [(p.name, p.lower, p.upper) for p in held.varying]
+    # a fit that chose the joint keeps to it: its share stays clear of the kernel's switch to the valve form
+    joint_share = held_to_form(model_parameters(DAMPER, [], {"fluid_inertia": behind_joint}, forms_open=True))[0][
+        "fluid_inertia", "joint_compliance_share"]
+    assert joint_share.lower > layout.JOINT_RIGID_SHARE and joint_share.vary
+
+
+def test_the_local_fit_after_a_scan_that_chose_the_valve_form_runs_without_the_joint(monkeypatch):
+    """What ``fit_recordings`` hands the least-squares solver once the scan chose the mass at the valve:
+    the vector, bounds and steps of the held set, the scan's steps and counts carried over."""
+    from hybridsim.fitting import calibration
+    from hybridsim.synthetic.generator import synthetic_recording
+
+    class Captured(Exception):
+        pass
+
+    handed = {}
+
+    def capture(objective, start, bounds, **options):
+        handed.update(objective=objective, start=start, bounds=bounds)
+        raise Captured
+
+    monkeypatch.setattr(calibration, "solve", capture)
+    recording = synthetic_recording(DAMPER, frequency_Hz=2.0, amplitude_m=8e-3, field=2.0, duration_s=1.0,
+                                    sample_hz=1000.0, force_noise=0.0, effects={"fluid_inertia": {"fluid_mass_kg": 4.0}})
+    with pytest.raises(Captured):
+        calibration.fit_recordings([recording], nominal_config(), free=["damping_N_s_m"], updating=False, holdout=[],
+                                   effects={"fluid_inertia": {}})
+    objective = handed["objective"]
+    assert [p.name for p in objective.parameters.varying] == ["damping_N_s_m", "fluid_mass_kg"]
+    assert objective.parameters["fluid_inertia", "joint_compliance_share"].value == 0.0
+    assert objective.parameters["fluid_inertia", "fluid_mass_kg"].value == 4.0  # the scan's pick: the truth
+    lower, upper = handed["bounds"]
+    assert handed["start"].size == lower.size == upper.size == objective.steps.size == 2
+    assert np.all(lower <= handed["start"]) and np.all(handed["start"] <= upper)
+    # the mass's difference step is the one set at the fit's start (0.05 kg), whether or not a scan held anything
+    from hybridsim.fitting.parameters import EFFECT_RELATIVE_FD_STEP
+    assert objective.steps[1] == pytest.approx(EFFECT_RELATIVE_FD_STEP * effects.get("fluid_inertia").size.start, rel=1e-12)
+    # the scan evaluated every scan value on the same objective: its count goes on
+    assert objective.nfev >= len(effects.get("fluid_inertia").size.scan)
 
 
 @pytest.mark.parametrize("share", [0.1, 0.32])

@@ -20,7 +20,8 @@ from hybridsim.fitting.objective import centred
 
 
 def rank(fit, prepared, *, context=None, active=None, progress=False):
-    """Candidates by score: the fraction of the residual energy each one's sensitivity explains.
+    """Candidates by score: the fraction of the residual energy each one's best direction explains (its
+    derivative at size 0, or the secant of one of its ranked forms).
 
     Parameters
     ----------
@@ -53,7 +54,8 @@ def rank(fit, prepared, *, context=None, active=None, progress=False):
         residual_parts.append(centred(p.residual_N(found.base_N) * weight, offsets))
         base_parts.append(centred(np.column_stack([found.parameters[name][p.mask] * weight for name in free]), offsets))
         for name in names:
-            for parts, direction in zip(candidate_parts[name], [found.effects[name], *found.forms.get(name, [])]):
+            for parts, direction in zip(candidate_parts[name], [found.effects[name], *found.forms.get(name, [])],
+                                        strict=True):
                 parts.append(centred(direction[p.mask] * weight, offsets))
     basis, _ = np.linalg.qr(np.vstack(base_parts))
     residual = np.concatenate(residual_parts)

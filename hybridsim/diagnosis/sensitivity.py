@@ -13,11 +13,16 @@ A difference never simulates a point beyond the wall of a falling valve function
 outside the model): a base parameter is differenced backward there, and an
 effect at a quarter, then a sixteenth of its start size; a direction with no
 point inside is zero (no information), as in the fit's Jacobian.
+
+An effect's other forms (:attr:`hybridsim.effects.Effect.ranked_forms`) are asked for
+as secants, ``(F(form) - F(base)) / size`` at the form's typical point: a form whose
+size-0 limit has no derivative has no direction at 0.  A form beyond the wall has no
+smaller point to fall back on (its point is the form), so its secant is zero.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -38,13 +43,14 @@ class Sensitivities:
         ``{base parameter: dF/d ln(value)}`` (``dF/d(value)`` for the yield exponent), N.
     forms : dict
         ``{effect name: [secant per ranked form]}``: ``(F(form) - F(base)) / size``, N per unit of
-        size, for each of the effect's :attr:`hybridsim.effects.Effect.ranked_forms` (when asked for).
+        size, for each of the effect's :attr:`hybridsim.effects.Effect.ranked_forms` (when asked for;
+        empty otherwise, and for an effect with none).
     """
 
     base_N: object
     effects: dict
     parameters: dict
-    forms: dict = None
+    forms: dict = field(default_factory=dict)
 
 
 #: Relative step of a base-parameter direction (absolute for the yield exponent).
@@ -139,7 +145,7 @@ def sensitivities(prepared, damper, *, effects=(), parameters=(), active=None, s
         secants.setdefault(name, []).append(quotient)
     return Sensitivities(base_N=base, parameters=dict(zip(parameters, quotients[:len(parameters)])),
                          effects=dict(zip(effects, quotients[len(parameters):n_named])),
-                         forms=secants if forms else None)
+                         forms=secants)
 
 
 def effect_sensitivity(prepared, damper, name, *, context=None, base_force=None, step=None, threads=None):

@@ -325,7 +325,10 @@ def register(effect):
     ------
     ValueError
         For a taken name, an unknown route or slot, or a slot another effect owns
-        (only :data:`hybridsim.kernels.layout.ADDITIVE_SLOTS` may be shared).
+        (only :data:`hybridsim.kernels.layout.ADDITIVE_SLOTS` may be shared); a scan partner
+        or form parameter the effect does not have.
+    KeyError
+        A ranked form naming a parameter the effect does not have.
     """
     if effect.name in REGISTRY:
         raise ValueError(f"an effect called {effect.name!r} is registered already")
@@ -337,6 +340,13 @@ def register(effect):
         owner = next((other.name for other in REGISTRY.values() if slot in other.slots), None)
         if owner is not None and slot not in layout.ADDITIVE_SLOTS:
             raise ValueError(f"{effect.name}: slot {slot!r} belongs to {owner}")
+    known = {parameter.name for parameter in effect.parameters}
+    for parameter in effect.parameters:
+        for partner in (*parameter.scan_partners, *parameter.form_parameters):
+            if partner not in known:
+                raise ValueError(f"{effect.name}.{parameter.name}: no parameter {partner!r} to scan or hold with it")
+    for form in effect.ranked_forms:
+        effect.complete(form)  # an unknown name raises here, not mid-diagnosis
     REGISTRY[effect.name] = effect
     return effect
 

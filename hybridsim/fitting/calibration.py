@@ -6,7 +6,9 @@ least-squares fit (SciPy ``trf``, :mod:`hybridsim.fitting.least_squares`) of all
 free parameters (:mod:`hybridsim.fitting.parameters`) over the whole set,
 simulated with technique 1 at the recordings' own sample times
 (:mod:`hybridsim.fitting.objective`), scanned parameters started from their
-best scan value (:mod:`hybridsim.fitting.scan`).  The result computes its own
+best scan value (:mod:`hybridsim.fitting.scan`), which also chooses an effect's
+form: the local fit then holds what that form does not use and keeps to it
+(:func:`hybridsim.fitting.parameters.held_to_form`).  The result computes its own
 statistics: standard errors from the Jacobian, AIC/BIC and per-recording NRMSE
 ``rms(F_meas - F_model) / rms(F_meas)`` (:mod:`hybridsim.fitting.result`).
 
@@ -92,7 +94,9 @@ def fit_recordings(recordings, config, *, free=None, holdout=None, start=None, u
     effects : dict, optional
         Candidate physics to include, ``{name: {parameter: start value}}``; their
         fittable parameters are freed along with the base parameters (all fitted
-        together, so the base cannot hide the effect by re-tuning).
+        together, so the base cannot hide the effect by re-tuning), but for those the
+        form the scan chose does not use, which are held (``fluid_inertia``'s joint
+        share and damping ratio where its mass sits at the valve).
     force_offsets : bool
         Fit one load-cell zero offset per recording (default True): a constant
         force error of the transducer, not damper physics.  Each offset is the
@@ -142,24 +146,19 @@ def _fit(recordings, config, free, holdout, start, updating, threads, progress, 
         effect = registry.get(name)
         effect.check_values(values)  # the caller's starts; the fit's own points are not checked
         active[name] = effect.complete(values)
-    # the scan chooses an effect's form (every form's parameters varying); the fit then holds what that form does not use
+    # the scan chooses an effect's form (every form's parameters varying); the local fit then keeps to that form
     parameters = model_parameters(damper, free, active, forms_open=True)
     lower, upper = parameters.bounds()
     margin = BOUND_MARGIN * (upper - lower)
     vector = np.clip(parameters.vector(), lower + margin, upper - margin)
-
-    def objective_of(parameter_set, start_vector):
-        return Objective(fit_set, parameter_set, damper, start_vector, context=context,
-                         control_peak=max(p.schedule.max_abs_value for p in prepared),
-                         force_offsets=force_offsets, threads=threads, progress=progress, memo=memo)
-
-    objective = objective_of(parameters, vector)
+    objective = Objective(fit_set, parameters, damper, vector, context=context,
+                          control_peak=max(p.schedule.max_abs_value for p in prepared),
+                          force_offsets=force_offsets, threads=threads, progress=progress, memo=memo)
     vector = scan_start(objective, vector, (lower, upper), say=say)
     parameters, kept = held_to_form(parameters.with_vector(vector))
-    if len(kept) < vector.size:
-        vector, lower, upper = vector[kept], lower[kept], upper[kept]
-        scanned, objective = objective, objective_of(parameters, vector)
-        objective.nfev, objective.residual_evaluations = scanned.nfev, scanned.residual_evaluations  # one count per fit
+    objective = objective.restricted(parameters, kept)
+    lower, upper = parameters.bounds()
+    vector = np.clip(vector[kept], lower, upper)
     solution = solve(objective, vector, (lower, upper), max_nfev=max_nfev, stop=stop)
     result = FitResult.from_solution(solution, parameters, damper, config=config, prepared=prepared, holdout=holdout,
                                      force_offsets=force_offsets, free=free, steps=steps, threads=threads,

@@ -15,6 +15,7 @@ trust region backs away from (docs/design.md, fitting).
 
 from __future__ import annotations
 
+import copy
 import sys
 
 import numpy as np
@@ -59,7 +60,9 @@ class Objective:
     memo : dict, optional
         Every point simulated, ``{point bytes: (residual, jacobian or None)}``, shared with an
         earlier objective of the same problem (same recordings, parameter set, damper and start):
-        a fit run again asks for the same points, and gets them without simulating.
+        a fit run again asks for the same points, and gets them without simulating.  A scan's set and
+        the held set after it (:meth:`restricted`) share one memo: their vectors differ in length, so
+        their points never collide.
 
     Attributes
     ----------
@@ -96,6 +99,21 @@ class Objective:
             raise InputError("the start makes the damper force fall with velocity (dynamic-Hedstrom loss too large): "
                              "the inverse damper function is not unique", key="start")
         self.start_residual = self.residual(start)
+
+    def restricted(self, parameters, kept):
+        """This objective over ``parameters``, whose varying members are this one's at positions ``kept``.
+
+        What a scan chose holds the others (:func:`hybridsim.fitting.parameters.held_to_form`): the
+        finite-difference steps, the start's residual (the wall's reference), the evaluation counts and
+        the memo carry over, so a fit's steps and counts do not depend on whether its scan held anything.
+        """
+        restricted = copy.copy(self)
+        restricted.parameters = parameters
+        restricted.steps = self.steps[kept]
+        if len(kept) < self.steps.size:  # the last point's key is a longer vector's
+            restricted._last = (None, None, None)
+            restricted._point_forces = None
+        return restricted
 
     def model(self, vector):
         """``(damper, effects)`` at ``vector`` (optimiser units)."""

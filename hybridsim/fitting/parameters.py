@@ -41,6 +41,9 @@ EFFECT_RELATIVE_FD_STEP = 1e-3
 LOG_RANGE_FACTOR = 1e3
 #: Bounds of the yield exponent (fitted in its own units).
 YIELD_EXPONENT_BOUNDS = (0.1, 4.0)
+#: A parameter that selects an effect's form (its value above the switch) is kept above this many times the
+#: switch in a fit: a local fit that reached the switch would change form, where nothing is differentiable.
+FORM_BOUND_FACTOR = 10.0
 
 TRANSFORMS = ("linear", "log")
 
@@ -201,9 +204,12 @@ def effect_parameters(effect, values, *, forms_open=False):
 
     Those :meth:`hybridsim.effects.Effect.free_parameters` names vary: a sparse effect's only where
     non-zero, and not those of a form ``values`` do not select unless ``forms_open`` (a scan's set).
+    Unless ``forms_open``, a parameter that selects a form (:attr:`hybridsim.effects.Parameter.form_switch`)
+    and is above its switch keeps :data:`FORM_BOUND_FACTOR` times the switch: the fit stays in the form
+    its scan chose.
     """
     free = effect.free_parameters(values, forms_open=forms_open)
-    return [Parameter(p.name, values[p.name], p.lower, p.upper, vary=p.name in free,
+    return [Parameter(p.name, values[p.name], _form_lower(p, values[p.name], forms_open), p.upper, vary=p.name in free,
                       effect=effect.name,
                       step_floor=abs(p.start) or p.typical_size, relative_step=EFFECT_RELATIVE_FD_STEP, scan=tuple(p.scan),
                       scan_partners=tuple(p.scan_partners))
@@ -236,12 +242,26 @@ def model_parameters(damper, free, active, *, forms_open=False):
     return Parameters(parameters)
 
 
+def _form_lower(parameter, value, forms_open):
+    """The fit's lower bound of effect ``parameter`` at ``value`` (see :func:`effect_parameters`)."""
+    if forms_open or parameter.form_switch is None or parameter.selects_other_form(value):
+        return parameter.lower
+    return max(parameter.lower, FORM_BOUND_FACTOR * parameter.form_switch)
+
+
 def held_to_form(parameters):
-    """``parameters`` (a scan's set, forms open) with what the chosen forms do not use held.
+    """A scan's set (forms open) as the local fit's: the forms its values chose, kept to.
+
+    Parameters
+    ----------
+    parameters : Parameters
+        Built with ``forms_open=True`` and moved to the scan's start.
 
     Returns
     -------
     held : Parameters
+        The same parameters at the same values, each effect's as :func:`effect_parameters` gives them
+        at those values: what a chosen form does not use held, a form's switch bounded away from it.
     kept : list of int
         Positions in ``parameters``' vector of the parameters still varying in ``held``'s.
     """
@@ -249,10 +269,11 @@ def held_to_form(parameters):
     for p in parameters:
         if p.effect is not None:
             values.setdefault(p.effect, {})[p.name] = p.value
-    unused = {(effect, name) for effect, effect_values in values.items()
-              for name in registry.get(effect).held_by_form(effect_values)}
-    held = Parameters(replace(p, vary=False) if p.key in unused else p for p in parameters)
-    kept = [j for j, p in enumerate(parameters.varying) if p.key not in unused]
+    rebuilt = {q.key: q for effect, effect_values in values.items()
+               for q in effect_parameters(registry.get(effect), effect_values)}
+    held = Parameters(rebuilt[p.key] if p.effect is not None else p for p in parameters)
+    varying = {p.key for p in held.varying}
+    kept = [j for j, p in enumerate(parameters.varying) if p.key in varying]
     return held, kept
 
 

@@ -159,7 +159,7 @@ class FitResult:
         Model force per recording at its sample times, its force offset included.
     elapsed_s : float
     effects : dict
-        The fitted effects ``{name: {parameter: value}}`` (fixed parameters included).
+        The fitted effects ``{name: {parameter: value}}`` (fixed and held parameters included).
     n_samples : int
         Residual samples of the fit.
     ssr : float
@@ -167,7 +167,8 @@ class FitResult:
     force_offsets_N : dict
         Fitted load-cell zero offset per recording, N (empty when not fitted).
     effect_stderr : dict
-        Standard errors of the fitted effect parameters ``{name: {parameter: error}}``.
+        Standard errors of the fitted effect parameters ``{name: {parameter: error}}`` (none for a fixed
+        parameter, or one the form the fit chose does not use).
     n_varying : int
         Model parameters the fit varied (base and effect; the load-cell offsets not counted).
     stopped_early : bool

@@ -919,7 +919,7 @@ def general_step_start(h, lag_decay, lag_weight, yield_force, yield_command, dam
 
 @called_kernel
 def joint_drive_end(h, locked, y_a, vy_a, rod_x_a, rod_v_a, rod_x_b, rod_v_b, spring_a, v1, spring_tangent, damping,
-                    joint_mass, joint_stiffness, joint_damping, column_stiffness):  # fmt: skip
+                    joint_mass, joint_stiffness, joint_damping, joint_ring_rate):  # fmt: skip
     """(y m, y' m/s) at a step's end of the fluid mass behind a compliant joint.
 
     ``m_j y'' = k_j (x - y) + c_j (x' - y') - kappa``: the theta method over the step of ``h`` s,
@@ -934,7 +934,7 @@ def joint_drive_end(h, locked, y_a, vy_a, rod_x_a, rod_v_a, rod_x_b, rod_v_b, sp
     rather than left to alternate undamped with the linearisation's error (which grows without
     bound for a light, undamped mass: a fit's point at 1 g went non-finite).  ``spring_tangent``:
     kappa' at the step start (N/m); ``damping``: c (N s/m); ``joint_mass`` (kg, > 0),
-    ``joint_stiffness`` (N/m), ``joint_damping`` (N s/m), ``column_stiffness`` k_c (N/m); the rod's
+    ``joint_stiffness`` (N/m), ``joint_damping`` (N s/m), ``joint_ring_rate`` omega (rad/s); the rod's
     position and velocity at both ends.
     """
     if locked:
@@ -943,7 +943,7 @@ def joint_drive_end(h, locked, y_a, vy_a, rod_x_a, rod_v_a, rod_x_b, rod_v_b, sp
     else:
         slope = spring_tangent / (1.0 + 0.5 * spring_tangent * h / damping)
         drift = slope * h * v1
-    ring_step = math.sqrt((joint_stiffness + 2.0 * column_stiffness) / joint_mass) * h
+    ring_step = joint_ring_rate * h
     theta = 0.5 if ring_step <= 1.0 else 1.0 - 0.5 / ring_step
     # y' at the end is linear in the step dy: alpha dy + beta
     alpha = 1.0 / (theta * h)
@@ -973,7 +973,8 @@ def field_switch_state(t, mode, x1, v1, x, a, yield_command, damping, mass, stif
 
 @called_kernel
 def joint_constants(general, stiffness, slots):
-    """(on, m_f kg, k_j N/m, c_j N s/m, column k N/m) of a fluid mass behind a compliant joint (the general path).
+    """(on, m_f kg, k_j N/m, c_j N s/m, column k N/m, ringing omega rad/s) of a fluid mass behind a compliant joint
+    (the general path).
 
     The joint holds the share s of the locked damper's compliance 1 / 2k and the columns the rest,
     so the static locked stiffness stays 2k: ``k_j = 2 k / s``, each column ``k / (1 - s)``; ``c_j`` from
@@ -981,18 +982,20 @@ def joint_constants(general, stiffness, slots):
     share at or below ``layout.JOINT_RIGID_SHARE`` (the mass at the valve) or a massless joint (the seed).
     """
     if not (general and joint_on(slots)):
-        return False, 0.0, 0.0, 0.0, stiffness
+        return False, 0.0, 0.0, 0.0, stiffness, 0.0
     share = slots[layout.INERTIA_JOINT_SHARE]
     mass = slots[layout.INERTIA_FLUID_MASS]
     joint_stiffness = 2.0 * stiffness / share
     column = stiffness / (1.0 - share)
     damping = 2.0 * slots[layout.INERTIA_JOINT_DAMPING_RATIO] * math.sqrt((joint_stiffness + 2.0 * column) * mass)
-    return True, mass, joint_stiffness, damping, column
+    # the ringing against the joint and the locked columns, once per run rather than at every step
+    return True, mass, joint_stiffness, damping, column, math.sqrt((joint_stiffness + 2.0 * column) / mass)
 
 
 @called_kernel
 def joint_step(t, t_end, mode, y_a, vy_a, ay_a, rod_x_a, rod_v_a, rod_x_b, rod_v_b, force_a, mass, x1, v1, yield_force,
-               stiffness, damping, gas_on, column, joint_mass, joint_stiffness, joint_damping, params):  # fmt: skip
+               stiffness, damping, gas_on, column, joint_mass, joint_stiffness, joint_damping, joint_ring_rate,
+               params):  # fmt: skip
     """The joint's mass at the step end (y, y', y''), its motion over the step written into ``params``.
 
     ``params[JOINT_MOTION:]`` becomes the motion of the step from ``t`` to ``t_end`` (a cubic Hermite
@@ -1003,7 +1006,7 @@ def joint_step(t, t_end, mode, y_a, vy_a, ay_a, rod_x_a, rod_v_a, rod_x_b, rod_v
     spring_start = force_a - mass * ay_a
     tangent = spring_tangent_of(gas_on, y_a - x1, spring_start, yield_force, stiffness, column)
     y_b, vy_b = joint_drive_end(h, mode == LOCKED, y_a, vy_a, rod_x_a, rod_v_a, rod_x_b, rod_v_b, spring_start, v1,
-                                tangent, damping, joint_mass, joint_stiffness, joint_damping, stiffness)  # fmt: skip
+                                tangent, damping, joint_mass, joint_stiffness, joint_damping, joint_ring_rate)  # fmt: skip
     acceleration = (vy_b - vy_a) / h
     params[JOINT_MOTION], params[JOINT_MOTION + 1], params[JOINT_MOTION + 2], params[JOINT_MOTION + 3] = t, t_end, y_a, y_b
     params[JOINT_MOTION + 4], params[JOINT_MOTION + 5], params[JOINT_MOTION + 6] = vy_a, vy_b, acceleration
@@ -1211,8 +1214,8 @@ def _step_loop_for(hooked):
         creep = hooked and slots[layout.PREYIELD_VISCOSITY_RATIO] > 0.0 and not inertia
         discovered = hooked and discovered_on(slots)
         # with a fluid mass behind a compliant joint, x_a, v_a, a_a (and x_b, v_b, a_b) are that mass's, rod_* the piston's
-        joint, joint_mass, joint_stiffness, joint_damping, k = (
-            joint_constants(general, stiffness, slots) if hooked else (False, 0.0, 0.0, 0.0, stiffness))
+        joint, joint_mass, joint_stiffness, joint_damping, k, joint_ring_rate = (
+            joint_constants(general, stiffness, slots) if hooked else (False, 0.0, 0.0, 0.0, stiffness, 0.0))
         x1 = x1_initial
         t = t_start
         x, v, a = motion_state_called(t, motion_code, params, tt, xx, vv, aa)
@@ -1305,7 +1308,7 @@ def _step_loop_for(hooked):
             v_step, rod_x_b, rod_v_b, rod_a_b, work_before = rod_v, x_b, v_b, a_b, work
             if hooked and joint:  # the joint's mass steps first; the step then runs on its motion
                 x_b, v_b, a_b = joint_step(t, t_end, mode, x_a, v_a, a_a, rod_x, rod_v, x_b, v_b, force_a, mass, x1, v1, fy,
-                    k, c, gas_on, column, joint_mass, joint_stiffness, joint_damping, params)  # fmt: skip
+                    k, c, gas_on, column, joint_mass, joint_stiffness, joint_damping, joint_ring_rate, params)  # fmt: skip
             step_code = MOTION_JOINT if hooked and joint else motion_code  # (the arrays stay: a phi of them costs 2x)
 
             # ---- one step, possibly cut into pieces by events
